@@ -1,0 +1,3 @@
+"""tacticli: tactile exploration studies from the shell, with results in Rerun."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,3 @@
+from tacticli.cli.main import main
+
+main()

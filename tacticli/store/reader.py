@@ -1,0 +1,484 @@
+"""Reading sessions back, chunk by chunk, tolerant of unfinished and damaged files (DESIGN §4).
+
+The reader walks the file's records itself instead of trusting the summary, so that a file cut at
+any byte or with a corrupted chunk still yields every intact trial. A trial is intact when its
+start and end records and every frame its end record counts were read. What could not be read is
+described by a ``ReadReport``. Memory is bounded by the open trial, not the file.
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import struct
+import zlib
+from collections.abc import Callable, Collection, Iterable, Iterator
+from dataclasses import dataclass, field, replace
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Metadata, Schema
+
+from tacticli.errors import FormatError, InputError, StoreError
+from tacticli.records import Stream, Trial
+from tacticli.store import schemas
+from tacticli.store.writer import CHANNEL_METADATA, SESSION_METADATA, TRIAL_TOPIC
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+_KNOWN_OPS = set(range(1, 0x10))
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+_MAX_RECORD = 1 << 31
+
+
+@dataclass
+class ReadReport:
+    """What a read found: intact and lost trials, damaged byte ranges, whether the file finished."""
+
+    path: str = ""
+    finished: bool = False
+    chunks_ok: int = 0
+    chunks_damaged: int = 0
+    bytes_total: int = 0
+    bytes_unreadable: int = 0
+    trials_ok: int = 0
+    trials_incomplete: list[str] = field(default_factory=list)
+    frames_ok: int = 0
+    frames_orphaned: int = 0
+    problems: list[str] = field(default_factory=list)
+    sessions: list[dict[str, str]] = field(default_factory=list)
+
+    @property
+    def intact(self) -> bool:
+        return (
+            self.finished
+            and not self.chunks_damaged
+            and not self.trials_incomplete
+            and not self.bytes_unreadable
+            and not self.frames_orphaned
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "intact": self.intact,
+            "finished": self.finished,
+            "chunks_ok": self.chunks_ok,
+            "chunks_damaged": self.chunks_damaged,
+            "bytes_total": self.bytes_total,
+            "bytes_unreadable": self.bytes_unreadable,
+            "trials_ok": self.trials_ok,
+            "trials_incomplete": list(self.trials_incomplete),
+            "frames_ok": self.frames_ok,
+            "frames_orphaned": self.frames_orphaned,
+            "problems": list(self.problems),
+        }
+
+
+def _str_at(buf: memoryview, off: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, off)
+    return bytes(buf[off + 4 : off + 4 + n]).decode(), off + 4 + n
+
+
+def _parse_chunk(content: memoryview) -> bytes:
+    """Decompressed records of a chunk; raises ValueError when it is damaged."""
+    _start, _end, usize, crc = _CHUNK_HEAD.unpack_from(content, 0)
+    compression, off = _str_at(content, _CHUNK_HEAD.size)
+    (n,) = struct.unpack_from("<Q", content, off)
+    off += 8
+    if off + n > len(content):
+        raise ValueError("chunk records run past the chunk")
+    data = bytes(content[off : off + n])
+    if compression == "zstd":
+        try:
+            data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        except zstandard.ZstdError as exc:
+            raise ValueError(f"zstd: {exc}") from exc
+    elif compression:
+        raise ValueError(f"unsupported compression {compression!r}")
+    if len(data) != usize:
+        raise ValueError("chunk size mismatch")
+    if crc and zlib.crc32(data) != crc:
+        raise ValueError("chunk CRC mismatch")
+    return data
+
+
+def _iter_inner(data: bytes) -> Iterator[tuple[int, memoryview]]:
+    view = memoryview(data)
+    off, n = 0, len(data)
+    while off + 9 <= n:
+        op, length = _REC.unpack_from(view, off)
+        off += 9
+        if off + length > n:
+            raise ValueError("record runs past the chunk")
+        yield op, view[off : off + length]
+        off += length
+
+
+class _FileScan:
+    """Walks top-level records; on a bad record, resynchronises at the next valid chunk."""
+
+    def __init__(self, buf: memoryview, report: ReadReport):
+        self.buf = buf
+        self.report = report
+
+    def _plausible(self, off: int) -> bool:
+        buf = self.buf
+        if off + 9 > len(buf):
+            return False
+        op, length = _REC.unpack_from(buf, off)
+        return op in _KNOWN_OPS and length < _MAX_RECORD and off + 9 + length <= len(buf)
+
+    def _resync(self, off: int) -> int:
+        """Offset of the next chunk record that decodes, else len(buf)."""
+        buf, pos = self.buf, off + 1
+        raw = buf.obj  # mmap or bytes: both search without copying
+        while True:
+            pos = raw.find(b"\x06", pos)
+            if pos < 0 or pos + 9 > len(buf):
+                return len(buf)
+            if self._plausible(pos):
+                _, length = _REC.unpack_from(buf, pos)
+                try:
+                    _parse_chunk(buf[pos + 9 : pos + 9 + length])
+                    return pos
+                except (ValueError, struct.error, UnicodeDecodeError):
+                    pass
+            pos += 1
+
+    def records(self) -> Iterator[tuple[int, Any]]:
+        """Yields (opcode, payload): chunks as decompressed bytes, others as raw content."""
+        buf, rep = self.buf, self.report
+        if bytes(buf[:8]) != MAGIC:
+            raise FormatError("not an MCAP file (bad magic)", path=rep.path)
+        off = 8
+        while off < len(buf):
+            if not self._plausible(off):
+                nxt = self._resync(off)
+                rep.bytes_unreadable += nxt - off
+                if nxt < len(buf) or not rep.problems or "cut" not in rep.problems[-1]:
+                    rep.problems.append(
+                        f"unreadable bytes {off}..{nxt}"
+                        + (" (file cut short)" if nxt >= len(buf) else "")
+                    )
+                off = nxt
+                continue
+            op, length = _REC.unpack_from(buf, off)
+            content = buf[off + 9 : off + 9 + length]
+            if op == OP_CHUNK:
+                try:
+                    data = _parse_chunk(content)
+                except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                    rep.chunks_damaged += 1
+                    rep.bytes_unreadable += 9 + length
+                    rep.problems.append(f"damaged chunk at byte {off}: {exc}")
+                else:
+                    rep.chunks_ok += 1
+                    yield op, data
+            elif op == OP_FOOTER:
+                rep.finished = bytes(buf[-8:]) == MAGIC
+                return
+            else:
+                yield op, content
+            off += 9 + length
+
+
+class _Assembler:
+    """Turns a record stream into trials."""
+
+    def __init__(self, report: ReadReport, keep: Callable[[dict[str, Any]], bool], partial: bool):
+        self.report = report
+        self.keep = keep
+        self.partial = partial
+        self.schemas: dict[int, str] = {}
+        self.channels: dict[int, tuple[str, str]] = {}  # id -> (topic, schema name)
+        self.open: dict[str, Any] | None = None
+        self.skip = False
+        self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
+
+    def schema(self, content: memoryview) -> None:
+        s = Schema.read(ReadDataStream(BytesIO(bytes(content))))
+        self.schemas[s.id] = s.name
+
+    def channel(self, content: memoryview) -> None:
+        c = Channel.read(ReadDataStream(BytesIO(bytes(content))))
+        self.channels[c.id] = (c.topic, self.schemas.get(c.schema_id, ""))
+
+    def metadata(self, content: memoryview) -> None:
+        m = Metadata.read(ReadDataStream(BytesIO(bytes(content))))
+        if m.name == CHANNEL_METADATA:
+            cid = int(m.metadata["id"])
+            self.channels.setdefault(cid, (m.metadata["topic"], m.metadata["schema"]))
+        elif m.name == SESSION_METADATA:
+            self.report.sessions.append(dict(m.metadata))
+
+    def message(self, content: memoryview) -> Trial | None:
+        cid, _seq, log_time, pub_time = _MSG.unpack_from(content, 0)
+        ch = self.channels.get(cid)
+        if ch is None:
+            self.report.frames_orphaned += 1
+            return None
+        topic, schema = ch
+        if topic == TRIAL_TOPIC:
+            return self._trial_event(json.loads(bytes(content[_MSG.size :])))
+        if self.open is None:
+            self.report.frames_orphaned += 1
+            return None
+        if not self.skip:
+            self.frames.setdefault(topic, []).append((log_time, pub_time, content[_MSG.size :]))
+        return None
+
+    def _trial_event(self, ev: dict[str, Any]) -> Trial | None:
+        done = None
+        if ev.get("event") == "start":
+            if self.open is not None:
+                done = self._close(None)
+            self.open = ev
+            self.skip = not self.keep(ev)
+            self.frames = {}
+        elif ev.get("event") == "end":
+            if self.open is None or self.open["trial_id"] != ev.get("trial_id"):
+                self.report.trials_incomplete.append(str(ev.get("trial_id")))
+                return None
+            done = self._close(ev)
+        return done
+
+    def _close(self, end: dict[str, Any] | None) -> Trial | None:
+        head, frames, skipped = self.open, self.frames, self.skip
+        self.open, self.frames, self.skip = None, {}, False
+        assert head is not None
+        if skipped and end is not None:
+            return None
+        expected = {} if end is None else dict(end.get("frames", {}))
+        streams = {topic_stream(t): v for t, v in frames.items()}
+        got = {k: len(v) for k, v in streams.items()}
+        complete = end is not None and got == {k: v for k, v in expected.items() if v}
+        if not complete:
+            self.report.trials_incomplete.append(head["trial_id"])
+            if not self.partial or skipped:
+                return None
+        decoded = {
+            name: decode_stream(self.channels_schema(name), rows)
+            for name, rows in streams.items()
+        }
+        n = sum(len(s) for s in decoded.values())
+        self.report.frames_ok += n
+        if complete:
+            self.report.trials_ok += 1
+        return replace(Trial.from_header(head, decoded), complete=complete)
+
+    def channels_schema(self, stream: str) -> str:
+        kind = stream.split("/", 1)[0]
+        return {
+            "cyskin": "tacticli.CySkinFrame",
+            "biotac": "tacticli.BioTacFrame",
+        }.get(kind, "tacticli.Displacement")
+
+    def finish(self) -> Trial | None:
+        if self.open is not None:
+            return self._close(None)
+        return None
+
+
+def topic_stream(topic: str) -> str:
+    """Stream key of a topic: ``/cyskin/0/taxels`` -> ``cyskin/0``, ``/robot/x`` -> ``robot/x``."""
+    parts = topic.strip("/").split("/")
+    if parts[0] in ("cyskin", "biotac") and len(parts) >= 3:
+        return "/".join(parts[:2])
+    return "/".join(parts)
+
+
+def decode_stream(schema: str, rows: list[tuple[int, int, bytes]]) -> Stream:
+    """Decode one stream's protobuf messages into arrays."""
+    t_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
+    dev = np.fromiter((r[1] for r in rows), np.int64, len(rows))
+    cls = schemas.MESSAGE_CLASSES[schema]
+    msgs = [cls.FromString(r[2]) for r in rows]
+    fields: dict[str, np.ndarray]
+    if schema == "tacticli.BioTacFrame":
+        n = len(msgs)
+        fields = {
+            "electrodes": _stack([m.electrodes for m in msgs], n, np.uint16),
+            "pdc": np.fromiter((m.pdc for m in msgs), np.uint16, n),
+            "tac": np.fromiter((m.tac for m in msgs), np.uint16, n),
+            "tdc": np.fromiter((m.tdc for m in msgs), np.uint16, n),
+            "pac": _stack([m.pac for m in msgs], n, np.uint16),
+        }
+    elif schema == "tacticli.CySkinFrame":
+        fields = {"taxels": _stack([m.taxels for m in msgs], len(msgs), np.int32)}
+    else:
+        unit = msgs[0].unit if msgs else "mm"
+        fields = {f"disp_{unit}": _stack([m.values for m in msgs], len(msgs), np.float64)}
+        if msgs and len(msgs[0].effort):
+            fields["effort"] = _stack([m.effort for m in msgs], len(msgs), np.float64)
+    return Stream(t_ns=t_ns, fields=fields, device_t_ns=dev)
+
+
+def _stack(seqs: list[Any], n: int, dtype: type) -> np.ndarray:
+    if n == 0:
+        return np.zeros((0, 0), dtype)
+    width = len(seqs[0])
+    flat = np.fromiter((v for s in seqs for v in s), dtype, n * width)
+    return flat.reshape(n, width)
+
+
+# ----------------------------------------------------------------------------------------------
+def dataset_files(path: str | os.PathLike[str]) -> list[Path]:
+    """The MCAP files of a dataset: a file, or every ``*.mcap`` below a folder (sorted)."""
+    p = Path(path)
+    if p.is_dir():
+        files = sorted(p.rglob("*.mcap"))
+        if not files:
+            raise InputError("folder holds no .mcap files", path=p)
+        return files
+    if not p.exists():
+        raise InputError("no such file or folder", path=p)
+    return [p]
+
+
+def _filter(
+    objects: Collection[str] | None,
+    movements: Collection[str] | None,
+    morphologies: Collection[str] | None,
+    sessions: Collection[str] | None,
+) -> Callable[[dict[str, Any]], bool]:
+    def keep(h: dict[str, Any]) -> bool:
+        return (
+            (objects is None or h.get("object") in objects)
+            and (movements is None or h.get("movement", {}).get("id") in movements)
+            and (morphologies is None or h.get("morphology", {}).get("id") in morphologies)
+            and (sessions is None or str(h.get("session")) in sessions)
+        )
+
+    return keep
+
+
+def iter_file(
+    path: str | os.PathLike[str],
+    *,
+    keep: Callable[[dict[str, Any]], bool] = lambda h: True,
+    report: ReadReport | None = None,
+    partial: bool = False,
+) -> Iterator[Trial]:
+    """Trials of one MCAP file in recorded order; fills ``report`` as it goes."""
+    rep = report if report is not None else ReadReport()
+    rep.path = str(path)
+    try:
+        fh = open(path, "rb")  # noqa: SIM115
+    except OSError as exc:
+        raise InputError(f"cannot open: {exc.strerror}", path=path) from exc
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        rep.bytes_total = size
+        if size < 8:
+            raise FormatError("not an MCAP file (too short)", path=path)
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            buf = memoryview(mm)
+            try:
+                yield from _iter_buffer(buf, rep, keep, partial)
+            finally:
+                buf.release()
+
+
+def _iter_buffer(
+    buf: memoryview, rep: ReadReport, keep: Callable[[dict[str, Any]], bool], partial: bool
+) -> Iterator[Trial]:
+    asm = _Assembler(rep, keep, partial)
+    scan = _FileScan(buf, rep)
+    for op, payload in scan.records():
+        if op == OP_CHUNK:
+            try:
+                inner = list(_iter_inner(payload))
+            except ValueError as exc:
+                rep.problems.append(str(exc))
+                continue
+            for iop, content in inner:
+                t = _dispatch(asm, iop, content)
+                if t is not None:
+                    yield t
+        else:
+            t = _dispatch(asm, op, payload)
+            if t is not None:
+                yield t
+    t = asm.finish()
+    if t is not None:
+        yield t
+    if not rep.finished and not any("cut" in p for p in rep.problems):
+        rep.problems.append("file was not finished (no footer)")
+
+
+def _dispatch(asm: _Assembler, op: int, content: memoryview) -> Trial | None:
+    try:
+        if op == OP_MESSAGE:
+            return asm.message(content)
+        if op == OP_SCHEMA:
+            asm.schema(content)
+        elif op == OP_CHANNEL:
+            asm.channel(content)
+        elif op == OP_METADATA:
+            asm.metadata(content)
+    except (struct.error, ValueError, KeyError, UnicodeDecodeError) as exc:
+        asm.report.problems.append(f"unreadable record (opcode {op}): {exc}")
+    return None
+
+
+def iter_trials(
+    path: str | os.PathLike[str],
+    *,
+    objects: Collection[str] | None = None,
+    movements: Collection[str] | None = None,
+    morphologies: Collection[str] | None = None,
+    sessions: Collection[str] | None = None,
+    reports: list[ReadReport] | None = None,
+    partial: bool = False,
+) -> Iterator[Trial]:
+    """Stream the trials of a file or a folder of files, optionally filtered by label.
+
+    ``reports`` (if given) receives one ReadReport per file. Damaged parts are skipped.
+    """
+    keep = _filter(
+        *(None if v is None else {str(x) for x in v} for v in (objects, movements, morphologies, sessions))
+    )
+    for f in dataset_files(path):
+        rep = ReadReport()
+        if reports is not None:
+            reports.append(rep)
+        yield from iter_file(f, keep=keep, report=rep, partial=partial)
+
+
+def read_trials(path: str | os.PathLike[str], **filters: Any) -> list[Trial]:
+    """All trials of a file or folder (see ``iter_trials``)."""
+    return list(iter_trials(path, **filters))
+
+
+def validate(path: str | os.PathLike[str]) -> list[ReadReport]:
+    """Read everything and report what is intact; reads each file once."""
+    reports: list[ReadReport] = []
+    for _ in iter_trials(path, reports=reports):
+        pass
+    return reports
+
+
+def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> ReadReport:
+    """Rewrite every intact trial (and, flagged incomplete, a cut last trial) into a finished file."""
+    from tacticli.store.writer import SessionWriter
+
+    if Path(src).resolve() == Path(dst).resolve():
+        raise InputError("recover writes a new file; give another output path", path=dst)
+    rep = ReadReport()
+    trials: Iterable[Trial] = iter_file(src, report=rep, partial=True)
+    meta: dict[str, Any] = {"recovered_from": str(src)}
+    with SessionWriter(dst, metadata=meta) as w:
+        for t in trials:
+            w.write_trial(t)
+    if not rep.trials_ok and not rep.frames_ok:
+        raise StoreError("nothing could be recovered", path=src)
+    return rep

@@ -1,0 +1,290 @@
+"""Writing sessions to MCAP (DESIGN §4): protobuf frames, a JSON trial channel, zstd chunks.
+
+Two ways in: ``write_session(path, trials)`` for whole trials (importers, simulators), and the
+streaming ``SessionWriter.begin_trial / write_frame / end_trial`` for live acquisition, where
+``flush()`` about once a second bounds what a crash can lose to the open chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from tacticli import __version__
+from tacticli.errors import InputError, StoreError
+from tacticli.records import Stream, Trial, dumps
+from tacticli.store import schemas
+
+CHUNK_SIZE = 256 * 1024
+TRIAL_TOPIC = "/tacticli/trial"
+SESSION_METADATA = "tacticli.session"
+CHANNEL_METADATA = "tacticli.channel"
+PROFILE = "tacticli"
+
+
+def topic_for(stream: str) -> tuple[str, str]:
+    """MCAP topic and schema name for a trial stream key (``cyskin/0``, ``biotac/F0``, ...)."""
+    kind = stream.split("/", 1)[0]
+    if kind == "cyskin":
+        return f"/{stream}/taxels", "tacticli.CySkinFrame"
+    if kind == "biotac":
+        return f"/{stream}/frame", "tacticli.BioTacFrame"
+    if kind == "robot":
+        return f"/{stream}", "tacticli.Displacement"
+    raise InputError(
+        "expected a stream named cyskin/<module>, biotac/<finger> or robot/<name>", field=stream
+    )
+
+
+def _index_of(stream: str) -> int:
+    tail = stream.rsplit("/", 1)[-1]
+    digits = "".join(ch for ch in tail if ch.isdigit())
+    return int(digits) if digits else 0
+
+
+class SessionWriter:
+    """Writes one MCAP file of trials; use as a context manager.
+
+    ``metadata`` goes into the ``tacticli.session`` metadata record (sensor, rates, source, ...).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        metadata: Mapping[str, Any] | None = None,
+        chunk_size: int = CHUNK_SIZE,
+    ) -> None:
+        self.path = Path(path)
+        if self.path.parent and not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._fh: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise StoreError(f"cannot write: {exc.strerror}", path=self.path) from exc
+        self._mcap = Writer(
+            self._fh,
+            chunk_size=chunk_size,
+            compression=CompressionType.ZSTD,
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
+        self._mcap.start(profile=PROFILE, library=f"tacticli {__version__}")
+        meta = {"software": f"tacticli {__version__}", **(metadata or {})}
+        self._mcap.add_metadata(
+            SESSION_METADATA,
+            {k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()},
+        )
+        self._schema_ids: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._trial_channel = self._channel(
+            TRIAL_TOPIC, "jsonschema", "tacticli.Trial", json.dumps(schemas.TRIAL_JSON_SCHEMA)
+        )
+        self._open: dict[str, Any] | None = None
+        self._counts: dict[str, int] = {}
+        self._seq = 0
+        self.n_trials = 0
+        self._closed = False
+
+    # -- channels -------------------------------------------------------------------------
+    def _channel(self, topic: str, schema_encoding: str, schema_name: str, data: str = "") -> int:
+        if topic in self._channels:
+            return self._channels[topic]
+        if schema_name not in self._schema_ids:
+            payload = (
+                schemas.file_descriptor_set_bytes()
+                if schema_encoding == "protobuf"
+                else data.encode()
+            )
+            self._schema_ids[schema_name] = self._mcap.register_schema(
+                schema_name, schema_encoding, payload
+            )
+        encoding = "protobuf" if schema_encoding == "protobuf" else "json"
+        cid = self._mcap.register_channel(topic, encoding, self._schema_ids[schema_name])
+        self._channels[topic] = cid
+        # Outside any chunk: lets a reader rebuild the channel table if the chunk holding the
+        # channel record is lost.
+        self._mcap.add_metadata(
+            CHANNEL_METADATA,
+            {"id": str(cid), "topic": topic, "schema": schema_name, "encoding": encoding},
+        )
+        return cid
+
+    def _stream_channel(self, stream: str) -> tuple[int, str]:
+        topic, schema = topic_for(stream)
+        return self._channel(topic, "protobuf", schema), schema
+
+    # -- streaming API -----------------------------------------------------------------------
+    def begin_trial(self, trial: Trial) -> None:
+        """Open a trial (its ``streams`` are ignored; frames follow through ``write_frame``)."""
+        if self._open is not None:
+            raise StoreError(f"trial {self._open['trial_id']} is still open", path=self.path)
+        header = {"event": "start", **trial.header()}
+        self._open = header
+        self._counts = {}
+        self._message(self._trial_channel, trial.start_ns, trial.start_ns, dumps(header).encode())
+
+    def write_frame(
+        self,
+        stream: str,
+        t_ns: int,
+        fields: Mapping[str, Any],
+        device_t_ns: int | None = None,
+    ) -> None:
+        """Write one frame of an open trial; ``fields`` as in ``Stream.fields`` for one row."""
+        if self._open is None:
+            raise StoreError("write_frame outside a trial", path=self.path)
+        cid, schema = self._stream_channel(stream)
+        dev = t_ns if device_t_ns is None else device_t_ns
+        msg = _encode(schema, stream, self._open["trial_id"], dev, fields)
+        self._message(cid, t_ns, dev, msg)
+        self._counts[stream] = self._counts.get(stream, 0) + 1
+
+    def end_trial(self, end_ns: int | None = None) -> None:
+        if self._open is None:
+            raise StoreError("end_trial without an open trial", path=self.path)
+        end = self._open["start_ns"] if end_ns is None else int(end_ns)
+        footer = {
+            "event": "end",
+            "trial_id": self._open["trial_id"],
+            "end_ns": end,
+            "frames": dict(self._counts),
+        }
+        self._message(self._trial_channel, end, end, dumps(footer).encode())
+        self._open = None
+        self.n_trials += 1
+
+    def _message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
+        self._seq += 1
+        self._mcap.add_message(
+            cid, log_time=int(log_time), publish_time=int(publish_time), data=data,
+            sequence=self._seq & 0xFFFFFFFF,
+        )
+
+    # -- whole trials -------------------------------------------------------------------------
+    def write_trial(self, trial: Trial) -> None:
+        """Write a whole trial: its start record, every frame in time order, its end record."""
+        self.begin_trial(trial)
+        end = trial.start_ns
+        names = list(trial.streams)
+        t_all = np.concatenate([np.asarray(trial.streams[n].t_ns, np.int64) for n in names] or [[]])
+        which = np.concatenate([np.full(len(trial.streams[n]), k) for k, n in enumerate(names)] or [[]])
+        row = np.concatenate([np.arange(len(trial.streams[n])) for n in names] or [[]])
+        order = np.lexsort((row, which, t_all))
+        encoders = [_row_encoder(n, trial.streams[n]) for n in names]
+        cids = [self._stream_channel(n)[0] for n in names]
+        devs = [
+            (np.asarray(s.device_t_ns) if s.device_t_ns is not None else np.asarray(s.t_ns)).tolist()
+            for s in (trial.streams[n] for n in names)
+        ]
+        for t, k, i in zip(
+            t_all[order].tolist(), which[order].tolist(), row[order].tolist(), strict=True
+        ):
+            dev = devs[k][i]
+            self._message(cids[k], t, dev, encoders[k](trial.trial_id, dev, i))
+            end = max(end, t)
+        self._counts = {name: len(s) for name, s in trial.streams.items()}
+        self.end_trial(end)
+
+    def flush(self) -> None:
+        """Close the open chunk and push it to disk (bounds what a crash can lose)."""
+        self._mcap.flush()
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        """Finish the file (summary, indexes, footer). An open trial is ended first."""
+        if self._closed:
+            return
+        if self._open is not None:
+            self.end_trial()
+        self._mcap.finish()
+        self._fh.close()
+        self._closed = True
+
+    def abort(self) -> None:
+        """Stop without finishing: what was flushed stays readable through recovery."""
+        if not self._closed:
+            self._fh.close()
+            self._closed = True
+
+    def __enter__(self) -> SessionWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        # Finish even on errors and Ctrl-C: every trial written so far must stay readable.
+        self.close()
+
+
+def _encode(schema: str, stream: str, trial_id: str, dev_ns: int, f: Mapping[str, Any]) -> bytes:
+    dev_us = int(dev_ns) // 1000
+    idx = _index_of(stream)
+    if schema == "tacticli.BioTacFrame":
+        return schemas.BioTacFrame(
+            trial_id=trial_id,
+            device_time_us=dev_us,
+            finger=idx,
+            electrodes=[int(v) for v in f["electrodes"]],
+            pdc=int(f["pdc"]),
+            tac=int(f["tac"]),
+            tdc=int(f["tdc"]),
+            pac=[int(v) for v in f["pac"]],
+        ).SerializeToString()
+    if schema == "tacticli.CySkinFrame":
+        return schemas.CySkinFrame(
+            trial_id=trial_id,
+            device_time_us=dev_us,
+            module=idx,
+            taxels=[int(v) for v in f["taxels"]],
+        ).SerializeToString()
+    unit, values = _disp_field(f)
+    return schemas.Displacement(
+        trial_id=trial_id,
+        device_time_us=dev_us,
+        values=[float(v) for v in np.atleast_1d(values)],
+        unit=unit,
+        effort=[float(v) for v in np.atleast_1d(f.get("effort", []))],
+    ).SerializeToString()
+
+
+def _disp_field(f: Mapping[str, Any]) -> tuple[str, Any]:
+    for key, value in f.items():
+        if key.startswith("disp_"):
+            return key[len("disp_") :], value
+    raise InputError("expected a field named disp_<unit>, e.g. disp_mm", field=",".join(f))
+
+
+def _row_encoder(name: str, stream: Stream):
+    """Per-stream encoder of row i with the arrays converted to Python lists once."""
+    _, schema = topic_for(name)
+    cols = {k: np.asarray(v).tolist() for k, v in stream.fields.items()}
+
+    def encode(trial_id: str, dev_ns: int, i: int) -> bytes:
+        return _encode(schema, name, trial_id, dev_ns, {k: v[i] for k, v in cols.items()})
+
+    return encode
+
+
+def write_session(
+    path: str | os.PathLike[str],
+    trials: Iterable[Trial],
+    *,
+    metadata: Mapping[str, Any] | None = None,
+) -> int:
+    """Write trials into one MCAP file; returns the number of trials written."""
+    with SessionWriter(path, metadata=metadata) as w:
+        for trial in trials:
+            w.write_trial(trial)
+        return w.n_trials
