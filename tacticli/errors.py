@@ -1,4 +1,4 @@
-"""One error hierarchy: the CLI turns every TacticliError into a one-line message and an exit code."""
+"""One error hierarchy: the CLI turns each TacticliError into a one-line message and exit code."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The ``tacticli`` entry point: registers command groups and turns TacticliError into exit codes."""
+"""The ``tacticli`` entry point: registers command groups, turns TacticliError into exit codes."""
 
 from __future__ import annotations
 

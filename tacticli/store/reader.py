@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.records import Channel, Metadata, Schema
 
 from tacticli.errors import FormatError, InputError, StoreError
@@ -51,6 +52,7 @@ class ReadReport:
     bytes_unreadable: int = 0
     trials_ok: int = 0
     trials_incomplete: list[str] = field(default_factory=list)
+    trials_partial: int = 0  # intact in this file, but flagged as cut short when recorded
     frames_ok: int = 0
     frames_orphaned: int = 0
     problems: list[str] = field(default_factory=list)
@@ -77,6 +79,7 @@ class ReadReport:
             "bytes_unreadable": self.bytes_unreadable,
             "trials_ok": self.trials_ok,
             "trials_incomplete": list(self.trials_incomplete),
+            "trials_partial": self.trials_partial,
             "frames_ok": self.frames_ok,
             "frames_orphaned": self.frames_orphaned,
             "problems": list(self.problems),
@@ -187,15 +190,24 @@ class _FileScan:
                 rep.finished = bytes(buf[-8:]) == MAGIC
                 return
             else:
-                yield op, content
+                # a copy, so no view of the mapped file outlives the read
+                yield op, bytes(content)
+            del content
             off += 9 + length
 
 
 class _Assembler:
     """Turns a record stream into trials."""
 
-    def __init__(self, report: ReadReport, keep: Callable[[dict[str, Any]], bool], partial: bool):
+    def __init__(
+        self,
+        report: ReadReport,
+        keep: Callable[[dict[str, Any]], bool],
+        partial: bool,
+        decode: bool = True,
+    ):
         self.report = report
+        self.decode = decode
         self.keep = keep
         self.partial = partial
         self.schemas: dict[int, str] = {}
@@ -226,7 +238,7 @@ class _Assembler:
         if ch is None:
             self.report.frames_orphaned += 1
             return None
-        topic, schema = ch
+        topic, _schema = ch
         if topic == TRIAL_TOPIC:
             return self._trial_event(json.loads(bytes(content[_MSG.size :])))
         if self.open is None:
@@ -260,13 +272,17 @@ class _Assembler:
         expected = {} if end is None else dict(end.get("frames", {}))
         streams = {topic_stream(t): v for t, v in frames.items()}
         got = {k: len(v) for k, v in streams.items()}
-        complete = end is not None and got == {k: v for k, v in expected.items() if v}
-        if not complete:
+        intact = end is not None and got == {k: v for k, v in expected.items() if v}
+        # a trial rewritten by `recover` from a cut recording stays flagged incomplete
+        complete = intact and bool(head.get("complete", True))
+        if not intact:
             self.report.trials_incomplete.append(head["trial_id"])
-            if not self.partial or skipped:
-                return None
+        elif not complete:
+            self.report.trials_partial += 1
+        if not complete and (not self.partial or skipped):
+            return None
         decoded = {
-            name: decode_stream(self.channels_schema(name), rows)
+            name: decode_stream(self.channels_schema(name), rows, self.decode)
             for name, rows in streams.items()
         }
         n = sum(len(s) for s in decoded.values())
@@ -296,38 +312,48 @@ def topic_stream(topic: str) -> str:
     return "/".join(parts)
 
 
-def decode_stream(schema: str, rows: list[tuple[int, int, bytes]]) -> Stream:
-    """Decode one stream's protobuf messages into arrays."""
+def decode_stream(schema: str, rows: list[tuple[int, int, bytes]], decode: bool = True) -> Stream:
+    """Decode one stream's protobuf messages into arrays (only timestamps if not ``decode``)."""
     t_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
     dev = np.fromiter((r[1] for r in rows), np.int64, len(rows))
-    cls = schemas.MESSAGE_CLASSES[schema]
-    msgs = [cls.FromString(r[2]) for r in rows]
+    if not decode:
+        return Stream(t_ns=t_ns, fields={}, device_t_ns=dev)
+    n = len(rows)
+    bulk = schemas.BULK_CLASSES[schema].FromString(b"".join(r[2] for r in rows))
+    msgs: list[Any] | None = None
+
+    def column(name: str, width: int | None, dtype: type) -> np.ndarray:
+        nonlocal msgs
+        values = getattr(bulk, name)
+        size = len(values)
+        if (width is None and size == n) or (width is not None and n and size % n == 0):
+            arr = np.fromiter(values, dtype, size)
+            return arr if width is None else arr.reshape(n, size // n)
+        # proto3 omits zero scalars and an empty repeated field: decode frame by frame
+        if msgs is None:
+            cls = schemas.MESSAGE_CLASSES[schema]
+            msgs = [cls.FromString(r[2]) for r in rows]
+        if width is None:
+            return np.fromiter((getattr(m, name) for m in msgs), dtype, n)
+        return np.array([list(getattr(m, name)) for m in msgs], dtype).reshape(n, -1)
+
     fields: dict[str, np.ndarray]
     if schema == "tacticli.BioTacFrame":
-        n = len(msgs)
         fields = {
-            "electrodes": _stack([m.electrodes for m in msgs], n, np.uint16),
-            "pdc": np.fromiter((m.pdc for m in msgs), np.uint16, n),
-            "tac": np.fromiter((m.tac for m in msgs), np.uint16, n),
-            "tdc": np.fromiter((m.tdc for m in msgs), np.uint16, n),
-            "pac": _stack([m.pac for m in msgs], n, np.uint16),
+            "electrodes": column("electrodes", 19, np.uint16),
+            "pdc": column("pdc", None, np.uint16),
+            "tac": column("tac", None, np.uint16),
+            "tdc": column("tdc", None, np.uint16),
+            "pac": column("pac", 22, np.uint16),
         }
     elif schema == "tacticli.CySkinFrame":
-        fields = {"taxels": _stack([m.taxels for m in msgs], len(msgs), np.int32)}
+        fields = {"taxels": column("taxels", 0, np.int32)}
     else:
-        unit = msgs[0].unit if msgs else "mm"
-        fields = {f"disp_{unit}": _stack([m.values for m in msgs], len(msgs), np.float64)}
-        if msgs and len(msgs[0].effort):
-            fields["effort"] = _stack([m.effort for m in msgs], len(msgs), np.float64)
+        unit = bulk.unit[0] if len(bulk.unit) else "mm"
+        fields = {f"disp_{unit}": column("values", 0, np.float64)}
+        if len(bulk.effort):
+            fields["effort"] = column("effort", 0, np.float64)
     return Stream(t_ns=t_ns, fields=fields, device_t_ns=dev)
-
-
-def _stack(seqs: list[Any], n: int, dtype: type) -> np.ndarray:
-    if n == 0:
-        return np.zeros((0, 0), dtype)
-    width = len(seqs[0])
-    flat = np.fromiter((v for s in seqs for v in s), dtype, n * width)
-    return flat.reshape(n, width)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -367,8 +393,13 @@ def iter_file(
     keep: Callable[[dict[str, Any]], bool] = lambda h: True,
     report: ReadReport | None = None,
     partial: bool = False,
+    decode: bool = True,
 ) -> Iterator[Trial]:
-    """Trials of one MCAP file in recorded order; fills ``report`` as it goes."""
+    """Trials of one MCAP file in recorded order; fills ``report`` as it goes.
+
+    ``partial`` also yields trials whose end was lost (``complete=False``); ``decode=False``
+    skips decoding frames (streams then hold timestamps only), for fast summaries.
+    """
     rep = report if report is not None else ReadReport()
     rep.path = str(path)
     try:
@@ -383,15 +414,19 @@ def iter_file(
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             buf = memoryview(mm)
             try:
-                yield from _iter_buffer(buf, rep, keep, partial)
+                yield from _iter_buffer(buf, rep, keep, partial, decode)
             finally:
                 buf.release()
 
 
 def _iter_buffer(
-    buf: memoryview, rep: ReadReport, keep: Callable[[dict[str, Any]], bool], partial: bool
+    buf: memoryview,
+    rep: ReadReport,
+    keep: Callable[[dict[str, Any]], bool],
+    partial: bool,
+    decode: bool,
 ) -> Iterator[Trial]:
-    asm = _Assembler(rep, keep, partial)
+    asm = _Assembler(rep, keep, partial, decode)
     scan = _FileScan(buf, rep)
     for op, payload in scan.records():
         if op == OP_CHUNK:
@@ -425,8 +460,8 @@ def _dispatch(asm: _Assembler, op: int, content: memoryview) -> Trial | None:
             asm.channel(content)
         elif op == OP_METADATA:
             asm.metadata(content)
-    except (struct.error, ValueError, KeyError, UnicodeDecodeError) as exc:
-        asm.report.problems.append(f"unreadable record (opcode {op}): {exc}")
+    except (struct.error, ValueError, KeyError, UnicodeDecodeError, McapError) as exc:
+        asm.report.problems.append(f"unreadable record (opcode {op}): {exc!r}")
     return None
 
 
@@ -439,19 +474,23 @@ def iter_trials(
     sessions: Collection[str] | None = None,
     reports: list[ReadReport] | None = None,
     partial: bool = False,
+    decode: bool = True,
 ) -> Iterator[Trial]:
     """Stream the trials of a file or a folder of files, optionally filtered by label.
 
     ``reports`` (if given) receives one ReadReport per file. Damaged parts are skipped.
     """
     keep = _filter(
-        *(None if v is None else {str(x) for x in v} for v in (objects, movements, morphologies, sessions))
+        *(
+            None if v is None else {str(x) for x in v}
+            for v in (objects, movements, morphologies, sessions)
+        )
     )
     for f in dataset_files(path):
         rep = ReadReport()
         if reports is not None:
             reports.append(rep)
-        yield from iter_file(f, keep=keep, report=rep, partial=partial)
+        yield from iter_file(f, keep=keep, report=rep, partial=partial, decode=decode)
 
 
 def read_trials(path: str | os.PathLike[str], **filters: Any) -> list[Trial]:
@@ -462,13 +501,13 @@ def read_trials(path: str | os.PathLike[str], **filters: Any) -> list[Trial]:
 def validate(path: str | os.PathLike[str]) -> list[ReadReport]:
     """Read everything and report what is intact; reads each file once."""
     reports: list[ReadReport] = []
-    for _ in iter_trials(path, reports=reports):
+    for _ in iter_trials(path, reports=reports, decode=False):
         pass
     return reports
 
 
 def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> ReadReport:
-    """Rewrite every intact trial (and, flagged incomplete, a cut last trial) into a finished file."""
+    """Rewrite every intact trial (and a cut last trial, flagged) into a finished file."""
     from tacticli.store.writer import SessionWriter
 
     if Path(src).resolve() == Path(dst).resolve():

@@ -62,14 +62,36 @@ _POOL.Add(FILE_DESCRIPTOR)
 
 CySkinFrame = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacticli.CySkinFrame"))
 BioTacFrame = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacticli.BioTacFrame"))
-Displacement = message_factory.GetMessageClass(
-    _POOL.FindMessageTypeByName("tacticli.Displacement")
-)
+Displacement = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacticli.Displacement"))
 
 MESSAGE_CLASSES = {
     "tacticli.CySkinFrame": CySkinFrame,
     "tacticli.BioTacFrame": BioTacFrame,
     "tacticli.Displacement": Displacement,
+}
+
+
+def _build_bulk_file() -> descriptor_pb2.FileDescriptorProto:
+    """Same messages with every field repeated: parsing the concatenation of N serialised
+    frames with these yields all N frames' values in order (protobuf merges repeated fields),
+    in one C call instead of N. Used only for reading; never written to files."""
+    fdp = descriptor_pb2.FileDescriptorProto(
+        name="tacticli/frames_bulk.proto", package=PACKAGE + ".bulk", syntax="proto3"
+    )
+    for name, fields in _MESSAGES.items():
+        msg = fdp.message_type.add(name=name)
+        for fname, number, ftype, _repeated in fields:
+            msg.field.add(name=fname, number=number, type=ftype, label=_F.LABEL_REPEATED)
+    return fdp
+
+
+_BULK_POOL = descriptor_pool.DescriptorPool()
+_BULK_POOL.Add(_build_bulk_file())
+BULK_CLASSES = {
+    f"tacticli.{name}": message_factory.GetMessageClass(
+        _BULK_POOL.FindMessageTypeByName(f"tacticli.bulk.{name}")
+    )
+    for name in _MESSAGES
 }
 
 

@@ -164,7 +164,10 @@ class SessionWriter:
     def _message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
         self._seq += 1
         self._mcap.add_message(
-            cid, log_time=int(log_time), publish_time=int(publish_time), data=data,
+            cid,
+            log_time=int(log_time),
+            publish_time=int(publish_time),
+            data=data,
             sequence=self._seq & 0xFFFFFFFF,
         )
 
@@ -175,13 +178,17 @@ class SessionWriter:
         end = trial.start_ns
         names = list(trial.streams)
         t_all = np.concatenate([np.asarray(trial.streams[n].t_ns, np.int64) for n in names] or [[]])
-        which = np.concatenate([np.full(len(trial.streams[n]), k) for k, n in enumerate(names)] or [[]])
+        which = np.concatenate(
+            [np.full(len(trial.streams[n]), k) for k, n in enumerate(names)] or [[]]
+        )
         row = np.concatenate([np.arange(len(trial.streams[n])) for n in names] or [[]])
         order = np.lexsort((row, which, t_all))
         encoders = [_row_encoder(n, trial.streams[n]) for n in names]
         cids = [self._stream_channel(n)[0] for n in names]
         devs = [
-            (np.asarray(s.device_t_ns) if s.device_t_ns is not None else np.asarray(s.t_ns)).tolist()
+            (
+                np.asarray(s.device_t_ns) if s.device_t_ns is not None else np.asarray(s.t_ns)
+            ).tolist()
             for s in (trial.streams[n] for n in names)
         ]
         for t, k, i in zip(
