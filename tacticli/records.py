@@ -101,6 +101,7 @@ class Trial:
     ``cyskin/<module>``, ``biotac/<finger>``, ``robot/displacement``.
     ``labels`` maps a task to a class, e.g. ``{"texture": "rough"}``; ``object`` is always the
     object's own name. ``complete`` is False only for a trial recovered without its end.
+    ``meta`` holds free-form strings a source wants kept (e.g. a recording index).
     """
 
     trial_id: str
@@ -114,6 +115,7 @@ class Trial:
     streams: Mapping[str, Stream] = field(default_factory=dict)
     source: str = ""
     complete: bool = True
+    meta: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def pair(self) -> str:
@@ -138,6 +140,7 @@ class Trial:
             "start_ns": int(self.start_ns),
             "source": self.source,
             **({} if self.complete else {"complete": False}),
+            **({"meta": dict(self.meta)} if self.meta else {}),
         }
 
     @classmethod
@@ -154,6 +157,7 @@ class Trial:
             streams=streams,
             source=str(h.get("source", "")),
             complete=bool(h.get("complete", True)),
+            meta={str(k): str(v) for k, v in dict(h.get("meta", {})).items()},
         )
 
 

@@ -9,6 +9,8 @@ from typing import Any
 import click
 import numpy as np
 
+from tacticli.tables import format_table
+
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 
 
@@ -28,35 +30,6 @@ def to_json(obj: Any) -> str:
 
 def echo_json(obj: Any) -> None:
     click.echo(to_json(obj))
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, float | np.floating):
-        return f"{v:.4g}"
-    return str(v)
-
-
-def format_table(rows: Sequence[Mapping[str, Any]], columns: Iterable[str] | None = None) -> str:
-    """Rows of dicts as an aligned plain-text table (numbers right-aligned)."""
-    if not rows:
-        return "(no rows)"
-    cols = list(columns) if columns is not None else list(rows[0])
-    cells = [[_fmt(r.get(c, "")) for c in cols] for r in rows]
-    numeric = [
-        all(isinstance(r.get(c), int | float | np.number) for r in rows if r.get(c) is not None)
-        for c in cols
-    ]
-    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(cols)]
-
-    def line(values: Sequence[str]) -> str:
-        return "  ".join(
-            v.rjust(w) if num else v.ljust(w)
-            for v, w, num in zip(values, widths, numeric, strict=True)
-        ).rstrip()
-
-    out = [line(cols), line(["-" * w for w in widths])]
-    out += [line(row) for row in cells]
-    return "\n".join(out)
 
 
 def echo_table(rows: Sequence[Mapping[str, Any]], columns: Iterable[str] | None = None) -> None:

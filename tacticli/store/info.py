@@ -7,8 +7,6 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from tacticli.store.reader import ReadReport, iter_trials
 
 
@@ -67,8 +65,9 @@ def summarize(path: str | os.PathLike[str]) -> DatasetInfo:
     pairs: set[tuple[str, str, str]] = set()
     tasks: dict[str, set[str]] = defaultdict(set)
     frames: Counter[str] = Counter()
+    frames_in_spans: Counter[str] = Counter()
     stream_trials: Counter[str] = Counter()
-    periods: dict[str, list[float]] = defaultdict(list)
+    spans: Counter[str] = Counter()  # device-time span per stream (host times can coincide)
     duration_ns = 0
     n = 0
     for t in iter_trials(path, reports=reports, decode=False):
@@ -86,14 +85,16 @@ def summarize(path: str | os.PathLike[str]) -> DatasetInfo:
             frames[name] += len(s)
             stream_trials[name] += 1
             if len(s) > 1:
-                periods[name].append(float(np.median(np.diff(s.t_ns))))
+                dev = s.device_t_ns if s.device_t_ns is not None else s.t_ns
+                spans[name] += int(dev[-1] - dev[0])
+                frames_in_spans[name] += len(s) - 1
                 span = max(span, int(s.t_ns[-1] - s.t_ns[0]))
         duration_ns += span
     streams = [
         StreamSummary(
             name=k,
             frames=frames[k],
-            rate_hz=round(1e9 / float(np.median(periods[k])), 3) if periods[k] else 0.0,
+            rate_hz=round(1e9 * frames_in_spans[k] / spans[k], 3) if spans[k] > 0 else 0.0,
             trials=stream_trials[k],
         )
         for k in sorted(frames)

@@ -53,6 +53,7 @@ class ReadReport:
     trials_ok: int = 0
     trials_incomplete: list[str] = field(default_factory=list)
     trials_partial: int = 0  # intact in this file, but flagged as cut short when recorded
+    trials_discarded: int = 0  # ended as discarded by the operator (a redo); skipped
     frames_ok: int = 0
     frames_orphaned: int = 0
     problems: list[str] = field(default_factory=list)
@@ -80,6 +81,7 @@ class ReadReport:
             "trials_ok": self.trials_ok,
             "trials_incomplete": list(self.trials_incomplete),
             "trials_partial": self.trials_partial,
+            "trials_discarded": self.trials_discarded,
             "frames_ok": self.frames_ok,
             "frames_orphaned": self.frames_orphaned,
             "problems": list(self.problems),
@@ -267,6 +269,9 @@ class _Assembler:
         head, frames, skipped = self.open, self.frames, self.skip
         self.open, self.frames, self.skip = None, {}, False
         assert head is not None
+        if end is not None and end.get("discarded"):
+            self.report.trials_discarded += 1
+            return None
         if skipped and end is not None:
             return None
         expected = {} if end is None else dict(end.get("frames", {}))

@@ -147,7 +147,9 @@ class SessionWriter:
         self._message(cid, t_ns, dev, msg)
         self._counts[stream] = self._counts.get(stream, 0) + 1
 
-    def end_trial(self, end_ns: int | None = None) -> None:
+    def end_trial(self, end_ns: int | None = None, *, discarded: bool = False) -> None:
+        """Close the open trial; a ``discarded`` one (an operator's redo) stays in the file
+        but readers skip it."""
         if self._open is None:
             raise StoreError("end_trial without an open trial", path=self.path)
         end = self._open["start_ns"] if end_ns is None else int(end_ns)
@@ -156,6 +158,7 @@ class SessionWriter:
             "trial_id": self._open["trial_id"],
             "end_ns": end,
             "frames": dict(self._counts),
+            **({"discarded": True} if discarded else {}),
         }
         self._message(self._trial_channel, end, end, dumps(footer).encode())
         self._open = None
@@ -235,6 +238,13 @@ class SessionWriter:
         self.close()
 
 
+def _ints(v: Any) -> list[int]:
+    """A row as a list of Python ints without a per-element Python loop where possible."""
+    if isinstance(v, list):
+        return v
+    return np.asarray(v).astype(np.int64, copy=False).tolist()
+
+
 def _encode(schema: str, stream: str, trial_id: str, dev_ns: int, f: Mapping[str, Any]) -> bytes:
     dev_us = int(dev_ns) // 1000
     idx = _index_of(stream)
@@ -243,26 +253,27 @@ def _encode(schema: str, stream: str, trial_id: str, dev_ns: int, f: Mapping[str
             trial_id=trial_id,
             device_time_us=dev_us,
             finger=idx,
-            electrodes=[int(v) for v in f["electrodes"]],
+            electrodes=_ints(f["electrodes"]),
             pdc=int(f["pdc"]),
             tac=int(f["tac"]),
             tdc=int(f["tdc"]),
-            pac=[int(v) for v in f["pac"]],
+            pac=_ints(f["pac"]),
         ).SerializeToString()
     if schema == "tacticli.CySkinFrame":
         return schemas.CySkinFrame(
             trial_id=trial_id,
             device_time_us=dev_us,
             module=idx,
-            taxels=[int(v) for v in f["taxels"]],
+            taxels=_ints(f["taxels"]),
         ).SerializeToString()
     unit, values = _disp_field(f)
+    effort = f.get("effort")
     return schemas.Displacement(
         trial_id=trial_id,
         device_time_us=dev_us,
-        values=[float(v) for v in np.atleast_1d(values)],
+        values=np.atleast_1d(np.asarray(values, np.float64)).tolist(),
         unit=unit,
-        effort=[float(v) for v in np.atleast_1d(f.get("effort", []))],
+        effort=[] if effort is None else np.atleast_1d(np.asarray(effort, np.float64)).tolist(),
     ).SerializeToString()
 
 
@@ -276,7 +287,12 @@ def _disp_field(f: Mapping[str, Any]) -> tuple[str, Any]:
 def _row_encoder(name: str, stream: Stream):
     """Per-stream encoder of row i with the arrays converted to Python lists once."""
     _, schema = topic_for(name)
-    cols = {k: np.asarray(v).tolist() for k, v in stream.fields.items()}
+    cols = {
+        k: (
+            np.asarray(v).astype(np.int64) if np.asarray(v).dtype.kind in "iub" else np.asarray(v)
+        ).tolist()
+        for k, v in stream.fields.items()
+    }
 
     def encode(trial_id: str, dev_ns: int, i: int) -> bytes:
         return _encode(schema, name, trial_id, dev_ns, {k: v[i] for k, v in cols.items()})
