@@ -1,0 +1,615 @@
+"""A sensor-bridge emulator: a session as TSF frames (or CSV lines) into a pty or serial port.
+
+``session_frames(trials)`` lays trials out on one device clock (idle rest frames, a trial-start
+event, the trial's frames in time order, a trial-end event, a gap) and encodes every frame.
+``Emulator`` writes them at the real rate, ``speed`` times faster, or unpaced, injecting seeded
+faults — junk bytes before a frame, one flipped bit in a frame, dropped frames — and counts exactly
+what it injected. ``PtyPort`` / ``SerialPort`` are where the bytes go.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import time
+import tty
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tacticli.acquire import tsf
+from tacticli.errors import InputError, ProtocolError
+from tacticli.records import Trial
+
+
+@dataclass(frozen=True)
+class WireFrame:
+    """One frame to send: ``device_us`` unwrapped, ``seq`` unwrapped; ``data`` the encoded bytes.
+
+    ``index`` is the frame's position in the session; ``value`` what a reader should decode.
+    """
+
+    index: int
+    type: int
+    sensor: int
+    seq: int
+    device_us: int
+    data: bytes
+    value: Any = None
+    trial_id: str = ""
+
+
+def _index_of(stream: str) -> int:
+    tail = stream.rsplit("/", 1)[-1]
+    digits = "".join(ch for ch in tail if ch.isdigit())
+    return int(digits) if digits else 0
+
+
+def _stream_rows(name: str, stream: Any, raw_spi: bool) -> tuple[int, int, list[bytes], list[Any]]:
+    """(type, sensor, payloads, decoded values) of one trial stream."""
+    kind = name.split("/", 1)[0]
+    n = len(stream)
+    if kind == "biotac":
+        f = stream.fields
+        words = np.column_stack(
+            [
+                np.asarray(f["electrodes"]).reshape(n, -1),
+                np.asarray(f["pdc"]).reshape(n, 1),
+                np.asarray(f["tac"]).reshape(n, 1),
+                np.asarray(f["tdc"]).reshape(n, 1),
+                np.asarray(f["pac"]).reshape(n, -1),
+            ]
+        )
+        words = _as_uint(words, 0xFFF if raw_spi else 0xFFFF, name)
+        if words.shape[1] != tsf.BIOTAC_WORDS:
+            raise InputError(
+                f"expected 44 BioTac words per frame, got {words.shape[1]}", field=name
+            )
+        if raw_spi:
+            blob = tsf.encode_raw_spi_many(words)
+            payloads = [bytes(row) for row in blob]
+            typ = tsf.BIOTAC_RAW_SPI
+        else:
+            blob = words.astype("<u2")
+            payloads = [row.tobytes() for row in blob]
+            typ = tsf.BIOTAC
+        return typ, _index_of(name), payloads, [tuple(r) for r in words.tolist()]
+    if kind == "cyskin":
+        tax = _as_uint(np.asarray(stream.fields["taxels"]).reshape(n, -1), 0xFFFF, name)
+        head = bytes([tax.shape[1]])
+        payloads = [head + row.tobytes() for row in tax.astype("<u2")]
+        return tsf.CYSKIN, _index_of(name), payloads, [tuple(r) for r in tax.tolist()]
+    if kind == "robot":
+        key = next((k for k in stream.fields if k.startswith("disp_")), None)
+        if key is None:
+            raise InputError("expected a disp_<unit> field", field=name)
+        vals = np.asarray(stream.fields[key], dtype="<f4").reshape(n, -1)
+        head = bytes([vals.shape[1]])
+        payloads = [head + row.tobytes() for row in vals]
+        return tsf.DISPLACEMENT, _index_of(name), payloads, [tuple(r) for r in vals.tolist()]
+    raise InputError("cannot emulate this stream kind", field=name)
+
+
+def _as_uint(a: np.ndarray, top: int, name: str) -> np.ndarray:
+    if a.size and (not np.all(np.isfinite(a)) or np.any(a != np.round(a))):
+        raise InputError("values must be integers to go on the wire", field=name)
+    a = a.astype(np.int64)
+    if a.size and (a.min() < 0 or a.max() > top):
+        raise InputError(f"values must lie in 0..{top} (found {a.min()}..{a.max()})", field=name)
+    return a
+
+
+def session_frames(
+    trials: Iterable[Trial],
+    *,
+    raw_spi: bool = False,
+    events: bool = True,
+    idle_s: float = 0.0,
+    gap_s: float = 0.2,
+    seq_start: int = 0,
+    device_start_us: int = 0,
+) -> Iterator[WireFrame]:
+    """Every trial's frames as TSF on one device clock.
+
+    Per trial: ``idle_s`` of rest frames (each stream's first frame repeated at the stream's
+    rate, as a sensor at rest streams before contact), a trial-start event (code 3, text = trial
+    id), the frames in time order, a trial-end event (code 4), then ``gap_s`` of silence.
+    ``seq_start`` and ``device_start_us`` set the first sequence number of every (type, sensor)
+    and the first device time, e.g. just below 2**16 and 2**32 to exercise wrap-around.
+    """
+    seqs: dict[tuple[int, int], int] = {}
+    cursor = int(device_start_us)
+    index = 0
+
+    def make(typ: int, sensor: int, dev: int, payload: bytes, value: Any, tid: str) -> WireFrame:
+        nonlocal index
+        key = (typ, sensor)
+        s = seqs.get(key, seq_start)
+        seqs[key] = s + 1
+        wf = WireFrame(
+            index, typ, sensor, s, dev, tsf.encode_frame(typ, sensor, s, dev, payload), value, tid
+        )
+        index += 1
+        return wf
+
+    for trial in trials:
+        names = [n for n, s in trial.streams.items() if len(s)]
+        rows = [_stream_rows(n, trial.streams[n], raw_spi) for n in names]
+        t_ns = [np.asarray(trial.streams[n].t_ns, np.int64) for n in names]
+        t0 = min((int(t[0]) for t in t_ns), default=int(trial.start_ns))
+        if idle_s > 0 and names:
+            # Rest frames at each stream's own period before the trial.
+            idle: list[tuple[int, int, int]] = []
+            for k, t in enumerate(t_ns):
+                period = int(np.median(np.diff(t))) // 1000 if len(t) > 1 else 10_000
+                period = max(period, 1)
+                idle += [(j * period, k, j) for j in range(int(idle_s * 1e6) // period)]
+            idle.sort()
+            for dt, k, _ in idle:
+                typ, sensor, payloads, values = rows[k]
+                yield make(typ, sensor, cursor + dt, payloads[0], values[0], "")
+            cursor += int(idle_s * 1e6)
+        if events:
+            text = trial.trial_id
+            yield make(
+                tsf.EVENT,
+                0,
+                cursor,
+                tsf.encode_event(tsf.EVENT_TRIAL_START, text),
+                (tsf.EVENT_TRIAL_START, text),
+                trial.trial_id,
+            )
+            cursor += 1
+        if names:
+            t_all = np.concatenate(t_ns)
+            which = np.concatenate([np.full(len(t), k) for k, t in enumerate(t_ns)])
+            row = np.concatenate([np.arange(len(t)) for t in t_ns])
+            order = np.lexsort((row, which, t_all))
+            rel = (t_all - t0) // 1000
+            for o in order.tolist():
+                typ, sensor, payloads, values = rows[which[o]]
+                r = int(row[o])
+                yield make(
+                    typ, sensor, cursor + int(rel[o]), payloads[r], values[r], trial.trial_id
+                )
+            cursor += int(rel.max()) + 1
+        if events:
+            text = trial.trial_id
+            yield make(
+                tsf.EVENT,
+                0,
+                cursor,
+                tsf.encode_event(tsf.EVENT_TRIAL_END, text),
+                (tsf.EVENT_TRIAL_END, text),
+                trial.trial_id,
+            )
+        cursor += int(gap_s * 1e6)
+
+
+def csv_lines(
+    trials: Iterable[Trial], *, gap_s: float = 0.2, device_start_us: int = 0
+) -> Iterator[WireFrame]:
+    """Line mode: one header per sensor kind, then ``t_us[,sensor],values`` per frame.
+
+    Only BioTac or CySkin streams can be written (displacement has no line format); a session
+    must hold one kind. ``WireFrame.data`` is the line with its newline.
+    """
+    header: str | None = None
+    cursor = int(device_start_us)
+    index = 0
+    for trial in trials:
+        names = [
+            n
+            for n, s in trial.streams.items()
+            if len(s) and n.split("/")[0] in ("biotac", "cyskin")
+        ]
+        if not names:
+            continue
+        rows = [_stream_rows(n, trial.streams[n], False) for n in names]
+        kinds = {r[0] for r in rows}
+        if len(kinds) != 1:
+            raise InputError("line mode carries one sensor kind per session", field=trial.trial_id)
+        typ = kinds.pop()
+        multi = len(names) > 1 or any(r[1] != 0 for r in rows)
+        h = tsf.csv_header(typ, len(rows[0][3][0]), with_sensor=multi)
+        if h != header:
+            header = h
+            yield WireFrame(index, -1, 0, -1, cursor, (h + "\n").encode())
+            index += 1
+        t_ns = [np.asarray(trial.streams[n].t_ns, np.int64) for n in names]
+        t_all = np.concatenate(t_ns)
+        which = np.concatenate([np.full(len(t), k) for k, t in enumerate(t_ns)])
+        row = np.concatenate([np.arange(len(t)) for t in t_ns])
+        rel = (t_all - t_all.min()) // 1000
+        for o in np.lexsort((row, which, t_all)).tolist():
+            _, sensor, _, values = rows[which[o]]
+            dev = cursor + int(rel[o])
+            v = values[int(row[o])]
+            line = tsf.csv_line(dev, v, sensor if multi else None) + "\n"
+            yield WireFrame(index, typ, sensor, -1, dev, line.encode(), v, trial.trial_id)
+            index += 1
+        cursor += int(rel.max()) + 1 + int(gap_s * 1e6)
+
+
+# -- faults ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Faults:
+    """Per-frame fault probabilities; ``seed`` makes the injection reproducible.
+
+    ``junk_rate``: junk (1..``junk_max`` random bytes, or a garbage line in line mode) before a
+    frame; ``flip_rate``: one random bit of the frame flipped; ``drop_rate``: the frame not sent.
+    Events are spared unless ``events`` (a lost trial-start event loses the whole trial).
+    """
+
+    junk_rate: float = 0.0
+    flip_rate: float = 0.0
+    drop_rate: float = 0.0
+    junk_max: int = 32
+    seed: int = 0
+    events: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("junk_rate", "flip_rate", "drop_rate"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise InputError(f"expected a probability in [0, 1], got {v}", field=name)
+        if self.junk_max < 1:
+            raise InputError("expected at least 1", field="junk_max")
+
+    @property
+    def any(self) -> bool:
+        return bool(self.junk_rate or self.flip_rate or self.drop_rate)
+
+
+@dataclass
+class EmulatorStats:
+    """What the emulator did; ``faulted`` maps a frame index to ``drop`` or ``flip``."""
+
+    frames: int = 0
+    sent: int = 0
+    dropped: int = 0
+    flipped: int = 0
+    flipped_bytes: int = 0
+    junk: int = 0
+    junk_bytes: int = 0
+    bytes: int = 0
+    elapsed_s: float = 0.0
+    stopped: str = "done"
+    faulted: dict[int, str] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "frames": self.frames,
+            "sent": self.sent,
+            "dropped": self.dropped,
+            "flipped": self.flipped,
+            "junk": self.junk,
+            "junk_bytes": self.junk_bytes,
+            "bytes": self.bytes,
+            "elapsed_s": round(self.elapsed_s, 3),
+            "stopped": self.stopped,
+        }
+
+
+class _Draws:
+    """Uniform draws in blocks: one Generator call per 4096 frames instead of three per frame."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._u = np.empty((0, 3))
+        self._i = 0
+
+    def next(self) -> tuple[float, float, float]:
+        if self._i >= len(self._u):
+            self._u = self.rng.random((4096, 3))
+            self._i = 0
+        u = self._u[self._i]
+        self._i += 1
+        return float(u[0]), float(u[1]), float(u[2])
+
+
+class Emulator:
+    """Writes frames through ``write(bytes)``, paced by device time divided by ``speed``.
+
+    ``speed`` = 1 is the real rate; ``math.inf`` sends as fast as the port takes them (in
+    batches of about ``batch_bytes``). ``line_mode`` makes junk a garbage text line.
+    """
+
+    def __init__(
+        self,
+        frames: Iterable[WireFrame],
+        write: Callable[[bytes], Any],
+        *,
+        speed: float = 1.0,
+        faults: Faults | None = None,
+        line_mode: bool = False,
+        batch_bytes: int = 16384,
+        record: bool = True,
+    ) -> None:
+        if not speed > 0:
+            raise InputError(f"expected a positive speed, got {speed}", field="speed")
+        self.frames = frames
+        self.write = write
+        self.speed = speed
+        self.faults = faults or Faults()
+        self.line_mode = line_mode
+        self.batch_bytes = batch_bytes
+        self.record = record
+        self.stats = EmulatorStats()
+        self._stop = False
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def run(self) -> EmulatorStats:
+        """Stream every frame; stops early (``stats.stopped``) if the reader goes away."""
+        start = time.perf_counter()
+        try:
+            self._run()
+        except ReaderGone:
+            self.stats.stopped = "reader closed"
+        finally:
+            self.stats.elapsed_s = time.perf_counter() - start
+        return self.stats
+
+    def _run(self) -> None:
+        st = self.stats
+        fz = self.faults
+        rng = np.random.default_rng(fz.seed)
+        draws = _Draws(rng)
+        paced = math.isfinite(self.speed)
+        start = time.perf_counter()
+        t_first: int | None = None
+        out: list[bytes] = []
+        pending = 0
+        for wf in self.frames:
+            if self._stop:
+                break
+            is_data = wf.type >= 0  # headers (line mode) are never faulted
+            st.frames += is_data
+            if paced:
+                if t_first is None:
+                    t_first = wf.device_us
+                due = start + (wf.device_us - t_first) / 1e6 / self.speed
+                wait = due - time.perf_counter()
+                if wait > 0.0005:
+                    if out:
+                        self._flush(out)
+                        out, pending = [], 0
+                    time.sleep(wait)
+            data = wf.data
+            if fz.any and is_data and (fz.events or wf.type != tsf.EVENT):
+                uj, ud, uf = draws.next()
+                if uj < fz.junk_rate:
+                    junk = self._junk(rng)
+                    out.append(junk)
+                    pending += len(junk)
+                    st.junk += 1
+                    st.junk_bytes += len(junk)
+                if ud < fz.drop_rate:
+                    st.dropped += 1
+                    if self.record:
+                        st.faulted[wf.index] = "drop"
+                    continue
+                if uf < fz.flip_rate:
+                    bit = int(rng.integers(len(data) * 8))
+                    b = bytearray(data)
+                    b[bit // 8] ^= 1 << (bit % 8)
+                    data = bytes(b)
+                    st.flipped += 1
+                    st.flipped_bytes += len(data)
+                    if self.record:
+                        st.faulted[wf.index] = "flip"
+            out.append(data)
+            pending += len(data)
+            st.sent += is_data
+            if pending >= self.batch_bytes:
+                self._flush(out)
+                out, pending = [], 0
+        if out:
+            self._flush(out)
+        if self._stop:
+            st.stopped = "stopped"
+
+    def _junk(self, rng: np.random.Generator) -> bytes:
+        n = int(rng.integers(1, self.faults.junk_max + 1))
+        if self.line_mode:
+            # Letters never parse as a number, so every junk line is a bad line.
+            return bytes(rng.integers(ord("g"), ord("z") + 1, n, dtype=np.uint8)) + b"\n"
+        return rng.bytes(n)
+
+    def _flush(self, out: list[bytes]) -> None:
+        data = b"".join(out)
+        self.write(data)
+        self.stats.bytes += len(data)
+
+
+# -- ports ----------------------------------------------------------------------------------
+class ReaderGone(ProtocolError):
+    """The reader closed the port; there is no one left to stream to."""
+
+
+class PtyPort:
+    """A pseudo-terminal: the emulator writes the master, a reader opens ``path`` (the slave).
+
+    The slave is put in raw mode (no echo, no CR/LF translation) and closed, so the master
+    reports a hang-up until a reader opens it: ``wait_for_reader`` uses that to start streaming
+    only once someone listens (pyserial flushes the input queue when it opens a port).
+    """
+
+    def __init__(self) -> None:
+        self.master, slave = os.openpty()
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(slave)
+        tty.setraw(slave)
+        os.close(slave)
+        self._poll = select.poll()
+        self._poll.register(self.master, select.POLLOUT)
+        self._reader_seen = False
+
+    def _hung_up(self) -> bool:
+        return any(ev & select.POLLHUP for _, ev in self._poll.poll(0))
+
+    def wait_for_reader(self, timeout: float | None = None, settle_s: float = 0.2) -> bool:
+        """Block until a reader opened the slave (then ``settle_s`` more); False on timeout."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while self._hung_up():
+            if end is not None and time.monotonic() > end:
+                return False
+            time.sleep(0.01)
+        self._reader_seen = True
+        time.sleep(settle_s)
+        return True
+
+    def wait_closed(self, timeout: float | None = None) -> bool:
+        """Block until the reader closed the slave (it has read what it wanted)."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while not self._hung_up():
+            if end is not None and time.monotonic() > end:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def write(self, data: bytes) -> None:
+        """Write everything (waits while the reader lags); ``ReaderGone`` once it closed."""
+        view = memoryview(data)
+        while view:
+            events = 0
+            for _, ev in self._poll.poll(100):
+                events |= ev
+            if events & select.POLLHUP:
+                if self._reader_seen:
+                    raise ReaderGone("the reader closed the pty", path=self.path)
+            else:
+                self._reader_seen = True
+            if not events & select.POLLOUT:
+                continue
+            try:
+                n = os.write(self.master, view)
+            except BlockingIOError:
+                continue
+            except OSError as exc:
+                raise ProtocolError(f"pty write failed: {exc.strerror}", path=self.path) from exc
+            view = view[n:]
+
+    def close(self) -> None:
+        if self.master >= 0:
+            os.close(self.master)
+            self.master = -1
+
+    def __enter__(self) -> PtyPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialPort:
+    """A real serial port (or any pyserial URL: ``loop://``, ``socket://host:port``, ...)."""
+
+    def __init__(self, url: str, baud: int = 921600) -> None:
+        import serial
+
+        try:
+            self._port = serial.serial_for_url(url, baudrate=baud, timeout=1, write_timeout=5)
+        except (serial.SerialException, ValueError) as exc:
+            raise InputError(f"cannot open serial port: {exc}", path=url) from exc
+        self.path = url
+
+    def write(self, data: bytes) -> None:
+        self._port.write(data)
+
+    def close(self) -> None:
+        self._port.flush()
+        self._port.close()
+
+    def __enter__(self) -> SerialPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def expected_frames(frames: Sequence[WireFrame], faulted: dict[int, str]) -> list[WireFrame]:
+    """The frames a reader must receive intact: every frame not dropped or flipped."""
+    return [f for f in frames if f.index not in faulted and f.type >= 0]
+
+
+def expected_lost(frames: Sequence[WireFrame], faulted: dict[int, str]) -> int:
+    """How many faulted frames a sequence-gap counter can see (a later frame of its stream came)."""
+    last_ok: dict[tuple[int, int], int] = {}
+    for f in frames:
+        if f.index not in faulted and f.type >= 0:
+            last_ok[(f.type, f.sensor)] = f.index
+    return sum(
+        1 for f in frames if f.index in faulted and f.index < last_ok.get((f.type, f.sensor), -1)
+    )
+
+
+def trials_from_file(path: str, **filters: Any) -> Iterator[Trial]:
+    """A recorded session (MCAP file or folder) as a trial source."""
+    from tacticli.store import iter_trials
+
+    yield from iter_trials(path, **filters)
+
+
+def simulated_trials(
+    sensor: str,
+    n: int,
+    obj: str | None = None,
+    movement: str | None = None,
+    morphology: str | None = None,
+    seed: int = 0,
+) -> Iterator[Trial]:
+    """The first ``n`` trials of the simulated rig (``sim_biotac`` / ``sim_cyskin``), filtered."""
+    import importlib
+    import inspect
+    import itertools
+
+    from tacticli.acquire import objects as catalogue
+
+    try:
+        mod = importlib.import_module(f"tacticli.acquire.sim_{sensor}")
+        simulate = getattr(mod, f"simulate_{sensor}")
+    except (ImportError, AttributeError) as exc:
+        raise InputError(
+            f"the simulated {sensor} rig is not available ({exc}); use --from FILE.mcap",
+            field="SENSOR",
+        ) from exc
+    sets = catalogue.BIOTAC_OBJECT_SETS if sensor == "biotac" else catalogue.CYSKIN_OBJECT_SETS
+    objs = next(iter(sets.values()))
+    if obj is not None:
+        objs = tuple(o for o in objs if o.name == obj)
+        if not objs:
+            names = ", ".join(o.name for o in next(iter(sets.values())))
+            raise InputError(
+                f"unknown simulated object {obj!r}; expected one of {names}", field="--object"
+            )
+    params = inspect.signature(simulate).parameters
+    # The two rigs name their knobs differently (repeats/trials; morphologies only on CySkin).
+    kwargs: dict[str, Any] = {
+        "objects": objs,
+        "repeats": n,
+        "trials": n,
+        "sessions": 1,
+        "seed": seed,
+    }
+    if morphology is not None and "morphologies" in params:
+        kwargs["morphologies"] = [morphology]
+    default_moves = params["movements"].default if "movements" in params else None
+    if movement is not None and isinstance(default_moves, tuple | list):
+        moves = [m for m in default_moves if m.id == movement]
+        if not moves:
+            ids = ", ".join(m.id for m in default_moves)
+            raise InputError(
+                f"unknown simulated movement {movement!r}; expected one of {ids}",
+                field="--movement",
+            )
+        kwargs["movements"] = moves
+    trials = simulate(**{k: v for k, v in kwargs.items() if k in params})
+    if movement is not None and "movements" not in kwargs:
+        trials = (t for t in trials if t.movement.id == movement)
+    return itertools.islice(trials, n)

@@ -1,0 +1,654 @@
+"""Acquisition from a real rig over a serial port: TSF or line mode in, labelled trials out to MCAP.
+
+A background thread reads the port (pyserial; ``serial_for_url`` also takes a pty path) and parses
+frames as they come, so nothing backs up while the operator is at a prompt. The main thread cuts
+trials — by a fixed duration, by the contact trigger, or by the bridge's event frames — and writes
+every frame of a trial as it arrives through ``SessionWriter.begin_trial / write_frame /
+end_trial``, flushing about once a second, so Ctrl-C, a closed port or a killed process loses at
+most the open chunk. Frames outside trials are parsed and counted, not stored.
+
+Contact trigger (as the papers start a touch on contact): after arming, the first
+``baseline_frames`` frames of the trigger stream give a baseline mean and noise sigma of its
+signal (BioTac PDC, CySkin taxel sum); contact is the first frame above mean + k * max(sigma,
+min_sigma). The trial keeps ``pre_s`` seconds before onset and lasts ``duration_s`` after it;
+before the next baseline the signal must fall halfway back from the trial's peak to its baseline
+(or below the threshold, whichever is higher), so a slowly drifting rest level is no obstacle.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from tacticli.acquire import tsf
+from tacticli.errors import InputError
+from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Trial
+
+TRIGGERS = ("duration", "contact", "event")
+_DATA_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.CYSKIN, tsf.DISPLACEMENT)
+_BIOTAC_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI)
+
+
+# -- labels and plans -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrialSpec:
+    """The labels of one planned trial; ``duration_s`` overrides the trigger's trial length."""
+
+    object: str
+    movement: Movement
+    morphology: Morphology = field(default_factory=Morphology)
+    labels: Mapping[str, str] = field(default_factory=dict)
+    duration_s: float | None = None
+
+    def describe(self) -> str:
+        return f"{self.object} / {self.movement.id} / {self.morphology.id}"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Planned trials (repeats expanded) and plan-level defaults."""
+
+    trials: tuple[TrialSpec, ...]
+    session: str | None = None
+    sensor: str | None = None
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read a plan YAML: ``trials: [{object, movement, morphology, labels, repeats, duration_s}]``.
+
+    ``movement`` is an id or a mapping (id, kind, params, duration_s); optional top-level
+    ``movements: {id: {kind, params, duration_s}}`` and ``morphologies: {id: description}``
+    define them once. ``session`` and ``sensor`` set defaults for the command.
+    """
+    import yaml
+
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise InputError(f"cannot read plan: {exc.strerror}", path=p) from exc
+    except yaml.YAMLError as exc:
+        raise InputError(f"not valid YAML: {exc}".splitlines()[0], path=p) from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("trials"), list) or not doc["trials"]:
+        raise InputError(
+            "expected a mapping with a non-empty list `trials`", path=p, field="trials"
+        )
+    movements = doc.get("movements") or {}
+    morphs = doc.get("morphologies") or {}
+    if not isinstance(movements, dict) or not isinstance(morphs, dict):
+        raise InputError("expected mappings for `movements` and `morphologies`", path=p)
+    specs: list[TrialSpec] = []
+    for i, entry in enumerate(doc["trials"]):
+        where = f"trials[{i}]"
+        if not isinstance(entry, dict):
+            raise InputError("expected a mapping", path=p, field=where)
+        obj = entry.get("object")
+        if not isinstance(obj, str | int) or str(obj) == "":
+            raise InputError("expected an object name", path=p, field=f"{where}.object")
+        mv = entry.get("movement")
+        if isinstance(mv, dict):
+            if "id" not in mv:
+                raise InputError("expected an id", path=p, field=f"{where}.movement.id")
+            movement = Movement.from_dict(mv)
+        elif isinstance(mv, str | int) and str(mv):
+            d = movements.get(str(mv)) or {}
+            if not isinstance(d, dict):
+                raise InputError("expected a mapping", path=p, field=f"movements.{mv}")
+            movement = Movement.from_dict({**d, "id": str(mv)})
+        else:
+            raise InputError("expected a movement id or mapping", path=p, field=f"{where}.movement")
+        mo = entry.get("morphology", NO_MORPHOLOGY)
+        if isinstance(mo, dict):
+            morphology = Morphology.from_dict(mo)
+        else:
+            morphology = Morphology(str(mo), str(morphs.get(str(mo), "")))
+        labels = entry.get("labels") or {}
+        if not isinstance(labels, dict):
+            raise InputError("expected a mapping task: class", path=p, field=f"{where}.labels")
+        repeats = entry.get("repeats", 1)
+        if not isinstance(repeats, int) or repeats < 1:
+            raise InputError("expected a positive integer", path=p, field=f"{where}.repeats")
+        dur = entry.get("duration_s")
+        if dur is not None and (not isinstance(dur, int | float) or dur <= 0):
+            raise InputError("expected a positive number", path=p, field=f"{where}.duration_s")
+        spec = TrialSpec(
+            str(obj),
+            movement,
+            morphology,
+            {str(k): str(v) for k, v in labels.items()},
+            None if dur is None else float(dur),
+        )
+        specs += [spec] * repeats
+    session = doc.get("session")
+    sensor = doc.get("sensor")
+    if sensor is not None and sensor not in ("biotac", "cyskin"):
+        raise InputError("expected biotac or cyskin", path=p, field="sensor")
+    return Plan(tuple(specs), None if session is None else str(session), sensor)
+
+
+class Prompter:
+    """Operator prompts between trials, one line each: Enter starts, ``r`` redoes, ``q`` quits.
+
+    Reads ``stdin`` (any text stream, so tests drive it with a string) and writes to ``out``.
+    End of input counts as ``q``.
+    """
+
+    def __init__(self, stdin: IO[str], out: Callable[[str], Any]) -> None:
+        self.stdin = stdin
+        self.out = out
+
+    def ask(self, text: str, can_redo: bool) -> str:
+        choices = "Enter: start, r: redo previous, q: quit" if can_redo else "Enter: start, q: quit"
+        while True:
+            self.out(f"{text} — {choices} > ")
+            line = self.stdin.readline()
+            if not line:
+                return "q"
+            answer = line.strip().lower()
+            if answer in ("", "s", "start"):
+                return "start"
+            if answer in ("q", "quit"):
+                return "q"
+            if answer in ("r", "redo") and can_redo:
+                return "r"
+            self.out(f"unknown answer {answer!r}\n")
+
+
+# -- trial cutting ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Trigger:
+    """How trials start and end (see the module docstring)."""
+
+    mode: str = "duration"
+    duration_s: float = 2.0
+    k_sigma: float = 5.0
+    baseline_frames: int = 25
+    min_sigma: float = 1.0
+    pre_s: float = 0.2
+    sensor: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in TRIGGERS:
+            raise InputError(f"expected one of {', '.join(TRIGGERS)}", field="trigger")
+        if not self.duration_s > 0:
+            raise InputError("expected a positive trial duration", field="duration")
+        if self.baseline_frames < 2:
+            raise InputError("expected at least 2 baseline frames", field="baseline_frames")
+
+
+def stream_name(frame_type: int, sensor: int) -> str:
+    """Store stream key of a frame: ``biotac/F<i>``, ``cyskin/<i>``, ``robot/displacement``.
+
+    The names the importers and simulated rigs use, so a replayed session reads back alike.
+    """
+    if frame_type in _BIOTAC_TYPES:
+        return f"biotac/F{sensor}"
+    if frame_type == tsf.CYSKIN:
+        return f"cyskin/{sensor}"
+    return "robot/displacement" if sensor == 0 else f"robot/displacement{sensor}"
+
+
+@dataclass
+class AcquireResult:
+    """What an acquisition wrote and saw."""
+
+    path: str
+    trials: list[str] = field(default_factory=list)
+    discarded: list[str] = field(default_factory=list)
+    frames_written: int = 0
+    frames_idle: int = 0
+    events: int = 0
+    stopped: str = "done"
+    parser: dict[str, int] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "trials": len(self.trials),
+            "trial_ids": list(self.trials),
+            "discarded": list(self.discarded),
+            "frames_written": self.frames_written,
+            "frames_idle": self.frames_idle,
+            "events": self.events,
+            "stopped": self.stopped,
+            "elapsed_s": round(self.elapsed_s, 3),
+            **self.parser,
+        }
+
+
+class _End(Exception):
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+
+class PortReader(threading.Thread):
+    """Reads a pyserial port, parses as it goes, hands chunks of frames to the main thread.
+
+    While ``discard`` is set (the operator is at a prompt) parsed frames are counted and
+    dropped. The queue ends with ``(None, reason)``: ``closed`` (port error or hang-up),
+    ``idle`` (no byte for ``idle_timeout`` s) or ``stopped``.
+    """
+
+    def __init__(self, port: Any, parser: Any, idle_timeout: float | None = None) -> None:
+        super().__init__(daemon=True, name="tacticli-port-reader")
+        self.port = port
+        self.parser = parser
+        self.idle_timeout = idle_timeout
+        self.queue: queue.Queue[tuple[list[tsf.Frame] | None, str]] = queue.Queue()
+        self.discard = False
+        self.discarded = 0
+        self._stop_event = threading.Event()
+
+    def run(self) -> None:
+        reason = "stopped"
+        port = self.port
+        last = time.monotonic()
+        try:
+            while not self._stop_event.is_set():
+                data = port.read(1)
+                if data:
+                    n = port.in_waiting
+                    if n:
+                        data += port.read(n)
+                now = time.monotonic()
+                if not data:
+                    if self.idle_timeout is not None and now - last > self.idle_timeout:
+                        reason = "idle"
+                        break
+                    continue
+                last = now
+                self._hand(self.parser.feed(data, time.time_ns()))
+        except Exception:
+            reason = "closed" if not self._stop_event.is_set() else "stopped"
+        self._hand(self.parser.close())
+        self.queue.put((None, reason))
+
+    def _hand(self, frames: list[tsf.Frame]) -> None:
+        if not frames:
+            return
+        if self.discard:
+            self.discarded += len(frames)
+        else:
+            self.queue.put((frames, ""))
+
+    def stop(self) -> None:
+        self._stop_event.set()
+        with contextlib.suppress(Exception):
+            self.port.cancel_read()
+
+
+def open_port(url: str, baud: int = 921600) -> Any:
+    """A pyserial port for a device path, a pty path or any pyserial URL."""
+    import serial
+
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=0.05)
+    except (serial.SerialException, ValueError) as exc:
+        raise InputError(f"cannot open serial port: {exc}", path=url) from exc
+
+
+class Acquisition:
+    """Cuts a frame stream into labelled trials and writes them (see the module docstring).
+
+    ``specs`` yields the trial labels in order; ``writer`` is a ``SessionWriter`` (or anything
+    with its streaming API). ``prompter`` (optional) asks before each trial. ``status`` gets a
+    one-line live summary about twice a second.
+    """
+
+    def __init__(
+        self,
+        reader: PortReader,
+        writer: Any,
+        specs: Sequence[TrialSpec],
+        *,
+        sensor: str,
+        session: str,
+        trigger: Trigger | None = None,
+        prompter: Prompter | None = None,
+        status: Callable[[str], Any] | None = None,
+        disp_unit: str = "mm",
+        source: str = "",
+        flush_s: float = 1.0,
+    ) -> None:
+        self.reader = reader
+        self.writer = writer
+        self.specs = list(specs)
+        self.sensor = sensor
+        self.session = session
+        self.trigger = trigger or Trigger()
+        self.prompter = prompter
+        self.status = status
+        self.disp_key = f"disp_{disp_unit}"
+        self.source = source
+        self.flush_s = flush_s
+        self.clock = reader.parser.clock
+        self.result = AcquireResult(path=str(getattr(writer, "path", "")))
+        self._backlog: deque[tsf.Frame] = deque()
+        self._trig_types = _BIOTAC_TYPES if sensor == "biotac" else (tsf.CYSKIN,)
+        self._release: float | None = None
+        self._n_written = 0
+        self._names: dict[tuple[int, int], str] = {}
+        self._current = ""
+        self._last_flush = time.monotonic()
+        self._last_status = 0.0
+        self._last_frames = 0
+
+    # -- frames in --------------------------------------------------------------------------
+    def _frames(self) -> Iterator[tsf.Frame]:
+        """Frames in arrival order (pushed-back ones first); raises ``_End`` at end of stream."""
+        while True:
+            while self._backlog:
+                yield self._backlog.popleft()
+            try:
+                chunk, reason = self.reader.queue.get(timeout=0.1)
+            except queue.Empty:
+                self._tick()
+                continue
+            if chunk is None:
+                raise _End(reason)
+            self._backlog.extend(chunk)
+            self._tick()
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_s:
+            self.writer.flush()
+            self._last_flush = now
+        if self.status is not None and now - self._last_status >= 0.5:
+            st = self.reader.parser.stats
+            rate = (
+                (st.frames - self._last_frames) / (now - self._last_status)
+                if self._last_status
+                else 0.0
+            )
+            self._last_frames = st.frames
+            self._last_status = now
+            self.status(
+                f"{rate:7.0f} frames/s  lost {st.lost}  crc {st.bad_crc}  malformed {st.malformed}"
+                f"  trial {self._current or '-'}  ({len(self.result.trials)} done)"
+            )
+
+    def _signal(self, f: tsf.Frame) -> float | None:
+        if f.type not in self._trig_types:
+            return None
+        if self.trigger.sensor is None:
+            self.trigger = _replace_sensor(self.trigger, f.sensor)
+        if f.sensor != self.trigger.sensor:
+            return None
+        return float(f.value[19]) if f.type in _BIOTAC_TYPES else float(sum(f.value))
+
+    # -- one trial --------------------------------------------------------------------------
+    def _record(self, spec: TrialSpec, trial_id: str) -> None:
+        """Wait for the trial's start, write its frames, end it."""
+        frames = self._frames()
+        trig = self.trigger
+        dur_us = round((spec.duration_s or trig.duration_s) * 1e6)
+        self._current = f"{trial_id} (waiting)"
+        first: list[tsf.Frame] = []
+        end_code = None
+        contact: tuple[float, float] | None = None
+        if trig.mode == "duration":
+            for f in frames:
+                if f.type in _DATA_TYPES:
+                    first = [f]
+                    break
+                self._idle(f)
+            end_at = first[0].device_us + dur_us
+        elif trig.mode == "event":
+            for f in frames:
+                if f.type == tsf.EVENT and f.value[0] in (
+                    tsf.EVENT_TRIAL_START,
+                    tsf.EVENT_CONTACT_START,
+                ):
+                    self.result.events += 1
+                    end_code = f.value[0] + 1
+                    break
+                self._idle(f)
+            end_at = None
+        else:
+            first, onset, mu, threshold = self._wait_contact(frames)
+            contact = (mu, threshold)
+            end_at = onset + dur_us
+        start_ns = first[0].host_ns if first else time.time_ns()
+        self.clock.latch()
+        trial = Trial(
+            trial_id=trial_id,
+            sensor=self.sensor,
+            object=spec.object,
+            movement=spec.movement,
+            morphology=spec.morphology,
+            session=self.session,
+            labels=dict(spec.labels),
+            start_ns=start_ns,
+            source=self.source,
+        )
+        self.writer.begin_trial(trial)
+        self._current = trial_id
+        last_ns = start_ns
+        peak = -np.inf
+        try:
+            self._backlog.extendleft(reversed(first))
+            for f in frames:
+                if f.type == tsf.EVENT:
+                    code = f.value[0]
+                    if code in (tsf.EVENT_TRIAL_START, tsf.EVENT_CONTACT_START) and end_code:
+                        self._backlog.appendleft(f)  # its end was lost: the next trial starts
+                        break
+                    self.result.events += 1
+                    if code == end_code:
+                        last_ns = f.host_ns
+                        break
+                    continue
+                if end_at is not None and f.device_us >= end_at:
+                    self._backlog.appendleft(f)  # the next trial may start with it
+                    break
+                self._write(f)
+                last_ns = f.host_ns
+                if contact is not None:
+                    sig = self._signal(f)
+                    if sig is not None and sig > peak:
+                        peak = sig
+        finally:
+            if contact is not None:
+                # Released once the signal falls halfway back from its peak (robust to drift).
+                self._release = max(contact[1], (contact[0] + peak) / 2)
+            self.writer.end_trial(last_ns)
+            self.result.trials.append(trial_id)
+            self._current = ""
+
+    def _wait_contact(
+        self, frames: Iterator[tsf.Frame]
+    ) -> tuple[list[tsf.Frame], int, float, float]:
+        """Baseline, then the first frame above threshold.
+
+        Returns (pre-roll frames ending with it, onset device time, baseline mean, threshold).
+        """
+        trig = self.trigger
+        pre_us = int(trig.pre_s * 1e6)
+        recent: deque[tsf.Frame] = deque()
+        base: list[float] = []
+        threshold = None
+        mu = 0.0
+        for f in frames:
+            if f.type not in _DATA_TYPES:
+                self._idle(f)
+                continue
+            recent.append(f)
+            while recent and recent[0].device_us < f.device_us - pre_us:
+                self._idle(recent.popleft())
+            s = self._signal(f)
+            if s is None:
+                continue
+            if threshold is None:
+                if self._release is not None and s > self._release:
+                    continue  # still touching from the last trial
+                self._release = None
+                base.append(s)
+                if len(base) >= trig.baseline_frames:
+                    mu = float(np.mean(base))
+                    sigma = float(np.std(base, ddof=1))
+                    threshold = mu + trig.k_sigma * max(sigma, trig.min_sigma)
+                continue
+            if s > threshold:
+                return list(recent), f.device_us, mu, threshold
+        raise AssertionError("unreachable")  # _frames raises _End instead of stopping
+
+    def _idle(self, f: tsf.Frame) -> None:
+        if f.type == tsf.EVENT:
+            self.result.events += 1
+        else:
+            self.result.frames_idle += 1
+
+    def _write(self, f: tsf.Frame) -> None:
+        typ = f.type
+        if typ in _BIOTAC_TYPES:
+            fields = tsf.biotac_fields(f.value)
+        elif typ == tsf.CYSKIN:
+            fields = {"taxels": f.value}
+        else:
+            fields = {self.disp_key: f.value}
+        key = (typ, f.sensor)
+        name = self._names.get(key)
+        if name is None:
+            name = self._names[key] = stream_name(typ, f.sensor)
+        self.writer.write_frame(name, f.host_ns, fields, self.clock.to_host(f.device_us))
+        self._n_written += 1
+
+    # -- the session ------------------------------------------------------------------------
+    def run(self) -> AcquireResult:
+        """Record every planned trial (or until ``q``, end of stream, or Ctrl-C)."""
+        t0 = time.monotonic()
+        todo = deque(self.specs)
+        done: list[tuple[TrialSpec, str]] = []
+        n = 0
+        try:
+            while todo:
+                spec = todo[0]
+                if self.prompter is not None:
+                    answer = self._ask(spec, len(done) + 1, len(done) + len(todo), bool(done))
+                    if answer == "q":
+                        self.result.stopped = "quit"
+                        break
+                    if answer == "r":
+                        prev, prev_id = done.pop()
+                        self.result.discarded.append(prev_id)
+                        todo.appendleft(prev)
+                        continue
+                n += 1
+                trial_id = f"{self.session}-{n:03d}"
+                self._record(spec, trial_id)
+                done.append((spec, trial_id))
+                todo.popleft()
+        except _End as end:
+            self.result.stopped = end.reason
+        except KeyboardInterrupt:
+            self.result.stopped = "interrupted"
+        finally:
+            self.reader.stop()
+            self.result.frames_written = self._n_written
+            self.result.frames_idle += self.reader.discarded
+            self.result.parser = self.reader.parser.stats.as_dict()
+            self.result.elapsed_s = time.monotonic() - t0
+        return self.result
+
+    def _ask(self, spec: TrialSpec, i: int, total: int, can_redo: bool) -> str:
+        assert self.prompter is not None
+        self.reader.discard = True
+        self._backlog.clear()
+        try:
+            answer = self.prompter.ask(f"[{i}/{total}] {spec.describe()}", can_redo)
+        finally:
+            # Frames that came in while the operator decided are before the trial: drop them.
+            with contextlib.suppress(queue.Empty):
+                while True:
+                    chunk, reason = self.reader.queue.get_nowait()
+                    if chunk is None:
+                        self.reader.queue.put((None, reason))
+                        break
+                    self.reader.discarded += len(chunk)
+            self.reader.discard = False
+        return answer
+
+
+def _replace_sensor(trig: Trigger, sensor: int) -> Trigger:
+    from dataclasses import replace
+
+    return replace(trig, sensor=sensor)
+
+
+def make_parser(fmt: str) -> tsf.FrameParser | tsf.LineParser:
+    if fmt == "tsf":
+        return tsf.FrameParser(keep_payload=False)
+    if fmt == "csv":
+        return tsf.LineParser()
+    raise InputError("expected tsf or csv", field="format")
+
+
+def acquire_serial(
+    port: str | Any,
+    output: str | Path,
+    specs: Sequence[TrialSpec],
+    *,
+    sensor: str,
+    session: str,
+    baud: int = 921600,
+    fmt: str = "tsf",
+    trigger: Trigger | None = None,
+    prompter: Prompter | None = None,
+    status: Callable[[str], Any] | None = None,
+    idle_timeout: float | None = None,
+    disp_unit: str = "mm",
+) -> AcquireResult:
+    """Open the port (a URL/path or an open pyserial object), record ``specs`` into ``output``."""
+    from tacticli.store import SessionWriter
+
+    if sensor not in ("biotac", "cyskin"):
+        raise InputError("expected biotac or cyskin", field="sensor")
+    if not specs:
+        raise InputError("no trials to record", field="trials")
+    trigger = trigger or Trigger()
+    ser = open_port(port, baud) if isinstance(port, str) else port
+    name = port if isinstance(port, str) else str(getattr(port, "port", "port"))
+    reader = PortReader(ser, make_parser(fmt), idle_timeout)
+    meta = {
+        "sensor": sensor,
+        "source": f"serial:{name}",
+        "baud": str(baud),
+        "format": fmt,
+        "trigger": trigger.mode,
+        "rates_hz": {"biotac": 100.0, "cyskin": 50.0}[sensor],
+    }
+    writer = SessionWriter(output, metadata=meta)
+    acq = Acquisition(
+        reader,
+        writer,
+        specs,
+        sensor=sensor,
+        session=session,
+        trigger=trigger,
+        prompter=prompter,
+        status=status,
+        disp_unit=disp_unit,
+        source=f"serial:{name}",
+    )
+    reader.start()
+    try:
+        result = acq.run()
+    finally:
+        reader.stop()
+        reader.join(timeout=2.0)
+        writer.close()
+        if isinstance(port, str):
+            with contextlib.suppress(Exception):
+                ser.close()
+    return result

@@ -1,0 +1,156 @@
+"""``tacticli import``: recordings made elsewhere -> MCAP sessions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.importers import ImportSummary
+
+
+def _report(summary: ImportSummary, as_json: bool) -> None:
+    if as_json:
+        echo_json(summary.as_dict())
+        return
+    echo_table(summary.rows())
+    click.echo(
+        f"{summary.trials} trials from {summary.files_read} files in {summary.seconds:.1f} s",
+        err=True,
+    )
+
+
+@click.group("import")
+def import_group() -> None:
+    """Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV) into MCAP sessions.
+
+    \b
+    tacticli import scimeca ../shared/datasets/scimeca2020/experiment_1 -o scimeca-exp1.mcap
+    tacticli import phac ../shared/datasets/phac2-hold -o phac2-hold.mcap
+    tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
+        --labels '{object}/{object}_{trial}_bio.csv' -o slides.mcap
+    """
+
+
+@import_group.command("scimeca")
+@click.argument("src", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="A .mcap file (every session in it) or a folder (one <session>.mcap per experiment).",
+)
+@json_option
+def scimeca(src: Path, output: Path, as_json: bool) -> None:
+    """Scimeca 2020 CySkin HDF5: an experiment_N folder, or the folder holding several.
+
+    Each experiment is one session named after its folder; trials keep the recording order.
+
+    \b
+    tacticli import scimeca ../shared/datasets/scimeca2020/experiment_1 -o exp1.mcap
+    tacticli import scimeca ../shared/datasets/scimeca2020 -o scimeca/   # experiment_0.mcap, ...
+    """
+    from tacticli.importers.scimeca import import_scimeca
+
+    _report(import_scimeca(src, output, progress=progress), as_json)
+
+
+@import_group.command("phac")
+@click.argument("src", type=click.Path(path_type=Path))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+)
+@click.option("--session", default=None, help="Session name (default: the folder's name).")
+@json_option
+def phac(src: Path, output: Path, session: str | None, as_json: bool) -> None:
+    """PHAC-2 BioTac .mat files ({object}_{id}_{trial}_{PROCEDURE}.mat): a folder or one file.
+
+    \b
+    tacticli import phac ../shared/datasets/phac2-hold -o phac2-hold.mcap
+    """
+    from tacticli.importers.phac import import_phac
+
+    _report(import_phac(src, output, session=session, progress=progress), as_json)
+
+
+@import_group.command("csv")
+@click.argument("pattern")
+@click.option(
+    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+)
+@click.option("--sensor", required=True, type=click.Choice(["biotac", "cyskin"]))
+@click.option(
+    "--labels",
+    default=None,
+    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'.",
+)
+@click.option(
+    "--columns",
+    default=None,
+    help="field=glob pairs for unrecognised columns, e.g. 'electrodes=E*,pdc=P,ignore=junk*'.",
+)
+@click.option(
+    "--object", "object_", default=None, help="Object of every file (if not in --labels)."
+)
+@click.option("--movement", default=None, help="Movement id (if not in --labels).")
+@click.option("--morphology", default=None, help="Morphology id (if not in --labels).")
+@click.option("--session", default=None, help="Session (if not in --labels; default 0).")
+@click.option(
+    "--time-unit",
+    type=click.Choice(["s", "ms", "us", "ns"]),
+    default="s",
+    show_default=True,
+    help="Unit of time columns named t/time/timestamp.",
+)
+@click.option(
+    "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
+)
+@click.option("--stream", default=None, help="Stream name (default biotac/F0 or cyskin/0).")
+@click.option(
+    "--delimiter", default=None, help="Field delimiter (default: guessed from the header)."
+)
+@json_option
+def csv_(
+    pattern: str,
+    output: Path,
+    sensor: str,
+    labels: str | None,
+    columns: str | None,
+    object_: str | None,
+    movement: str | None,
+    morphology: str | None,
+    session: str | None,
+    time_unit: str,
+    rate_hz: float | None,
+    stream: str | None,
+    delimiter: str | None,
+    as_json: bool,
+) -> None:
+    """Per-trial CSV files matching a glob (quote it), labels parsed from their paths.
+
+    \b
+    tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
+        --labels '{object}/{object}_{trial}_bio.csv' -o slides.mcap
+    tacticli import csv 'run/*.csv' --sensor cyskin --object cube --columns 'taxels=T*' -o run.mcap
+    """
+    from tacticli.importers.csv import import_csv
+
+    summary = import_csv(
+        pattern,
+        output,
+        progress=progress,
+        sensor=sensor,
+        labels=labels,
+        columns=columns,
+        object=object_,
+        movement=movement,
+        morphology=morphology,
+        session=session,
+        time_unit=time_unit,
+        rate_hz=rate_hz,
+        stream=stream,
+        delimiter=delimiter,
+    )
+    _report(summary, as_json)

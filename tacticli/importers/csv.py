@@ -1,0 +1,579 @@
+"""Generic per-trial CSV files -> tacticli sessions.
+
+One CSV file per trial, a header row, one row per frame. Columns are recognised by name
+(case-insensitive, ``_`` optional before an index, leading zeros allowed):
+
+=================  ======================================================================
+field              recognised column names
+=================  ======================================================================
+time               ``t``/``time``/``timestamp`` (seconds, or ``--time-unit``),
+                   ``t_s``/``t_ms``/``t_us``/``t_ns`` (and ``time_us``, ...)
+electrodes         ``e1..eN``, ``ele1..eleN``, ``electrode_1..electrode_N`` (BioTac: 19)
+pdc, tac, tdc      ``pdc``, ``tac``, ``tdc``
+pac                ``pac1..pacN`` (BioTac: 22 per frame)
+taxels             ``taxel1..taxelN`` (CySkin)
+disp_<unit>        ``disp_mm``, ``disp_m``, ``disp_um`` or ``disp_mm_x``/``disp_mm_1``, ...
+effort             ``effort``, ``effort_x``/``effort_1``, ...
+=================  ======================================================================
+
+Anything else needs ``--columns`` (``field=glob`` pairs, e.g. ``electrodes=E*,pdc=P``;
+``ignore=glob`` drops columns); an unknown column is an error naming the file and the column.
+Indexed columns are ordered by their number. Sensor values must be integers (they are raw ADC
+counts) and are stored exactly; times are converted to integer ns exactly (decimal arithmetic).
+
+Labels come from the path: ``--labels '{object}/{object}_{trial}_bio.csv'`` matches the end of
+each path; every ``{name}`` becomes a label, ``*`` matches anything within one folder level.
+``{object}``, ``{movement}``, ``{morphology}``, ``{session}`` fill the trial's own fields
+(``{object}`` is also kept as the ``object`` label) and ``{trial}`` only names the trial.
+The trial id is the file's path relative to the glob's fixed prefix, without its suffix.
+
+Timing: with a time column, its values (shifted to start at 0 if negative) are the device
+times; trials keep their own times when they do not overlap the previous trial, and are placed
+1 s after it otherwise. Without a time column, frames are ``1 / rate`` apart (BioTac 100 Hz,
+CySkin 50 Hz unless ``--rate-hz``).
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import os
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacticli.errors import FormatError, InputError
+from tacticli.importers import (
+    ImportSummary,
+    Progress,
+    Timer,
+    source_str,
+    with_progress,
+    write_counted,
+)
+from tacticli.records import (
+    BIOTAC_FRAME_HZ,
+    CYSKIN_FRAME_HZ,
+    NO_MORPHOLOGY,
+    SENSORS,
+    Morphology,
+    Movement,
+    Stream,
+    Trial,
+)
+from tacticli.store import topic_for
+
+SPECIAL = ("object", "movement", "morphology", "session", "trial")
+TIME_UNITS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
+DEFAULT_RATE_HZ = {"biotac": BIOTAC_FRAME_HZ, "cyskin": CYSKIN_FRAME_HZ}
+DEFAULT_STREAM = {"biotac": "biotac/F0", "cyskin": "cyskin/0"}
+REQUIRED = {"biotac": ("electrodes", "pdc", "tac", "tdc", "pac"), "cyskin": ("taxels",)}
+SENSOR_DTYPE = {"biotac": np.uint16, "cyskin": np.int32}
+MULTI = ("electrodes", "pac", "taxels", "effort")  # plus disp_<unit>
+SCALAR = ("pdc", "tac", "tdc")
+TRIAL_GAP_NS = 1_000_000_000
+
+_TIME = re.compile(r"(?:t|time|timestamp)(?:_(s|ms|us|ns))?")
+_INDEXED = {
+    "electrodes": re.compile(r"(?:e|ele|electrode)_?0*(\d+)"),
+    "pac": re.compile(r"pac_?0*(\d+)"),
+    "taxels": re.compile(r"taxel_?0*(\d+)"),
+}
+_DISP = re.compile(r"disp_(m|mm|um)(?:_?([xyz]|\d+))?")
+_EFFORT = re.compile(r"effort(?:_?([xyz]|\d+))?")
+_AXIS = {"x": 1, "y": 2, "z": 3}
+_EXPECTED = {
+    "biotac": "t_us/timestamp/time, e1..e19, pdc, tac, tdc, pac1..pac22, disp_<unit>, effort",
+    "cyskin": "t_us/timestamp/time, taxel1..taxelN, disp_<unit>, effort",
+}
+
+
+# -- labels from paths ---------------------------------------------------------------------------
+def label_regex(pattern: str) -> re.Pattern[str]:
+    """``{object}/{object}_{trial}_bio.csv`` -> a regex matching the end of a path."""
+    out, seen = [], set()
+    for tok in re.split(r"(\{[A-Za-z_][A-Za-z0-9_]*\}|\*)", pattern.replace(os.sep, "/")):
+        if tok == "*":
+            out.append("[^/]*")
+        elif tok.startswith("{") and tok.endswith("}"):
+            name = tok[1:-1]
+            out.append(f"(?P={name})" if name in seen else f"(?P<{name}>[^/]+)")
+            seen.add(name)
+        else:
+            out.append(re.escape(tok))
+    return re.compile("(?:^|/)" + "".join(out) + "$")
+
+
+def path_labels(
+    path: str | os.PathLike[str], regex: re.Pattern[str], pattern: str
+) -> dict[str, str]:
+    m = regex.search(Path(path).as_posix())
+    if m is None:
+        raise FormatError(
+            f"path does not match the labels pattern {pattern!r}", path=path, field="--labels"
+        )
+    return m.groupdict()
+
+
+# -- column plans ------------------------------------------------------------------------------
+def parse_columns(spec: str | None) -> dict[str, list[str]]:
+    """``'electrodes=E*,pdc=P'`` -> {field: [glob, ...]}."""
+    mapping: dict[str, list[str]] = {}
+    if not spec:
+        return mapping
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        key, eq, pat = part.partition("=")
+        key, pat = key.strip(), pat.strip()
+        if not eq or not key or not pat:
+            raise InputError(f"expected field=column-glob, got {part!r}", field="--columns")
+        if not _known_field(key):
+            raise InputError(
+                f"unknown field {key!r}; expected one of time, t_s, t_ms, t_us, t_ns, electrodes, "
+                "pdc, tac, tdc, pac, taxels, disp_<unit>, effort, ignore",
+                field="--columns",
+            )
+        mapping.setdefault(key, []).append(pat)
+    return mapping
+
+
+def _known_field(key: str) -> bool:
+    return (
+        key in (*MULTI, *SCALAR, "ignore", "time", "timestamp")
+        or _TIME.fullmatch(key) is not None
+        or re.fullmatch(r"disp_(m|mm|um)", key) is not None
+    )
+
+
+@dataclass
+class ColumnPlan:
+    """Which columns (by position) make which field."""
+
+    time: tuple[int, str] | None = None  # (column, unit)
+    fields: dict[str, list[int]] = field(default_factory=dict)
+    names: list[str] = field(default_factory=list)
+
+    def describe(self) -> dict[str, list[str]]:
+        d = {k: [self.names[i] for i in v] for k, v in self.fields.items()}
+        if self.time is not None:
+            d[f"t_{self.time[1]}"] = [self.names[self.time[0]]]
+        return d
+
+
+def _number_key(name: str) -> tuple[int, str]:
+    nums = re.findall(r"\d+", name)
+    return (int(nums[-1]) if nums else -1, name)
+
+
+def plan_columns(
+    header: Sequence[str],
+    sensor: str,
+    mapping: Mapping[str, Sequence[str]],
+    time_unit: str,
+    path: object,
+) -> ColumnPlan:
+    """Assign every header column to a field, or fail naming the column."""
+    from fnmatch import fnmatchcase
+
+    plan = ColumnPlan(names=list(header))
+    taken: dict[int, str] = {}
+    groups: dict[str, list[tuple[int, int]]] = {}  # field -> [(index key, column)]
+
+    def take(col: int, fld: str) -> None:
+        if col in taken and taken[col] != fld:
+            raise FormatError(
+                f"column {header[col]!r} is mapped to both {taken[col]} and {fld}",
+                path=path,
+                field=header[col],
+            )
+        taken[col] = fld
+
+    for key, pats in mapping.items():
+        cols = [i for i, h in enumerate(header) for p in pats if fnmatchcase(h, p)]
+        cols = list(dict.fromkeys(cols))
+        if not cols:
+            raise FormatError(
+                f"--columns {key}={','.join(pats)} matches no column "
+                f"(columns: {', '.join(header)})",
+                path=path,
+                field=key,
+            )
+        for c in cols:
+            take(c, key)
+        if key == "ignore":
+            continue
+        tm = _TIME.fullmatch(key)
+        if tm or key in SCALAR:
+            if len(cols) != 1:
+                raise FormatError(
+                    f"--columns {key} must match one column, matched {[header[c] for c in cols]}",
+                    path=path,
+                    field=key,
+                )
+            if tm:
+                plan.time = (cols[0], tm.group(1) or time_unit)
+            else:
+                plan.fields[key] = cols
+        else:
+            numbered = all(re.search(r"\d", header[c]) for c in cols)
+            order = sorted(cols, key=lambda c: _number_key(header[c])) if numbered else cols
+            plan.fields[key] = order
+
+    for i, raw in enumerate(header):
+        if i in taken:
+            continue
+        name = raw.strip().lower()
+        fld, idx = _recognise(name, sensor)
+        if fld is None:
+            raise FormatError(
+                f"unknown column; expected {_EXPECTED[sensor]} (or map it with --columns)",
+                path=path,
+                field=raw,
+            )
+        take(i, fld)
+        if fld == "time":
+            if plan.time is not None:
+                raise FormatError("a second time column", path=path, field=raw)
+            m = _TIME.fullmatch(name)
+            plan.time = (i, (m.group(1) if m else None) or time_unit)
+        elif fld in SCALAR:
+            if fld in plan.fields:
+                raise FormatError(f"a second {fld} column", path=path, field=raw)
+            plan.fields[fld] = [i]
+        else:
+            groups.setdefault(fld, []).append((idx, i))
+
+    for fld, cols in groups.items():
+        cols.sort()
+        idxs = [k for k, _ in cols]
+        if fld in _INDEXED and idxs != list(range(1, len(idxs) + 1)):
+            missing = sorted(set(range(1, max(idxs) + 1)) - set(idxs))
+            raise FormatError(
+                f"expected numbered columns 1..{max(idxs)} without gaps or repeats"
+                + (f"; missing {missing}" if missing else ""),
+                path=path,
+                field=fld,
+            )
+        plan.fields[fld] = [c for _, c in cols]
+
+    missing = [f for f in REQUIRED[sensor] if f not in plan.fields]
+    if missing:
+        raise FormatError(
+            f"expected {sensor} columns for {', '.join(missing)} ({_EXPECTED[sensor]})",
+            path=path,
+            field=",".join(missing),
+        )
+    return plan
+
+
+def _recognise(name: str, sensor: str) -> tuple[str | None, int]:
+    if _TIME.fullmatch(name):
+        return "time", 0
+    if sensor == "biotac":
+        if name in SCALAR:
+            return name, 0
+        for fld in ("electrodes", "pac"):
+            m = _INDEXED[fld].fullmatch(name)
+            if m:
+                return fld, int(m.group(1))
+    elif (m := _INDEXED["taxels"].fullmatch(name)) is not None:
+        return "taxels", int(m.group(1))
+    if (m := _DISP.fullmatch(name)) is not None:
+        return f"disp_{m.group(1)}", _axis(m.group(2))
+    if (m := _EFFORT.fullmatch(name)) is not None:
+        return "effort", _axis(m.group(1))
+    return None, 0
+
+
+def _axis(tok: str | None) -> int:
+    if tok is None:
+        return 0
+    return _AXIS.get(tok, 0) or int(tok)
+
+
+# -- values --------------------------------------------------------------------------------------
+def _read_table(path: Path, delimiter: str | None) -> tuple[list[str], np.ndarray]:
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError as exc:
+        raise InputError("no such file", path=path) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"not a readable text file ({exc})", path=path) from exc
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise FormatError("expected a header row", path=path)
+    if delimiter is None:
+        head = lines[0]
+        delimiter = "\t" if "\t" in head else ";" if ";" in head and "," not in head else ","
+    rows = [r for r in csv.reader(lines, delimiter=delimiter) if r]
+    header = [h.strip() for h in rows[0]]
+    body = rows[1:]
+    for n, r in enumerate(body, start=2):
+        if len(r) != len(header):
+            raise FormatError(
+                f"line {n} has {len(r)} values, the header has {len(header)}",
+                path=path,
+                field=f"line {n}",
+            )
+    if not body:
+        raise FormatError("expected at least one data row", path=path)
+    return header, np.array(body, dtype=str).reshape(len(body), len(header))
+
+
+def _integers(col: np.ndarray, name: str, path: Path, dtype: Any) -> np.ndarray:
+    stripped = np.char.strip(col)
+    empty = np.flatnonzero(stripped == "")
+    if empty.size:
+        raise FormatError(f"empty value on line {empty[0] + 2}", path=path, field=name)
+    try:
+        v = stripped.astype(np.int64)
+    except ValueError:
+        try:
+            f = stripped.astype(np.float64)
+        except ValueError:
+            bad = next(i for i, s in enumerate(stripped) if not _is_number(s))
+            raise FormatError(
+                f"expected a number on line {bad + 2}, got {stripped[bad]!r}", path=path, field=name
+            ) from None
+        if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+            bad = int(np.flatnonzero(~np.isfinite(f) | (f != np.round(f)))[0])
+            raise FormatError(
+                f"expected integer ADC counts, got {stripped[bad]!r} on line {bad + 2}",
+                path=path,
+                field=name,
+            ) from None
+        v = f.astype(np.int64)
+    info = np.iinfo(dtype)
+    if v.size and (v.min() < info.min or v.max() > info.max):
+        raise FormatError(
+            f"values {v.min()}..{v.max()} do not fit {np.dtype(dtype).name}", path=path, field=name
+        )
+    return v.astype(dtype)
+
+
+def _floats(col: np.ndarray, name: str, path: Path) -> np.ndarray:
+    try:
+        return np.char.strip(col).astype(np.float64)
+    except ValueError:
+        bad = next(i for i, s in enumerate(col) if not _is_number(s))
+        raise FormatError(
+            f"expected a number on line {bad + 2}, got {col[bad]!r}", path=path, field=name
+        ) from None
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _times_ns(col: np.ndarray, unit: str, name: str, path: Path) -> np.ndarray:
+    scale = TIME_UNITS[unit]
+    stripped = np.char.strip(col)
+    try:
+        t = stripped.astype(np.int64) * scale
+    except ValueError:
+        try:
+            t = np.array(
+                [int((Decimal(str(s)) * scale).to_integral_value()) for s in stripped], np.int64
+            )
+        except InvalidOperation:
+            bad = next(i for i, s in enumerate(stripped) if not _is_number(s))
+            raise FormatError(
+                f"expected a time on line {bad + 2}, got {stripped[bad]!r}", path=path, field=name
+            ) from None
+    if np.any(np.diff(t) < 0):
+        bad = int(np.flatnonzero(np.diff(t) < 0)[0]) + 3
+        raise FormatError(f"time goes backwards on line {bad}", path=path, field=name)
+    return t
+
+
+def read_csv_streams(
+    path: str | os.PathLike[str],
+    *,
+    sensor: str,
+    mapping: Mapping[str, Sequence[str]] | None = None,
+    time_unit: str = "s",
+    rate_hz: float | None = None,
+    stream: str | None = None,
+    delimiter: str | None = None,
+) -> tuple[dict[str, Stream], ColumnPlan]:
+    """One CSV trial's streams with times from 0 (device times kept) and its column plan."""
+    path = Path(path)
+    header, table = _read_table(path, delimiter)
+    plan = plan_columns(header, sensor, mapping or {}, time_unit, path)
+    n = table.shape[0]
+    dtype = SENSOR_DTYPE[sensor]
+    fields: dict[str, np.ndarray] = {}
+    disp: dict[str, np.ndarray] = {}
+    for fld, cols in plan.fields.items():
+        if fld.startswith("disp_") or fld == "effort":
+            arr = np.stack([_floats(table[:, c], header[c], path) for c in cols], axis=1)
+            disp[fld] = arr
+        else:
+            arr = np.stack([_integers(table[:, c], header[c], path, dtype) for c in cols], axis=1)
+            fields[fld] = arr[:, 0] if fld in SCALAR else arr
+    if plan.time is not None:
+        col, unit = plan.time
+        dev = _times_ns(table[:, col], unit, header[col], path)
+        if dev[0] < 0:
+            dev = dev - dev[0]
+        rel = dev - dev[0]
+    else:
+        dev = None
+        period = 1e9 / (rate_hz or DEFAULT_RATE_HZ[sensor])
+        rel = np.round(np.arange(n) * period).astype(np.int64)
+    name = stream or DEFAULT_STREAM[sensor]
+    streams = {name: Stream(t_ns=rel, fields=fields, device_t_ns=dev)}
+    if disp:
+        if "effort" in disp and not any(k.startswith("disp_") for k in disp):
+            raise FormatError(
+                "effort columns need a disp_<unit> column too", path=path, field="effort"
+            )
+        streams["robot/displacement"] = Stream(t_ns=rel, fields=disp, device_t_ns=dev)
+    return streams, plan
+
+
+# -- trials ----------------------------------------------------------------------------------------
+def csv_files(pattern: str) -> tuple[list[Path], Path]:
+    """Files matching a glob (``**`` allowed), sorted, and the glob's fixed prefix folder."""
+    p = Path(pattern)
+    if p.is_dir():
+        pattern = str(p / "*.csv")
+    files = sorted(Path(f) for f in glob.glob(pattern, recursive=True) if Path(f).is_file())
+    if not files:
+        raise InputError("no files match", path=pattern)
+    fixed = []
+    for part in Path(pattern).parts:
+        if glob.has_magic(part):
+            break
+        fixed.append(part)
+    root = Path(*fixed) if fixed else Path(".")
+    if root == Path(pattern):
+        root = root.parent
+    return files, root
+
+
+def read_csv_trials(
+    pattern: str,
+    *,
+    sensor: str,
+    labels: str | None = None,
+    columns: str | Mapping[str, Sequence[str]] | None = None,
+    object: str | None = None,
+    movement: str | None = None,
+    morphology: str | None = None,
+    session: str | None = None,
+    time_unit: str = "s",
+    rate_hz: float | None = None,
+    stream: str | None = None,
+    delimiter: str | None = None,
+    files: Sequence[Path] | None = None,
+) -> Iterator[Trial]:
+    """Trials of every CSV file matching ``pattern`` (see the module docstring)."""
+    if sensor not in SENSORS:
+        raise InputError(f"expected one of {', '.join(SENSORS)}", field="--sensor")
+    if time_unit not in TIME_UNITS:
+        raise InputError(f"expected one of {', '.join(TIME_UNITS)}", field="--time-unit")
+    if rate_hz is not None and not rate_hz > 0:
+        raise InputError("expected a positive rate", field="--rate-hz")
+    if stream is not None:
+        topic_for(stream)
+        if not stream.startswith(sensor + "/"):
+            raise InputError(f"expected a {sensor}/<name> stream", field="--stream")
+    mapping = (
+        parse_columns(columns) if isinstance(columns, str) or columns is None else dict(columns)
+    )
+    found, root = csv_files(pattern)
+    files = list(found if files is None else files)
+    regex = label_regex(labels) if labels else None
+    if object is None and (regex is None or "object" not in regex.groupindex):
+        raise InputError("expected {object} in the labels pattern, or --object", field="--labels")
+
+    prev_end: int | None = None
+    for path in files:
+        got = path_labels(path, regex, labels or "") if regex is not None else {}
+        obj = got.get("object") or object or ""
+        mov = got.get("movement") or movement or "unknown"
+        mor = got.get("morphology") or morphology or NO_MORPHOLOGY
+        ses = got.get("session") or session or "0"
+        streams, _plan = read_csv_streams(
+            path,
+            sensor=sensor,
+            mapping=mapping,
+            time_unit=time_unit,
+            rate_hz=rate_hz,
+            stream=stream,
+            delimiter=delimiter,
+        )
+        first = next(iter(streams.values()))
+        own = int(first.device_t_ns[0]) if first.device_t_ns is not None else 0
+        start = own if prev_end is None or own > prev_end else prev_end + TRIAL_GAP_NS
+        streams = {
+            k: Stream(t_ns=start + s.t_ns, fields=s.fields, device_t_ns=s.device_t_ns)
+            for k, s in streams.items()
+        }
+        duration = int(first.t_ns[-1]) / 1e9 if len(first) else 0.0
+        try:
+            rel = path.relative_to(root)
+        except ValueError:
+            rel = path
+        trial_labels = {k: v for k, v in got.items() if k not in SPECIAL}
+        if obj:
+            trial_labels["object"] = obj
+        trial = Trial(
+            trial_id=rel.with_suffix("").as_posix(),
+            sensor=sensor,
+            object=obj,
+            movement=Movement(
+                mov, mov if mov in ("press", "slide", "static", "hold") else "other", {}, duration
+            ),
+            morphology=Morphology(mor),
+            session=ses,
+            labels=dict(sorted(trial_labels.items())),
+            start_ns=start,
+            streams=streams,
+            source=source_str(path),
+        )
+        prev_end = trial.end_ns
+        yield trial
+
+
+def import_csv(
+    pattern: str,
+    out: str | os.PathLike[str],
+    *,
+    sensor: str,
+    progress: Progress | None = None,
+    **options: Any,
+) -> ImportSummary:
+    """Import per-trial CSV files into one MCAP file (options as in ``read_csv_trials``)."""
+    files, _root = csv_files(pattern)
+    out = Path(out)
+    summary = ImportSummary(importer="csv", source=pattern, files_read=len(files))
+    meta = {
+        "sensor": sensor,
+        "source_dataset": "csv",
+        "source": pattern,
+        "importer": "tacticli.importers.csv",
+        "file_count": len(files),
+        "labels_pattern": options.get("labels") or "",
+        "columns": options.get("columns") or "",
+    }
+    if options.get("rate_hz"):
+        stream = options.get("stream") or DEFAULT_STREAM.get(sensor, sensor)
+        meta["rates_hz"] = {stream: options["rate_hz"]}
+    trials = read_csv_trials(pattern, sensor=sensor, files=files, **options)
+    with Timer() as timer, with_progress(trials, progress, len(files), "csv") as bar:
+        write_counted(out, bar, summary, metadata=meta)
+    summary.seconds = timer.seconds
+    return summary
