@@ -1,0 +1,361 @@
+"""``tacticli encode {pca,biotac,lda,standard}``: trials (or a features table) -> features table."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer, encoder_from_dict
+from tacticli.errors import InputError
+from tacticli.features import FeatureTable, read_table, write_table
+
+TABLE_SUFFIXES = (".parquet", ".csv")
+
+
+def is_table(path: str) -> bool:
+    return Path(path).suffix.lower() in TABLE_SUFFIXES
+
+
+def load_input(path: str, filters: dict[str, Any], label: str = "reading") -> FeatureTable | list:
+    """A features table (by extension) or the trials of an MCAP file / folder, with a bar."""
+    if is_table(path):
+        table = read_table(path)
+        for col, key in (
+            ("object", "objects"),
+            ("movement", "movements"),
+            ("morphology", "morphologies"),
+            ("session", "sessions"),
+        ):
+            if filters.get(key):
+                table = table.subset(np.isin(getattr(table, col), list(filters[key])))
+        if not len(table):
+            raise InputError("no rows match (check the filters)", path=path)
+        return table
+    from tacticli.store import dataset_files, iter_trials
+
+    files = dataset_files(path)
+    with progress(
+        iter_trials(path, **{k: v or None for k, v in filters.items()}),
+        label=f"{label} {len(files)} file(s)",
+    ) as bar:
+        trials = list(bar)
+    if not trials:
+        raise InputError("no trials match (check the filters)", path=path)
+    return trials
+
+
+def filter_options(f: Callable) -> Callable:
+    for name, dest in (
+        ("session", "sessions"),
+        ("morphology", "morphologies"),
+        ("movement", "movements"),
+        ("object", "objects"),
+    ):
+        f = click.option(
+            f"--{name}", dest, multiple=True, help=f"Only trials of this {name} (repeatable)."
+        )(f)
+    return f
+
+
+def common_options(f: Callable) -> Callable:
+    f = json_option(f)
+    f = click.option(
+        "--using",
+        type=click.Path(exists=True, dir_okay=False),
+        help="Apply the encoder saved with this features table instead of fitting a new one.",
+    )(f)
+    f = click.option(
+        "-o",
+        "--output",
+        required=True,
+        type=click.Path(dir_okay=False),
+        help="Features table to write (.parquet or .csv).",
+    )(f)
+    f = filter_options(f)
+    return click.argument("source", type=click.Path(exists=True))(f)
+
+
+def run(
+    encoder: Any,
+    source: str,
+    output: str,
+    using: str | None,
+    filters: dict[str, Any],
+    as_json: bool,
+) -> None:
+    data = load_input(source, filters)
+    if using is not None:
+        saved = read_table(using).encoder
+        if not saved:
+            raise InputError(
+                "this table carries no saved encoder", path=using, field="tacticli.encoder"
+            )
+        encoder = encoder_from_dict(saved)
+    elif encoder is None:
+        raise InputError("give an encoder or --using")
+    if isinstance(encoder, BioTacFeatures) and not isinstance(data, FeatureTable):
+        if using is None:
+            encoder.fit(data)
+        with progress(None, length=len(data), label="encoding") as bar:
+            table = encoder.transform(data, progress=bar.update)
+    else:
+        table = encoder.transform(data) if using is not None else encoder.fit_transform(data)
+    write_table(table, output)
+    rows = []
+    maps = getattr(encoder, "maps_", {})
+    for p in table.pairs:
+        info = maps[p].info if p in maps else {}
+        evr = info.get("explained_variance_ratio")
+        rows.append(
+            {
+                "pair": p,
+                "trials": int(table.rows(p).sum()),
+                "dims": table.n_features(p),
+                "features": ",".join(table.names_for(p)),
+                **({"explained_var": float(sum(evr))} if evr is not None else {}),
+            }
+        )
+    if as_json:
+        echo_json(
+            {
+                "output": output,
+                "encoder": encoder.kind,
+                "applied_saved_encoder": using,
+                "trials": len(table),
+                "tasks": table.tasks,
+                "pairs": rows,
+            }
+        )
+        return
+    echo_table(rows)
+    click.echo(
+        f"{len(table)} trials, {len(rows)} pairs -> {output} "
+        f"({encoder.kind}{', saved encoder from ' + using if using else ''})"
+    )
+
+
+def _filters(kw: dict[str, Any]) -> dict[str, Any]:
+    return {k: kw.pop(k) for k in ("objects", "movements", "morphologies", "sessions")}
+
+
+def _length(value: str) -> str | int:
+    return int(value) if value.isdigit() else value
+
+
+@click.group("encode")
+def encode_group() -> None:
+    """Encode trials into a features table, one encoder per (movement, morphology) pair.
+
+    \b
+    tacticli encode pca scimeca-exp1.mcap -o scimeca.features.parquet --components 2
+    tacticli encode biotac phac2-hold.mcap -o phac.features.parquet
+    tacticli encode pca new.mcap -o new.features.parquet --using scimeca.features.parquet
+    """
+
+
+@encode_group.command("pca")
+@common_options
+@click.option(
+    "--components", default=2, show_default=True, help="Principal components kept per pair."
+)
+@click.option(
+    "--baseline",
+    type=click.Choice(["first", "none"]),
+    default="first",
+    show_default=True,
+    help="Subtract each trial's first frame (Scimeca eq. 1) or keep frames as recorded.",
+)
+@click.option(
+    "--length",
+    default="truncate",
+    show_default=True,
+    help="Common trial length per pair: truncate (to the shortest), resample (to the median), "
+    "or N frames.",
+)
+def pca(
+    source: str,
+    output: str,
+    using: str | None,
+    as_json: bool,
+    components: int,
+    baseline: str,
+    length: str,
+    **kw: Any,
+) -> None:
+    """Per-pair PCA of baseline-subtracted, min-max scaled frames (Scimeca eq. 1-4).
+
+    \b
+    tacticli encode pca scimeca-exp1.mcap -o scimeca.features.parquet --components 2
+    """
+    filters = _filters(kw)
+    run(
+        PairPCA(n_components=components, baseline=baseline, length=_length(length)),
+        source,
+        output,
+        using,
+        filters,
+        as_json,
+    )
+
+
+@encode_group.command("lda")
+@common_options
+@click.option(
+    "--task", help="Task whose classes the projection separates (required unless --using)."
+)
+@click.option(
+    "--components", type=int, default=None, help="Discriminant directions kept (default K-1)."
+)
+@click.option(
+    "--baseline", type=click.Choice(["first", "none"]), default="first", show_default=True
+)
+@click.option("--length", default="truncate", show_default=True)
+def lda(
+    source: str,
+    output: str,
+    using: str | None,
+    as_json: bool,
+    task: str | None,
+    components: int | None,
+    baseline: str,
+    length: str,
+    **kw: Any,
+) -> None:
+    """Per-pair linear discriminant analysis, supervised by a task's labels.
+
+    SOURCE is trials (MCAP file or folder) or a features table (its columns are projected).
+
+    \b
+    tacticli encode lda scimeca-exp1.mcap -o texture.lda.parquet --task texture
+    """
+    filters = _filters(kw)
+    if task is None and using is None:
+        raise InputError("lda is supervised: give --task", field="--task")
+    run(
+        PairLDA(task=task, n_components=components, baseline=baseline, length=_length(length)),
+        source,
+        output,
+        using,
+        filters,
+        as_json,
+    )
+
+
+@encode_group.command("standard")
+@common_options
+@click.option(
+    "--baseline", type=click.Choice(["first", "none"]), default="first", show_default=True
+)
+@click.option("--length", default="truncate", show_default=True)
+def standard(
+    source: str,
+    output: str,
+    using: str | None,
+    as_json: bool,
+    baseline: str,
+    length: str,
+    **kw: Any,
+) -> None:
+    """Per-pair z-scores (training mean and standard deviation).
+
+    \b
+    tacticli encode standard xu.features.parquet -o xu.z.parquet
+    """
+    filters = _filters(kw)
+    run(
+        PairStandardizer(baseline=baseline, length=_length(length)),
+        source,
+        output,
+        using,
+        filters,
+        as_json,
+    )
+
+
+@encode_group.command("biotac")
+@common_options
+@click.option(
+    "--features",
+    help="Comma-separated features for every pair (default: compliance for press, "
+    "texture for slide, thermal for static, compliance+thermal for hold).",
+)
+@click.option(
+    "--electrodes",
+    default="18",
+    show_default=True,
+    help="Electrodes for compliance (1-based, comma-separated) or 'all'.",
+)
+@click.option(
+    "--onset",
+    type=click.Choice(["auto", "pdc", "start"]),
+    default=None,
+    help="Contact onset: PDC threshold crossing (pdc), that or the first frame (auto), or the "
+    "first frame (start). Default: start for hold, auto otherwise.",
+)
+@click.option(
+    "--onset-threshold",
+    default=10.0,
+    show_default=True,
+    help="PDC rise above baseline that marks contact, ADC counts.",
+)
+@click.option(
+    "--compliance-s",
+    default=4.0,
+    show_default=True,
+    help="Compliance read-out, seconds after onset.",
+)
+@click.option(
+    "--thermal-s",
+    default=15.0,
+    show_default=True,
+    help="Thermal read-out, seconds after onset (clipped to the trial's end).",
+)
+@click.option(
+    "--avg-s",
+    default=0.5,
+    show_default=True,
+    help="Averaging window before each read-out, seconds.",
+)
+@click.option(
+    "--fingers", default="mean", show_default=True, help="mean, each, or one finger (F0)."
+)
+def biotac(
+    source: str,
+    output: str,
+    using: str | None,
+    as_json: bool,
+    features: str | None,
+    electrodes: str,
+    onset: str | None,
+    onset_threshold: float,
+    compliance_s: float,
+    thermal_s: float,
+    avg_s: float,
+    fingers: str,
+    **kw: Any,
+) -> None:
+    """BioTac compliance, texture and thermal features (Xu et al. 2013 eq. 1-3) and richer ones.
+
+    \b
+    tacticli encode biotac biotac-sim.mcap -o xu.features.parquet
+    tacticli encode biotac phac2-hold.mcap -o phac.parquet --features compliance,tdc_delta
+    """
+    filters = _filters(kw)
+    enc = BioTacFeatures(
+        features=features,
+        electrodes=electrodes
+        if electrodes == "all"
+        else tuple(int(e) for e in electrodes.replace("E", "").split(",")),
+        onset=onset,
+        onset_threshold=onset_threshold,
+        compliance_s=compliance_s,
+        thermal_s=thermal_s,
+        avg_s=avg_s,
+        fingers=fingers,
+    )
+    run(enc, source, output, using, filters, as_json)

@@ -1,0 +1,530 @@
+"""BioTac features (Xu, Loeb & Fishel 2013, eq. 1–3; Fishel & Loeb 2012; DESIGN §5).
+
+Signals per finger stream ``biotac/<finger>``: ``electrodes`` (T, 19), ``pdc``, ``tac``, ``tdc``
+(T,), ``pac`` (T, 22): 22 pressure samples per 10 ms frame, flattened to one 2.2 kHz signal.
+Displacement: the first ``robot/*`` stream with a ``disp_<unit>`` field (mm, m, um or cm; a
+(T, k) vector uses its Euclidean change), e.g. a probe's position or a gripper's ``disp_m``.
+
+Times (seconds after contact onset; every window is clipped to the trial's end):
+
+- **contact onset**: ``onset="pdc"``: the first frame where PDC exceeds its baseline (median of
+  the first ``baseline_s``) by ``onset_threshold`` ADC counts (error if it never does);
+  ``"auto"``: that, else the first frame (the trial started in contact); ``"start"``: the first
+  frame. Default per movement kind: ``"start"`` for ``hold`` (PHAC-2's HOLD begins with the gripper
+  already on the object), ``"auto"`` otherwise.
+- reference values: means over ``[onset, onset + ref_s]``; read-outs: means over the ``avg_s``
+  before the read-out time.
+
+Features (names for ``features``):
+
+- ``compliance`` = ln((ΔE + 1) / (Δd_mm + 0.001)): ΔE = Σ |ΔE_e| over ``electrodes`` (E18 by
+  default, 1-based; ``"all"`` = E1–E19) and Δd the displacement, both from the reference to
+  ``compliance_s`` (4 s: Xu's hold to steady state). One ADC count and one micrometre keep the log
+  finite when nothing changed (Xu's eq. 1 writes ``log``: natural log here).
+- ``texture`` = log10 var(PAC band-passed ``band`` = 20–500 Hz) over the middle ``texture_span``
+  (25–75 %) of the contact (Xu: the middle 1.4 cm of the slide). Butterworth order 4,
+  zero-phase (``sosfiltfilt``) over the whole contact, then the span is cut out.
+- ``thermal`` = ΔTAC: TAC at ``thermal_s`` (15 s, Xu) minus its reference; for PHAC's 10 s HOLD
+  the read-out is the end of the hold. ``thermal_mean``: mean TAC over the window minus the
+  reference (heat flow integrated); ``tdc_delta``: the same change as ``thermal`` for TDC.
+- Fishel & Loeb 2012: ``roughness`` = log10 of the PAC power in ``band`` (Welch PSD, same span);
+  ``fineness`` = spectral centroid (Hz) of that PSD; ``traction`` = mean tangential over mean
+  normal force over the span, from a ``force_n`` (T, 3) field (z normal) when a stream has one.
+- ``pac_bands``: log10 power in each of ``bands`` (named ``band_20_50``, ...).
+- ``pdc_delta``: PDC at ``compliance_s`` minus its baseline; ``electrodes_total``: Σ |ΔE| over
+  all 19 electrodes at ``compliance_s``; ``electrode_deltas``: each ΔE (``e1_delta`` ...).
+
+Default features, one per movement as in Xu: ``press`` -> compliance, ``slide`` -> texture,
+``static`` -> thermal, and ``hold`` (press and keep, PHAC-2) -> compliance, thermal.
+Several fingers: ``fingers="mean"`` averages each feature over fingers, ``"each"`` keeps one
+column per finger (``compliance[F0]``), a finger name (``"F1"``) uses that finger only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.signal import butter, sosfiltfilt, welch
+from sklearn.base import BaseEstimator, TransformerMixin
+
+from tacticli.encode.base import check_data, rows_of
+from tacticli.errors import InputError, NotFittedError
+from tacticli.features import FeatureTable, concat_features
+from tacticli.records import BIOTAC_FRAME_HZ, BIOTAC_N_ELECTRODES, Trial
+
+FEATURES: dict[str, str] = {
+    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes",
+    "texture": "log10 var(PAC band-passed) over the middle of the contact",
+    "thermal": "ΔTAC from contact onset to thermal_s",
+    "thermal_mean": "mean TAC over the thermal window minus the onset value",
+    "tdc_delta": "ΔTDC from contact onset to thermal_s",
+    "roughness": "log10 PAC power in the band (Welch)",
+    "fineness": "spectral centroid of PAC in the band, Hz",
+    "traction": "mean tangential / mean normal force (needs a force_n field)",
+    "pac_bands": "log10 PAC power per band (several columns)",
+    "pdc_delta": "PDC at compliance_s minus its baseline",
+    "electrodes_total": "sum of |ΔE| over all 19 electrodes",
+    "electrode_deltas": "each electrode's change (19 columns)",
+}
+DEFAULT_FEATURES: dict[str, tuple[str, ...]] = {
+    "press": ("compliance",),
+    "slide": ("texture",),
+    "static": ("thermal",),
+    "hold": ("compliance", "thermal"),
+}
+DEFAULT_ONSET: dict[str, str] = {"hold": "start"}
+_UNITS_MM = {"mm": 1.0, "m": 1000.0, "um": 1e-3, "cm": 10.0}
+
+
+@dataclass(frozen=True)
+class FingerSignals:
+    """One BioTac's frames: ``t_ns`` (T,), ``electrodes`` (T, 19), ``pdc``/``tac``/``tdc`` (T,),
+    ``pac`` (T*22,) the flattened vibration signal sampled at ``pac_hz``."""
+
+    t_ns: np.ndarray
+    electrodes: np.ndarray
+    pdc: np.ndarray
+    tac: np.ndarray
+    tdc: np.ndarray
+    pac: np.ndarray
+    pac_hz: float
+
+
+def finger_signals(trial: Trial, key: str) -> FingerSignals:
+    s = trial.streams[key]
+    missing = [f for f in ("electrodes", "pdc", "tac", "tdc", "pac") if f not in s.fields]
+    if missing:
+        raise InputError(
+            f"trial {trial.trial_id}: stream {key} lacks {', '.join(missing)}", field=key
+        )
+    t = np.asarray(s.t_ns, dtype=np.int64)
+    pac = np.asarray(s["pac"], dtype=float)
+    pac = pac.reshape(len(pac), -1)
+    dt = np.diff(t)
+    frame_hz = 1e9 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else BIOTAC_FRAME_HZ
+    return FingerSignals(
+        t_ns=t,
+        electrodes=np.asarray(s["electrodes"], dtype=float).reshape(len(t), -1),
+        pdc=np.asarray(s["pdc"], dtype=float).reshape(-1),
+        tac=np.asarray(s["tac"], dtype=float).reshape(-1),
+        tdc=np.asarray(s["tdc"], dtype=float).reshape(-1),
+        pac=pac.reshape(-1),
+        pac_hz=frame_hz * pac.shape[1],
+    )
+
+
+def displacement_mm(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t_ns (T,), disp_mm (T, k)) from the first robot stream with a ``disp_<unit>`` field."""
+    for key in sorted(trial.streams):
+        if not key.startswith("robot/"):
+            continue
+        s = trial.streams[key]
+        for name, values in s.fields.items():
+            if name.startswith("disp_"):
+                unit = name[len("disp_") :]
+                if unit not in _UNITS_MM:
+                    raise InputError(
+                        f"unknown displacement unit {unit!r} (mm, m, um, cm)",
+                        field=f"{key}: {name}",
+                    )
+                v = np.asarray(values, dtype=float)
+                return np.asarray(s.t_ns, np.int64), v.reshape(len(v), -1) * _UNITS_MM[unit]
+    return None
+
+
+def force_n(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
+    for key in sorted(trial.streams):
+        s = trial.streams[key]
+        if "force_n" in s.fields:
+            return np.asarray(s.t_ns, np.int64), np.asarray(s["force_n"], float).reshape(
+                len(s.t_ns), -1
+            )
+    return None
+
+
+# ------------------------------------------------------------------------------ signal pieces
+def window_mean(t_ns: np.ndarray, values: np.ndarray, start_ns: float, end_ns: float) -> np.ndarray:
+    """Mean of the samples within [start, end]; the value interpolated at the middle if none."""
+    sel = (t_ns >= start_ns) & (t_ns <= end_ns)
+    v = values.reshape(len(values), -1)
+    if sel.any():
+        return v[sel].mean(axis=0)
+    mid = 0.5 * (start_ns + end_ns)
+    return np.array([np.interp(mid, t_ns, v[:, j]) for j in range(v.shape[1])])
+
+
+def contact_onset(
+    pdc: np.ndarray, t_ns: np.ndarray, threshold: float, baseline_s: float
+) -> int | None:
+    """Index of the first frame where PDC exceeds its baseline by ``threshold``, else None.
+
+    The baseline is the median PDC over the first ``baseline_s`` (at least the first frame)."""
+    base_sel = t_ns <= t_ns[0] + baseline_s * 1e9
+    base = float(np.median(pdc[base_sel])) if base_sel.any() else float(pdc[0])
+    above = np.flatnonzero(pdc - base > threshold)
+    return int(above[0]) if len(above) else None
+
+
+def bandpass(x: np.ndarray, fs: float, band: Sequence[float], order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth band-pass (``sosfiltfilt``) of a 1-D signal."""
+    lo, hi = float(band[0]), float(band[1])
+    if not 0 < lo < hi < fs / 2:
+        raise InputError(
+            f"band {lo}-{hi} Hz must lie within (0, {fs / 2:g}) Hz for {fs:g} Hz sampling",
+            field="band",
+        )
+    sos = butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos")
+    padlen = 3 * (2 * len(sos) + 1)
+    if len(x) <= padlen:
+        raise InputError(f"vibration signal too short to filter ({len(x)} samples)", field="pac")
+    return sosfiltfilt(sos, x - np.mean(x))
+
+
+def band_power(psd_f: np.ndarray, psd: np.ndarray, lo: float, hi: float) -> float:
+    sel = (psd_f >= lo) & (psd_f <= hi)
+    return float(np.trapezoid(psd[sel], psd_f[sel])) if sel.sum() > 1 else float("nan")
+
+
+# --------------------------------------------------------------------------------- encoder
+class BioTacFeatures(BaseEstimator, TransformerMixin):
+    """Xu's compliance/texture/thermal and richer BioTac features per trial (module docstring).
+
+    ``fit(trials)`` fixes each pair's feature list (``features_``: pair -> column names);
+    ``transform(trials)`` returns a FeatureTable. Nothing is learned from the values, so a saved
+    encoder encodes new trials identically.
+    """
+
+    kind: ClassVar[str] = "biotac"
+
+    def __init__(
+        self,
+        features: str | Sequence[str] | None = None,
+        electrodes: str | Sequence[int] = (18,),
+        onset: str | None = None,
+        onset_threshold: float = 10.0,
+        baseline_s: float = 0.1,
+        compliance_s: float = 4.0,
+        thermal_s: float = 15.0,
+        avg_s: float = 0.5,
+        ref_s: float = 0.05,
+        texture_span: Sequence[float] = (0.25, 0.75),
+        band: Sequence[float] = (20.0, 500.0),
+        bands: Sequence[Sequence[float]] = (
+            (20.0, 50.0),
+            (50.0, 100.0),
+            (100.0, 200.0),
+            (200.0, 500.0),
+        ),
+        filter_order: int = 4,
+        fingers: str = "mean",
+    ):
+        self.features = features
+        self.electrodes = electrodes
+        self.onset = onset
+        self.onset_threshold = onset_threshold
+        self.baseline_s = baseline_s
+        self.compliance_s = compliance_s
+        self.thermal_s = thermal_s
+        self.avg_s = avg_s
+        self.ref_s = ref_s
+        self.texture_span = texture_span
+        self.band = band
+        self.bands = bands
+        self.filter_order = filter_order
+        self.fingers = fingers
+
+    # ------------------------------------------------------------------ configuration
+    def feature_list(self, kind: str) -> tuple[str, ...]:
+        """Feature groups for a movement kind (``features`` param, else the kind's default)."""
+        if self.features is None:
+            if kind not in DEFAULT_FEATURES:
+                raise InputError(
+                    f"no default BioTac feature for movement kind {kind!r} "
+                    f"(defaults: {', '.join(f'{k}={v[0]}' for k, v in DEFAULT_FEATURES.items())}"
+                    "); give features",
+                    field="features",
+                )
+            return DEFAULT_FEATURES[kind]
+        feats = (
+            [f.strip() for f in self.features.split(",")]
+            if isinstance(self.features, str)
+            else list(self.features)
+        )
+        bad = [f for f in feats if f not in FEATURES]
+        if bad or not feats:
+            raise InputError(
+                f"unknown feature {bad[0] if bad else '(none)'!r}; known: {', '.join(FEATURES)}",
+                field="features",
+            )
+        return tuple(feats)
+
+    def _electrode_index(self) -> np.ndarray:
+        e = self.electrodes
+        if isinstance(e, str):
+            if e == "all":
+                return np.arange(BIOTAC_N_ELECTRODES)
+            e = [int(x) for x in e.replace("E", "").split(",")]
+        idx = np.asarray(list(e), dtype=int) - 1
+        if len(idx) == 0 or idx.min() < 0 or idx.max() >= BIOTAC_N_ELECTRODES:
+            raise InputError(
+                f"electrodes are numbered 1..{BIOTAC_N_ELECTRODES}, got {list(e)}",
+                field="electrodes",
+            )
+        return idx
+
+    def _bands(self) -> list[tuple[float, float]]:
+        return [(float(lo), float(hi)) for lo, hi in self.bands]
+
+    def column_names(self, kind: str) -> list[str]:
+        names: list[str] = []
+        for f in self.feature_list(kind):
+            if f == "pac_bands":
+                names += [f"band_{lo:g}_{hi:g}" for lo, hi in self._bands()]
+            elif f == "electrode_deltas":
+                names += [f"e{i + 1}_delta" for i in range(BIOTAC_N_ELECTRODES)]
+            else:
+                names.append(f)
+        return names
+
+    # ------------------------------------------------------------------ extraction
+    def _fingers(self, trial: Trial) -> list[str]:
+        keys = sorted(k for k in trial.streams if k.startswith("biotac/"))
+        if not keys:
+            raise InputError(
+                f"trial {trial.trial_id} has no biotac/* stream "
+                f"(has {', '.join(trial.streams) or 'none'})",
+                field="streams",
+            )
+        if self.fingers in ("mean", "each"):
+            return keys
+        key = f"biotac/{self.fingers}"
+        if key not in keys:
+            raise InputError(
+                f"trial {trial.trial_id} has no finger {self.fingers!r} ({', '.join(keys)})",
+                field="fingers",
+            )
+        return [key]
+
+    def finger_features(self, trial: Trial, key: str) -> dict[str, float]:
+        """Feature values of one finger of one trial, by column name."""
+        kind = trial.movement.kind
+        sig = finger_signals(trial, key)
+        t = sig.t_ns
+        if len(t) < 2:
+            raise InputError(f"trial {trial.trial_id}: {key} has {len(t)} frames", field=key)
+        mode = self.onset or DEFAULT_ONSET.get(kind, "auto")
+        if mode not in ("pdc", "auto", "start"):
+            raise InputError(f"onset must be 'pdc', 'auto' or 'start', got {mode!r}", field="onset")
+        i_on = (
+            0
+            if mode == "start"
+            else contact_onset(sig.pdc, t, self.onset_threshold, self.baseline_s)
+        )
+        if i_on is None:
+            if mode == "pdc":
+                raise InputError(
+                    f"trial {trial.trial_id}: PDC never rises {self.onset_threshold:g} counts "
+                    "above its baseline (no contact)",
+                    field=f"{key}: pdc",
+                )
+            i_on = 0
+        t_on, t_end = float(t[i_on]), float(t[-1])
+        ref = (t_on, t_on + self.ref_s * 1e9)
+
+        def read(at_s: float) -> tuple[float, float]:
+            end = min(t_on + at_s * 1e9, t_end)
+            return end - self.avg_s * 1e9, end
+
+        out: dict[str, float] = {}
+        names = self.feature_list(kind)
+        if {"compliance", "electrodes_total", "electrode_deltas", "pdc_delta"} & set(names):
+            win = read(self.compliance_s)
+            dE = window_mean(t, sig.electrodes, *win) - window_mean(t, sig.electrodes, *ref)
+            if "compliance" in names:
+                disp = displacement_mm(trial)
+                if disp is None:
+                    raise InputError(
+                        f"trial {trial.trial_id}: compliance needs a robot/* stream with "
+                        "a disp_<unit> field",
+                        field="robot/*: disp_*",
+                    )
+                td, d = disp
+                dd = float(np.linalg.norm(window_mean(td, d, *win) - window_mean(td, d, *ref)))
+                dEsum = float(np.abs(dE[self._electrode_index()]).sum())
+                out["compliance"] = float(np.log((dEsum + 1.0) / (dd + 1e-3)))
+            if "electrodes_total" in names:
+                out["electrodes_total"] = float(np.abs(dE).sum())
+            if "electrode_deltas" in names:
+                out.update({f"e{i + 1}_delta": float(v) for i, v in enumerate(dE)})
+            if "pdc_delta" in names:
+                base_sel = t <= t[0] + self.baseline_s * 1e9
+                out["pdc_delta"] = float(
+                    window_mean(t, sig.pdc, *win)[0] - np.median(sig.pdc[base_sel])
+                )
+        if {"thermal", "thermal_mean", "tdc_delta"} & set(names):
+            win = read(self.thermal_s)
+            tac_ref = float(window_mean(t, sig.tac, *ref)[0])
+            if "thermal" in names:
+                out["thermal"] = float(window_mean(t, sig.tac, *win)[0]) - tac_ref
+            if "thermal_mean" in names:
+                out["thermal_mean"] = float(window_mean(t, sig.tac, t_on, win[1])[0]) - tac_ref
+            if "tdc_delta" in names:
+                out["tdc_delta"] = float(
+                    window_mean(t, sig.tdc, *win)[0] - window_mean(t, sig.tdc, *ref)[0]
+                )
+        if {"texture", "roughness", "fineness", "pac_bands", "traction"} & set(names):
+            out.update(self._vibration(trial, sig, i_on, names))
+        return out
+
+    def _span(self, n: int) -> slice:
+        a, b = (float(v) for v in self.texture_span)
+        if not 0.0 <= a < b <= 1.0:
+            raise InputError(
+                f"texture_span must be 0 <= start < end <= 1, got {self.texture_span}",
+                field="texture_span",
+            )
+        start = round(a * n)
+        return slice(start, max(round(b * n), start + 1))
+
+    def _vibration(
+        self, trial: Trial, sig: FingerSignals, i_on: int, names: Sequence[str]
+    ) -> dict[str, float]:
+        per = len(sig.pac) // len(sig.t_ns)
+        x = sig.pac[i_on * per :]
+        span = self._span(len(x))
+        y = bandpass(x, sig.pac_hz, self.band, self.filter_order)[span]
+        out: dict[str, float] = {}
+        if "texture" in names:
+            out["texture"] = float(np.log10(np.var(y)))
+        if {"roughness", "fineness", "pac_bands"} & set(names):
+            f, p = welch(y, fs=sig.pac_hz, nperseg=min(len(y), 256))
+            lo, hi = (float(v) for v in self.band)
+            sel = (f >= lo) & (f <= hi)
+            if "roughness" in names:
+                out["roughness"] = float(np.log10(band_power(f, p, lo, hi)))
+            if "fineness" in names:
+                out["fineness"] = float(np.sum(f[sel] * p[sel]) / np.sum(p[sel]))
+            if "pac_bands" in names:
+                out.update(
+                    {
+                        f"band_{a:g}_{b:g}": float(np.log10(band_power(f, p, a, b)))
+                        for a, b in self._bands()
+                    }
+                )
+        if "traction" in names:
+            fr = force_n(trial)
+            if fr is None:
+                raise InputError(
+                    f"trial {trial.trial_id}: traction needs a force_n (T, 3) field",
+                    field="force_n",
+                )
+            tf, F = fr
+            fspan = self._span(int(np.sum(tf >= sig.t_ns[i_on])))
+            Fc = F[tf >= sig.t_ns[i_on]][fspan]
+            out["traction"] = float(
+                np.linalg.norm(Fc[:, :2], axis=1).mean() / np.abs(Fc[:, 2]).mean()
+            )
+        return out
+
+    def extract(self, trial: Trial) -> np.ndarray:
+        """(d,) feature values of one trial in ``column_names`` order (fingers combined)."""
+        names = self.column_names(trial.movement.kind)
+        keys = self._fingers(trial)
+        per = [self.finger_features(trial, k) for k in keys]
+        vals = np.array([[f[n] for n in names] for f in per])
+        if self.fingers == "each":
+            return vals.reshape(-1)
+        return vals.mean(axis=0)
+
+    def _pair_names(self, trial: Trial) -> list[str]:
+        names = self.column_names(trial.movement.kind)
+        if self.fingers == "each":
+            return [f"{n}[{k.split('/', 1)[1]}]" for k in self._fingers(trial) for n in names]
+        return names
+
+    # ------------------------------------------------------------------ sklearn contract
+    def fit(self, trials: Sequence[Trial], y: Any | None = None) -> BioTacFeatures:
+        trials = check_data(trials)
+        if isinstance(trials, FeatureTable):
+            raise InputError("BioTac features are computed from trials, not from a features table")
+        self._electrode_index()
+        feats: dict[str, list[str]] = {}
+        for t in trials:
+            names = self._pair_names(t)
+            if feats.setdefault(t.pair, names) != names:
+                raise InputError(
+                    f"pair {t.pair}: trials differ in movement kind or fingers", field="pair"
+                )
+        self.features_ = feats
+        return self
+
+    def transform(self, trials: Sequence[Trial], progress: Any | None = None) -> FeatureTable:
+        if not hasattr(self, "features_"):
+            raise NotFittedError(
+                "this BioTacFeatures is not fitted yet: call fit() or load a saved encoder"
+            )
+        trials = check_data(trials)
+        if isinstance(trials, FeatureTable):
+            raise InputError("BioTac features are computed from trials, not from a features table")
+        rows = rows_of(trials)
+        pair = rows.pair
+        names: dict[str, list[str]] = {}
+        values: list[np.ndarray] = []
+        for t in trials:
+            nm = self.features_.get(t.pair) or self._pair_names(t)
+            if names.setdefault(t.pair, nm) != self._pair_names(t):
+                raise InputError(
+                    f"trial {t.trial_id}: pair {t.pair} encodes as {names[t.pair]}", field="pair"
+                )
+            values.append(self.extract(t))
+            if progress is not None:
+                progress(1)
+        blocks = {
+            p: np.vstack([v for v, q in zip(values, pair, strict=True) if q == p]) for p in names
+        }
+        return rows.table(concat_features(blocks, pair), names, self.to_dict())
+
+    def fit_transform(
+        self, trials: Sequence[Trial], y: Any | None = None, **_: Any
+    ) -> FeatureTable:
+        trials = check_data(trials)
+        return self.fit(trials).transform(trials)
+
+    def prepare(self, trials: Sequence[Trial]) -> FeatureTable:
+        """The features of every trial: nothing is learned from values, so evaluation splits
+        can share them (``tacticli.evaluate``)."""
+        return self.fit_transform(trials)
+
+    def to_dict(self) -> dict[str, Any]:
+        if not hasattr(self, "features_"):
+            raise NotFittedError("this BioTacFeatures is not fitted yet")
+        params = self.get_params()
+        params["texture_span"] = list(params["texture_span"])
+        params["band"] = list(params["band"])
+        params["bands"] = [list(b) for b in params["bands"]]
+        if not isinstance(params["electrodes"], str):
+            params["electrodes"] = [int(e) for e in params["electrodes"]]
+        if params["features"] is not None and not isinstance(params["features"], str):
+            params["features"] = list(params["features"])
+        return {
+            "kind": self.kind,
+            "params": params,
+            "pairs": {p: list(v) for p, v in self.features_.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> BioTacFeatures:
+        p = dict(d.get("params", {}))
+        for key in ("texture_span", "band"):
+            if key in p:
+                p[key] = tuple(p[key])
+        if "bands" in p:
+            p["bands"] = tuple(tuple(b) for b in p["bands"])
+        if isinstance(p.get("electrodes"), list):
+            p["electrodes"] = tuple(p["electrodes"])
+        enc = cls(**p)
+        enc.features_ = {k: list(v) for k, v in dict(d.get("pairs", {})).items()}
+        return enc

@@ -1,0 +1,141 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from tacticli.errors import FormatError, InputError
+from tacticli.features import ENCODER_KEY, FeatureTable, read_table, sidecar_path, write_table
+
+
+def _table(encoder=None) -> FeatureTable:
+    # two pairs with different dimensions: press (1-D) and slide (3-D)
+    X = np.full((5, 3), np.nan)
+    X[:2, 0] = [1.5, -2.25]
+    X[2:, :] = np.arange(9, dtype=float).reshape(3, 3) / 7
+    return FeatureTable(
+        trial_id=["t0", "t1", "t2", "t3", "t4"],
+        object=["foam", "steel", "foam", "steel", "cork"],
+        movement=["press", "press", "slide", "slide", "slide"],
+        morphology=["none"] * 5,
+        X=X,
+        labels={"compliance": ["soft", "rigid", "soft", "rigid", ""]},
+        session=["d1", "d1", "d2", "d2", "d2"],
+        duration_s=[4.0, 4.0, 2.0, 2.0, 2.0],
+        feature_names={
+            "press@none": ["compliance"],
+            "slide@none": ["texture", "fineness", "roughness"],
+        },
+        encoder=encoder,
+    )
+
+
+@pytest.mark.parametrize("ext", ["parquet", "csv"])
+def test_round_trip_keeps_values_labels_names_and_encoder(tmp_path, ext):
+    enc = {"kind": "biotac", "params": {"features": None}, "pairs": {"press@none": ["compliance"]}}
+    t = _table(enc)
+    path = write_table(t, tmp_path / f"x.features.{ext}")
+    back = read_table(path)
+    np.testing.assert_array_equal(back.X, t.X)  # bit exact, NaN padding included
+    assert back.trial_id.tolist() == t.trial_id.tolist()
+    assert back.pairs == ["press@none", "slide@none"]
+    assert back.tasks == ["compliance"]
+    assert back.labels["compliance"].tolist() == ["soft", "rigid", "soft", "rigid", ""]
+    assert back.session.tolist() == ["d1", "d1", "d2", "d2", "d2"]
+    assert back.duration_s.tolist() == [4.0, 4.0, 2.0, 2.0, 2.0]
+    assert back.encoder == enc
+    assert back.names_for("slide@none") == ["texture", "fineness", "roughness"]
+    assert back.X_for("press@none").shape == (2, 1)
+    assert back.X_for("slide@none").shape == (3, 3)
+    if ext == "csv":
+        assert sidecar_path(path).name == "x.features.encoder.json"
+        assert json.loads(sidecar_path(path).read_text())["encoder"] == enc
+    else:
+        assert json.loads(pq.read_schema(path).metadata[ENCODER_KEY.encode()]) == enc
+
+
+def test_csv_without_encoder_removes_a_stale_sidecar(tmp_path):
+    path = tmp_path / "x.csv"
+    write_table(_table({"kind": "pca", "pairs": {}}), path)
+    assert sidecar_path(path).exists()
+    t = _table()
+    write_table(FeatureTable(**{**t.__dict__, "feature_names": {}}), path)
+    assert not sidecar_path(path).exists()
+    assert read_table(path).encoder is None
+
+
+def test_hand_written_minimal_csv(tmp_path):
+    p = tmp_path / "hand.csv"
+    p.write_text("object,pair,f0\nfoam,press,0.5\nsteel,press,2.0\n")
+    t = read_table(p)
+    assert t.pairs == ["press@none"]  # a pair without '@' has no morphology
+    assert t.trial_id.tolist() == ["row0", "row1"]
+    assert t.session.tolist() == ["0", "0"]
+    assert np.isnan(t.duration_s).all()
+    assert t.tasks == []
+    np.testing.assert_array_equal(t.X_for("press@none"), [[0.5], [2.0]])
+
+
+def test_hand_written_csv_with_movement_morphology_and_labels(tmp_path):
+    p = tmp_path / "hand.csv"
+    p.write_text(
+        "movement,morphology,object,label:texture,stiffness,f0,f1\n"
+        "a1,3mm,rrh,rough,hard,1,2\n"
+        "a1,3mm,ssh,smooth,hard,3,4\n"
+        "a2,,rrh,rough,hard,5,\n"
+    )
+    t = read_table(p)
+    assert t.pairs == ["a1@3mm", "a2@none"]
+    assert t.tasks == ["stiffness", "texture"]
+    assert t.y_for("texture", "a1@3mm").tolist() == ["rough", "smooth"]
+    assert t.X_for("a2@none").tolist() == [[5.0]]
+    assert t.n_features("a1@3mm") == 2
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "words"),
+    [
+        ("pair,f0\np,1\n", "object", "required"),
+        ("object,f0\na,1\n", "pair", "movement"),
+        ("object,pair,x\na,p,1\n", "f0", "f0"),
+        ("object,pair,f0,f2\na,p,1,2\n", "f1", "gaps"),
+        ("object,pair,f0\na,p,abc\n", "f0", "row 2"),
+        ("object,pair,f0,f1\na,p,1,2\nb,p,1,\n", "f1", "row 3"),
+        ("object,pair,movement,f0\na,x@none,y,1\n", "pair", "disagrees"),
+        ("object,pair,f0\n,p,1\n", "object", "empty"),
+        ("object,pair,f0\na,p,1,2\n", None, "cells"),
+    ],
+)
+def test_bad_csv_names_file_and_column(tmp_path, text, field, words):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(FormatError) as err:
+        read_table(p)
+    msg = str(err.value)
+    assert str(p) in msg and words in msg
+    if field is not None:
+        assert err.value.field == field
+
+
+def test_unknown_extension_and_missing_file(tmp_path):
+    with pytest.raises(InputError, match=r"parquet or \.csv"):
+        write_table(_table(), tmp_path / "x.txt")
+    with pytest.raises(InputError, match="no such file"):
+        read_table(tmp_path / "none.parquet")
+    bad = tmp_path / "broken.parquet"
+    bad.write_bytes(b"not parquet")
+    with pytest.raises(FormatError, match="Parquet"):
+        read_table(bad)
+
+
+def test_subset_and_unknown_task_or_pair():
+    t = _table()
+    s = t.subset(t.object == "foam")
+    assert s.trial_id.tolist() == ["t0", "t2"]
+    assert s.labels["compliance"].tolist() == ["soft", "soft"]
+    with pytest.raises(InputError, match="no task 'colour'"):
+        t.y_for("colour")
+    with pytest.raises(InputError, match="no trials of pair"):
+        t.X_for("tap@none")
