@@ -102,6 +102,7 @@ class Step:
     params: Mapping[str, Any]
     mark: Mark
     marks: Mapping[str, Mark] = field(default_factory=dict)
+    index: int = 0  # position in the recipe's list of steps
 
 
 @dataclass(frozen=True)
@@ -184,9 +185,10 @@ def _check_type(value: Any, opt: Option) -> str | None:
             if isinstance(v, int | float) and (
                 (opt.min is not None and v < opt.min) or (opt.max is not None and v > opt.max)
             ):
-                lo = "-inf" if opt.min is None else opt.min
-                hi = "inf" if opt.max is None else opt.max
-                return f"expected a value in [{lo}, {hi}], got {v!r}"
+                lo = None if opt.min is None else f"{opt.min:g}"
+                hi = None if opt.max is None else f"{opt.max:g}"
+                rng = f"in [{lo}, {hi}]" if lo and hi else (f">= {lo}" if lo else f"<= {hi}")
+                return f"expected a value {rng}, got {v!r}"
     return None
 
 
@@ -276,7 +278,7 @@ def load_recipe(
                 f"duplicate step id {sid!r} (first at {seen[sid]}); give one of them an 'id'",
             )
         seen[sid] = _mark(knode, file)
-        steps.append(Step(sid, kind, params, _mark(knode, file), marks))
+        steps.append(Step(sid, kind, params, _mark(knode, file), marks, i))
 
     # --set step.option=value
     by_id = {s.id: s for s in steps}
@@ -298,6 +300,7 @@ def load_recipe(
             {**s.params, opt: _coerce_set(raw)},
             s.mark,
             {**s.marks, opt: Mark("--set", 1, 1)},
+            s.index,
         )
     steps = [by_id[s.id] for s in steps]
 
@@ -316,8 +319,8 @@ def load_recipe(
             else v
             for k, v in s0.params.items()
         }
-        s = steps[i] = Step(s0.id, s0.kind, params, s0.mark, s0.marks)
-        where = f"steps[{i}].{s.kind}"
+        s = steps[i] = Step(s0.id, s0.kind, params, s0.mark, s0.marks, s0.index)
+        where = f"steps[{s.index}].{s.kind}"
         for name, value in s.params.items():
             mark = s.marks.get(name, s.mark)
             if name not in opts:

@@ -1,0 +1,238 @@
+"""``tacticli fit``, ``rank``, ``classify``: beliefs from a features table, rankings, posteriors."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+import numpy as np
+
+from tacticli.beliefs import (
+    COVARIANCES,
+    DENSITIES,
+    classify_table,
+    fit_table,
+    read_beliefs,
+    write_beliefs,
+)
+from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli.encode import filter_options, is_table, load_input
+from tacticli.errors import InputError
+from tacticli.explore import rank as rank_pairs
+
+
+def _table(path: str, filters: dict[str, Any]):
+    if not is_table(path):
+        raise InputError(
+            "expected a features table (.parquet or .csv); run `tacticli encode` first", path=path
+        )
+    return load_input(path, filters)
+
+
+def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, Any]:
+    out = {}
+    for v in values:
+        key, sep, val = v.rpartition("=")
+        if not sep or not key:
+            raise InputError(f"expected NAME=VALUE, got {v!r}", field=option)
+        try:
+            out[key] = cast(val)
+        except ValueError:
+            raise InputError(f"expected a number after '=', got {v!r}", field=option) from None
+    return out
+
+
+@click.command()
+@click.argument("table", type=click.Path(exists=True, dir_okay=False))
+@click.option("--task", required=True, help="Label column whose classes the beliefs separate.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Beliefs file to write (.json).",
+)
+@click.option("--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True)
+@click.option("--density", type=click.Choice(DENSITIES), default="gaussian", show_default=True)
+@click.option(
+    "--shrinkage",
+    type=click.FloatRange(0, 1),
+    default=None,
+    help="Fixed shrinkage (default Ledoit-Wolf).",
+)
+@click.option(
+    "--reg",
+    type=click.FloatRange(0),
+    default=1e-6,
+    show_default=True,
+    help="Ridge, relative to scale.",
+)
+@click.option(
+    "--half-life",
+    type=click.FloatRange(0, min_open=True),
+    default=None,
+    help="Forget old sessions: weight 0.5**(age/half-life), age in sessions back from the newest.",
+)
+@filter_options
+@json_option
+def fit(
+    table: str,
+    task: str,
+    output: str,
+    covariance: str,
+    density: str,
+    shrinkage: float | None,
+    reg: float,
+    half_life: float | None,
+    as_json: bool,
+    **filters: Any,
+) -> None:
+    """Fit one class-conditional belief per (movement, morphology) pair and save it.
+
+    \b
+    tacticli fit scimeca.features.parquet --task texture -o texture.beliefs.json
+    tacticli fit xu.features.csv --task object --density student --half-life 2 -o xu.beliefs.json
+    """
+    ft = _table(table, filters)
+    beliefs = fit_table(
+        ft,
+        task,
+        half_life=half_life,
+        covariance=covariance,
+        density=density,
+        shrinkage=shrinkage,
+        reg=reg,
+    )
+    durations = {}
+    for p in beliefs.pairs_.tolist():
+        d = ft.duration_s[ft.rows(p)]
+        if np.isfinite(d).any():
+            durations[p] = float(np.nanmedian(d))
+    write_beliefs(output, beliefs, task=task, source=str(table), durations_s=durations)
+    counts = beliefs.counts_
+    rows = [
+        {
+            "pair": p,
+            "dims": int(d),
+            "trials": int(c.sum()),
+            "classes": int((c > 0).sum()),
+            "min_per_class": int(c.min()),
+        }
+        for p, d, c in zip(beliefs.pairs_.tolist(), beliefs.n_features_, counts, strict=True)
+    ]
+    if as_json:
+        echo_json(
+            {"output": output, "task": task, "classes": beliefs.classes_.tolist(), "pairs": rows}
+        )
+        return
+    echo_table(rows)
+    click.echo(f"\n{len(rows)} pairs, classes {', '.join(map(str, beliefs.classes_))} -> {output}")
+
+
+@click.command()
+@click.argument("beliefs_file", type=click.Path(exists=True, dir_okay=False))
+@click.option("--prior", multiple=True, help="CLASS=P (repeatable; default uniform; normalised).")
+@click.option(
+    "--sampled",
+    multiple=True,
+    help="PAIR=N: times the pair was already sampled (biased benefit; default 1).",
+)
+@click.option(
+    "--info-samples",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="Monte Carlo draws per class for the expected information gain (0 = skip).",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --info-samples.")
+@click.option("--top", type=click.IntRange(1), default=None, help="Show only the best N pairs.")
+@json_option
+def rank(
+    beliefs_file: str,
+    prior: tuple[str, ...],
+    sampled: tuple[str, ...],
+    info_samples: int,
+    seed: int,
+    top: int | None,
+    as_json: bool,
+) -> None:
+    """Rank pairs by how well they separate the classes (Bhattacharyya confusion, best first).
+
+    b_hat is Scimeca's unbiased benefit (eq. 9), b_biased the discounted one (eq. 10), u Xu's
+    predicted uncertainty (1 - b_hat), per_second the benefit above chance per second of robot time.
+
+    \b
+    tacticli rank texture.beliefs.json --top 5
+    tacticli rank xu.beliefs.json --prior copper=0.5 --prior wood=0.5 --info-samples 500 --json
+    """
+    beliefs, meta = read_beliefs(beliefs_file)
+    pr = _assignments(prior, "--prior") or None
+    n = None
+    if sampled:
+        n = {p: 1.0 for p in beliefs.pairs_.tolist()} | _assignments(sampled, "--sampled")
+    durations = meta.get("durations_s") or {}
+    dur = durations if durations and all(p in durations for p in beliefs.pairs_.tolist()) else None
+    ranked = rank_pairs(
+        beliefs,
+        prior=pr,
+        n_sampled=n,
+        durations_s=dur,
+        rng=np.random.default_rng(seed),
+        n_info_samples=info_samples,
+    )
+    ranked = ranked[:top] if top else ranked
+    if as_json:
+        echo_json(
+            {
+                "beliefs": beliefs_file,
+                "task": meta.get("task"),
+                "classes": beliefs.classes_.tolist(),
+                "ranking": [r.to_dict() for r in ranked],
+            }
+        )
+        return
+    cols = ["rank", "pair", "b_hat", "b_biased", "u", "n"]
+    cols += ["info_gain"] if info_samples else []
+    cols += ["duration_s", "per_second"] if dur else []
+    echo_table([{"rank": i + 1, **r.to_dict()} for i, r in enumerate(ranked)], cols)
+
+
+@click.command()
+@click.argument("beliefs_file", type=click.Path(exists=True, dir_okay=False))
+@click.argument("table", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "--per-object",
+    is_flag=True,
+    help="One posterior per object from all its trials (summed log-likelihoods).",
+)
+@filter_options
+@json_option
+def classify(
+    beliefs_file: str, table: str, per_object: bool, as_json: bool, **filters: Any
+) -> None:
+    """Posterior class of each trial (or object) of a features table under saved beliefs.
+
+    \b
+    tacticli classify texture.beliefs.json held-out.features.parquet
+    tacticli classify xu.beliefs.json day2.features.csv --per-object --json
+    """
+    beliefs, meta = read_beliefs(beliefs_file)
+    result = classify_table(
+        beliefs, _table(table, filters), meta.get("task"), per_object=per_object
+    )
+    if as_json:
+        echo_json({"beliefs": beliefs_file, "table": table, "task": meta.get("task"), **result})
+        return
+    rows = [
+        {
+            **r,
+            "pairs": ",".join(r["pairs"]) if len(r["pairs"]) <= 3 else f"{len(r['pairs'])} pairs",
+            "true": r["true"] or "",
+        }
+        for r in result["rows"]
+    ]
+    echo_table(rows, ["id", "pairs", "true", "predicted", "p"])
+    if result["accuracy"] is not None:
+        scored = sum(r["true"] is not None for r in result["rows"])
+        what = "objects" if per_object else "trials"
+        click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")

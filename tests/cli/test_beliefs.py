@@ -1,0 +1,126 @@
+"""``tacticli fit``, ``rank``, ``classify`` on a simulated features table (click CliRunner)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tacticli.beliefs import read_beliefs
+from tacticli.cli.main import cli
+from tacticli.explore import rank
+from tacticli.features import FeatureTable, write_table
+
+
+@pytest.fixture(scope="module")
+def table_path(tmp_path_factory):
+    """Two pairs: 'press@none' (1-D) separates soft from hard, 'slide@none' (3-D) barely does."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for obj, cls in (("foam", "soft"), ("sponge", "soft"), ("steel", "hard"), ("wood", "hard")):
+        for pair, dur, d, sep in (("press", 4.0, 1, 5.0), ("slide", 2.0, 3, 0.3)):
+            for t in range(6):
+                x = np.full(3, np.nan)
+                x[:d] = rng.normal(size=d) + (sep if cls == "hard" else 0.0)
+                rows.append((f"{obj}-{pair}-{t}", obj, pair, cls, x, dur, str(t % 2)))
+    ft = FeatureTable(
+        trial_id=[r[0] for r in rows],
+        object=[r[1] for r in rows],
+        movement=[r[2] for r in rows],
+        morphology=["none"] * len(rows),
+        X=np.stack([r[4] for r in rows]),
+        labels={"stiffness": np.asarray([r[3] for r in rows])},
+        session=[r[6] for r in rows],
+        duration_s=[r[5] for r in rows],
+    )
+    path = tmp_path_factory.mktemp("tbl") / "sim.features.csv"
+    write_table(ft, path)
+    return path
+
+
+def _run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_fit_rank_classify(table_path, tmp_path):
+    out = tmp_path / "b.json"
+    res = _run(
+        "fit", table_path, "--task", "stiffness", "-o", out, "--covariance", "shrunk", "--json"
+    )
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    assert info["classes"] == ["hard", "soft"]
+    assert {p["pair"]: p["dims"] for p in info["pairs"]} == {"press@none": 1, "slide@none": 3}
+    beliefs, meta = read_beliefs(out)
+    assert meta["task"] == "stiffness" and meta["durations_s"] == {
+        "press@none": 4.0,
+        "slide@none": 2.0,
+    }
+    assert beliefs.covariance == "shrunk"
+
+    res = _run("rank", out)
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    assert lines[0].split()[:3] == ["rank", "pair", "b_hat"] and "per_second" in lines[0]
+    assert lines[2].split()[1] == "press@none"
+    res = _run("rank", out, "--json", "--info-samples", "100", "--sampled", "press@none=50")
+    ranking = json.loads(res.output)["ranking"]
+    ref = {r.pair: r for r in rank(beliefs)}
+    for r in ranking:
+        assert r["b_hat"] == pytest.approx(ref[r["pair"]].b_hat)
+        assert r["info_gain"] is not None
+    assert ranking[0]["pair"] == "slide@none"  # sampled 50 times, the press pair is discounted
+    res = _run("rank", out, "--prior", "hard=1", "--json")
+    assert all(r["b_hat"] == pytest.approx(1.0) for r in json.loads(res.output)["ranking"])
+
+    res = _run("classify", out, table_path)
+    assert res.exit_code == 0, res.output
+    assert "accuracy" in res.output.splitlines()[-1]
+    res = _run("classify", out, table_path, "--per-object", "--json")
+    doc = json.loads(res.output)
+    assert doc["accuracy"] == 1.0
+    assert {r["id"]: r["predicted"] for r in doc["rows"]} == {
+        "foam": "soft",
+        "sponge": "soft",
+        "steel": "hard",
+        "wood": "hard",
+    }
+    res = _run("classify", out, table_path, "--movement", "slide", "--json")
+    assert {tuple(r["pairs"]) for r in json.loads(res.output)["rows"]} == {("slide@none",)}
+
+
+def test_fit_with_half_life_weights_sessions(table_path, tmp_path):
+    out = tmp_path / "w.json"
+    assert (
+        _run("fit", table_path, "--task", "stiffness", "-o", out, "--half-life", "1").exit_code == 0
+    )
+    beliefs, _ = read_beliefs(out)
+    w = beliefs.weights_  # per class: 6 trials of session "0" (older, weight 0.5), 6 of "1"
+    np.testing.assert_allclose(w, 6 * 0.5 + 6 * 1.0)
+
+
+def test_errors_are_one_line(table_path, tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(
+        cli, ["fit", str(table_path), "--task", "colour", "-o", str(tmp_path / "x.json")]
+    )
+    assert res.exit_code == 2 and "error:" in res.output and "colour" in res.output
+    assert "Traceback" not in res.output
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something else"}')
+    res = runner.invoke(cli, ["rank", str(bad)])
+    assert res.exit_code == 2 and "bad.json" in res.output and "format" in res.output
+    out = tmp_path / "b.json"
+    runner.invoke(
+        cli, ["fit", str(table_path), "--task", "stiffness", "-o", str(out), "--movement", "press"]
+    )
+    res = runner.invoke(cli, ["classify", str(out), str(table_path)])
+    assert res.exit_code == 2 and "slide@none" in res.output and "pair" in res.output
+    res = runner.invoke(cli, ["rank", str(out), "--prior", "hard"])
+    assert res.exit_code == 2 and "--prior" in res.output
+    res = runner.invoke(
+        cli, ["fit", str(out), "--task", "stiffness", "-o", str(tmp_path / "y.json")]
+    )
+    assert res.exit_code == 2 and "features table" in res.output

@@ -1,0 +1,168 @@
+"""Recipes: validation with file:line:column, overrides, caching, reports (issue 7)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from tacticli import __version__
+from tacticli.cli.main import cli
+from tacticli.errors import RecipeError
+from tacticli.recipes import load_recipe, run_recipe
+
+SMALL = """\
+name: small
+output: {out}
+steps:
+  - acquire:
+      rig: cyskin
+      repeats: 3
+      seed: 1
+      morphologies: [0mm, 3mm]
+      Ax: [2.5]
+      Ay: [0]
+      output: sim.mcap
+  - encode:
+      method: pca
+      input: acquire
+      output: sim.features.csv
+  - fit:
+      input: encode
+      task: texture
+  - rank:
+      input: fit
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "r.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def problems(tmp_path: Path, text: str, *overrides: str) -> str:
+    p = write(tmp_path, text)
+    with pytest.raises(RecipeError) as e:
+        load_recipe(p, overrides)
+    return str(e.value).replace(str(p), "R")
+
+
+def test_unknown_key_is_reported_with_line_and_column(tmp_path: Path) -> None:
+    text = "steps:\n  - acquire:\n      rig: cyskin\n      repeat: 3\n"
+    msg = problems(tmp_path, text)
+    assert msg == (
+        "1 problem in recipe:\n  R:4:15: steps[0].acquire.repeat: unknown option; expected one "
+        "of Ax, Ay, Az, morphologies, objects, output, repeats, rig, seed, session, wx, wy, wz"
+    )
+
+
+def test_wrong_type_and_impossible_value_reported_together(tmp_path: Path) -> None:
+    text = (
+        "steps:\n"
+        "  - acquire: {rig: cyskin, repeats: many}\n"
+        "  - encode: {method: pca, input: acquire, components: 0}\n"
+    )
+    msg = problems(tmp_path, text)
+    assert msg.splitlines() == [
+        "2 problems in recipe:",
+        "  R:2:37: steps[0].acquire.repeats: expected an integer, got 'many'",
+        "  R:3:55: steps[1].encode.components: expected a value >= 1, got 0",
+    ]
+
+
+def test_missing_input_and_missing_required(tmp_path: Path) -> None:
+    text = "steps:\n  - fit: {input: nowhere.parquet}\n"
+    msg = problems(tmp_path, text)
+    assert msg.splitlines() == [
+        "2 problems in recipe:",
+        "  R:2:18: steps[0].fit.input: expected an earlier step id or an existing file, "
+        "got 'nowhere.parquet'",
+        "  R:2:5: steps[0].fit.task: missing required option",
+    ]
+
+
+def test_unknown_step_and_choice(tmp_path: Path) -> None:
+    msg = problems(tmp_path, "steps:\n  - train: {}\n  - acquire: {rig: glove}\n")
+    assert msg.splitlines() == [
+        "2 problems in recipe:",
+        "  R:2:5: steps[0]: unknown step 'train'; expected one of acquire, encode, evaluate, "
+        "fit, import, rank, replay, view",
+        "  R:3:20: steps[1].acquire.rig: expected one of cyskin, biotac, got 'glove'",
+    ]
+
+
+def test_top_level_and_yaml_errors(tmp_path: Path) -> None:
+    assert problems(tmp_path, "name: x\n") == (
+        "1 problem in recipe:\n  R:1:1: steps: missing; a recipe needs a list of steps"
+    )
+    assert problems(tmp_path, "stepz: []\nsteps: [{acquire: {rig: cyskin}}]\n") == (
+        "1 problem in recipe:\n  R:1:1: stepz: unknown key; expected one of description, "
+        "name, output, rrd, steps"
+    )
+    assert problems(tmp_path, "steps: [\n").startswith("R:2:1: not valid YAML")
+
+
+def test_duplicate_ids_and_bad_set(tmp_path: Path) -> None:
+    text = "steps:\n  - acquire: {rig: cyskin}\n  - acquire: {rig: biotac}\n"
+    msg = problems(tmp_path, text)
+    assert "R:3:5: steps[1]: duplicate step id 'acquire' (first at R:2:5)" in msg
+    text = "steps:\n  - acquire: {rig: cyskin}\n"
+    assert problems(tmp_path, text, "replay.seeds=3", "acquire.repeats=-1").splitlines() == [
+        "2 problems in recipe:",
+        "  --set:1:1: replay.seeds=3: no step 'replay'; steps are acquire",
+        "  --set:1:1: steps[0].acquire.repeats: expected a value >= 1, got -1",
+    ]
+
+
+def test_cli_reports_recipe_errors_in_one_go_without_traceback(tmp_path: Path) -> None:
+    p = write(tmp_path, "steps:\n  - acquire: {rig: cyskin, repeats: -2, seed: x}\n")
+    res = CliRunner().invoke(cli, ["run", str(p)])
+    assert res.exit_code == 2
+    assert "Traceback" not in res.output
+    assert "repeats: expected a value >= 1, got -2" in res.output
+    assert "seed: expected an integer, got 'x'" in res.output
+
+
+def test_run_caches_overrides_and_reports(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    p = write(tmp_path, SMALL.format(out=out))
+    dry = CliRunner().invoke(cli, ["run", str(p), "--dry-run", "--set", "fit.covariance=diag"])
+    assert dry.exit_code == 0, dry.output
+    assert "covariance=diag" in dry.output and not out.exists()
+
+    recipe = load_recipe(p)
+    first = run_recipe(recipe, echo=lambda _m: None)
+    assert [s["cached"] for s in first["steps"]] == [False] * 4
+    assert first["tacticli_version"] == __version__ and first["recipe_hash"] == recipe.hash
+    assert (out / "sim.mcap").exists() and (out / "sim.features.csv").exists()
+    report = json.loads((out / "report.json").read_text())
+    assert report["steps"][0]["summary"]["trials"] == 8 * 2 * 3
+    assert report["steps"][3]["summary"]["best_pair"].endswith(("@0mm", "@3mm"))
+    assert "## rank: ranking (texture)" in (out / "report.md").read_text()
+
+    again = run_recipe(load_recipe(p), echo=lambda _m: None)
+    assert [s["cached"] for s in again["steps"]] == [True] * 4
+    assert again["steps"][3]["summary"] == first["steps"][3]["summary"]
+
+    # an override changes that step and everything after it, nothing before
+    changed = load_recipe(p, ["fit.covariance=diag"])
+    assert changed.hash != recipe.hash
+    third = run_recipe(changed, echo=lambda _m: None)
+    assert [s["cached"] for s in third["steps"]] == [True, True, False, False]
+
+    # a deleted output file is rebuilt, not trusted from the cache
+    (out / "sim.features.csv").unlink()
+    fourth = run_recipe(load_recipe(p), echo=lambda _m: None)
+    assert [s["cached"] for s in fourth["steps"]][:2] == [True, False]
+    assert (out / "sim.features.csv").exists()
+
+
+def test_every_shipped_recipe_validates() -> None:
+    root = Path(__file__).resolve().parent.parent / "recipes"
+    recipes = sorted(root.glob("*.yaml"))
+    assert recipes
+    for r in recipes:
+        assert load_recipe(r).steps
