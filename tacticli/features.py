@@ -139,7 +139,11 @@ class FeatureTable:
         return Xp[:, : _used_columns(Xp)]
 
     def y_for(self, task: str, pair: str | None = None) -> np.ndarray:
-        """(N,) or (N_p,) class labels of ``task``, '' where unlabelled."""
+        """(N,) or (N_p,) class labels of ``task``, '' where unlabelled; the task ``object``
+        is the object column itself (identification)."""
+        if task == "object" and task not in self.labels:
+            y = np.asarray(self.object, dtype=object)
+            return y if pair is None else y[self.rows(pair)]
         if task not in self.labels:
             raise InputError(
                 f"no task {task!r} in the table (tasks: {', '.join(self.tasks) or 'none'})",

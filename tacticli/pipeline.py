@@ -182,7 +182,7 @@ def _out(ctx: RunContext, step: Step) -> Path | None:
 def _tasks(ctx: RunContext, step: Step, table: FeatureTable) -> list[str]:
     task = ctx.param(step, "task")
     tasks = task if isinstance(task, list) else [task]
-    bad = [t for t in tasks if t not in table.tasks]
+    bad = [t for t in tasks if t not in table.tasks and t != "object"]
     if bad:
         raise RecipeError(
             f"{step.mark}: {step.id}.task: no label column {bad[0]!r}; the table has "
@@ -489,12 +489,14 @@ step_kind(
 def _run_replay(ctx: RunContext, step: Step) -> Replays:
     import json
 
+    from tacticli.parallel import runner
     from tacticli.replay import replay_coopt, replay_identify
 
     table = _table_of(ctx, step)
     protocol = ctx.param(step, "protocol")
     policies = ctx.param(step, "policy")
     seeds = ctx.param(step, "seeds")
+    run = runner(ctx.param(step, "jobs"))
     results: list[Any] = []
     if protocol == "coopt":
         for task in _tasks(ctx, step, table):
@@ -506,7 +508,9 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
                     n_seeds=seeds,
                     seed=ctx.param(step, "seed"),
                     iterations=ctx.param(step, "iterations"),
+                    max_combinations=ctx.param(step, "max_combinations"),
                     covariance=ctx.param(step, "covariance"),
+                    runner=run,
                 )
             )
     else:
@@ -530,9 +534,10 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
                 train_session=str(ctx.param(step, "train_session")),
                 correct_session=_opt_str(ctx.param(step, "correct_session")),
                 test_session=str(ctx.param(step, "test_session")),
-                task=ctx.param(step, "task_label"),
+                task=ctx.param(step, "task"),
                 seed=ctx.param(step, "seed"),
                 covariance=ctx.param(step, "covariance"),
+                runner=run,
                 **kw,
             )
         )
@@ -558,6 +563,7 @@ step_kind(
             "seeds": Option("int", 10, min=1),
             "seed": Option("int", 0, min=0),
             "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "jobs": Option("int", 1, min=1),
             **_COMMON,
         },
         variants={
@@ -565,13 +571,14 @@ step_kind(
                 "coopt": {
                     "task": Option("list[str]", required=True),
                     "iterations": Option("int", None, min=1),
+                    "max_combinations": Option("int", None, min=1),
                 },
                 "identify": {
                     "threshold": Option("float", 0.98, min=0, max=1),
                     "train_session": Option("str", required=True),
                     "correct_session": Option("str", None),
                     "test_session": Option("str", required=True),
-                    "task_label": Option("str", None, help="label to identify (default object)"),
+                    "task": Option("str", None, help="a task's classes instead of the objects"),
                     "n_train": Option("int", None, min=1),
                     "budget": Option("int", None, min=1),
                     "correct_presentations": Option("int", None, min=0),

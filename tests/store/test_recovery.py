@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -15,15 +16,19 @@ from tacticli.store.reader import ReadReport
 from .conftest import assert_same_trial
 
 
-def _trial_end_offsets(path: Path, trials: list[Trial], tmp: Path) -> list[int]:
-    """Byte offset by which each trial is fully on disk (flushing after each trial)."""
+@pytest.fixture(scope="module")
+def flushed(
+    tmp_path_factory: pytest.TempPathFactory, trials: list[Trial]
+) -> tuple[bytes, list[int]]:
+    """A session flushed after each trial, and the byte offset by which each trial is on disk."""
+    path = tmp_path_factory.mktemp("flushed") / "full.mcap"
     offsets = []
-    with SessionWriter(tmp, chunk_size=16 * 1024) as w:
+    with SessionWriter(path, chunk_size=16 * 1024) as w:
         for t in trials:
             w.write_trial(t)
             w.flush()
-            offsets.append(tmp.stat().st_size)
-    return offsets
+            offsets.append(path.stat().st_size)
+    return path.read_bytes(), offsets
 
 
 @settings(
@@ -31,11 +36,9 @@ def _trial_end_offsets(path: Path, trials: list[Trial], tmp: Path) -> list[int]:
 )
 @given(frac=st.floats(0.0, 1.0))
 def test_cut_at_any_point_keeps_all_intact_trials(
-    frac: float, tmp_path: Path, trials: list[Trial]
+    frac: float, tmp_path: Path, trials: list[Trial], flushed: tuple[bytes, list[int]]
 ) -> None:
-    full = tmp_path / "full.mcap"
-    ends = _trial_end_offsets(full, trials, full)
-    data = full.read_bytes()
+    data, ends = flushed
     cut = max(8, int(frac * len(data)))
     damaged = tmp_path / "cut.mcap"
     damaged.write_bytes(data[:cut])
@@ -43,7 +46,7 @@ def test_cut_at_any_point_keeps_all_intact_trials(
     got = list(iter_file(damaged, report=rep))
     n_expected = sum(1 for e in ends if e <= cut)
     # every trial flushed before the cut is back, bit-exact; none is invented
-    assert len(got) >= n_expected
+    assert n_expected <= len(got) <= len(trials)
     for a, b in zip(trials, got, strict=False):
         assert_same_trial(a, b)
     if cut < len(data):
