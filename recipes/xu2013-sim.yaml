@@ -1,6 +1,9 @@
 # Xu, Loeb & Fishel 2013 on the simulated BioTac rig: ten objects, press / slide / static
-# contact, three days with drift. Train on day 1, supervised correction on day 2, validate on
-# day 3; Bayesian exploration (min U_m) against random and fixed-order movement choice.
+# contact, three days with drift. Train on day 1; on day 3, as in the paper, a few supervised
+# presentations first absorb the day's drift (wrong answers corrected, only the chosen movements'
+# trials join memory), then a validation without learning on that day's unused trials. Bayesian
+# exploration (min U_m) against random, fixed-order and benefit-per-second movement choice; the
+# report also gives the validation on the uncorrected memory.
 # tacticli run recipes/xu2013-sim.yaml
 name: xu2013-sim
 output: out/xu2013-sim
@@ -28,7 +31,7 @@ steps:
       input: encode
       policy: [bayes, random, fixed, per_second]
       train_session: day1
-      correct_session: day2
+      correct_session: day3
       test_session: day3
       threshold: 0.98
       seeds: 10

@@ -7,6 +7,7 @@ streaming ``SessionWriter.begin_trial / write_frame / end_trial`` for live acqui
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Iterable, Mapping
@@ -43,6 +44,7 @@ def topic_for(stream: str) -> tuple[str, str]:
     )
 
 
+@functools.lru_cache(maxsize=256)
 def _index_of(stream: str) -> int:
     tail = stream.rsplit("/", 1)[-1]
     digits = "".join(ch for ch in tail if ch.isdigit())

@@ -1,0 +1,231 @@
+"""``tacticli acquire``: record trials from a simulated rig (``sim``) or a serial port."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from typing import Any
+
+import click
+
+from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.errors import FormatError, InputError
+
+_GRID_KEYS = ("Ax", "Ay", "Az", "wx", "wy", "wz")
+
+
+@click.group("acquire")
+def acquire() -> None:
+    """Record trials into MCAP sessions, from a simulated rig or a serial port.
+
+    \b
+    tacticli acquire sim cyskin -o cyskin-sim.mcap --repeats 10 --seed 0
+    """
+
+
+@acquire.group("sim")
+def sim() -> None:
+    """Simulated rigs that behave like the papers' (deterministic given --seed).
+
+    \b
+    tacticli acquire sim cyskin -o cyskin-sim.mcap --repeats 10 --seed 0
+    tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3
+    """
+
+
+def _floats(name: str, text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"expected comma-separated numbers, got {text!r}", field=name) from None
+    if not values:
+        raise InputError("expected at least one number", field=name)
+    return values
+
+
+def _grid_file(path: str) -> dict[str, list[float]]:
+    import yaml
+
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", path=p) from exc
+    except yaml.YAMLError as exc:
+        raise FormatError(f"not valid YAML: {exc}".splitlines()[0], path=p) from exc
+    if not isinstance(doc, dict) or not doc:
+        raise FormatError(
+            f"expected a mapping of {', '.join(_GRID_KEYS)} to lists of numbers", path=p
+        )
+    out: dict[str, list[float]] = {}
+    for key, value in doc.items():
+        if key not in _GRID_KEYS:
+            raise FormatError(
+                f"unknown key; expected one of {', '.join(_GRID_KEYS)}", path=p, field=str(key)
+            )
+        values = value if isinstance(value, list) else [value]
+        try:
+            out[key] = [float(v) for v in values]
+        except (TypeError, ValueError):
+            raise FormatError("expected numbers", path=p, field=key) from None
+        if not out[key]:
+            raise FormatError("expected at least one number", path=p, field=key)
+    return out
+
+
+def _report(rows: list[dict[str, Any]], as_json: bool) -> None:
+    if as_json:
+        echo_json(rows)
+    else:
+        echo_table(rows, ["file", "sensor", "objects", "pairs", "trials", "frames", "mib"])
+
+
+def _run(sensor: str, total: int, as_json: bool, **kwargs: Any) -> None:
+    from tacticli.acquire import record_simulation
+
+    with progress(range(total), length=total, label=f"simulating {sensor}") as bar:
+        rows = record_simulation(sensor, on_trial=lambda: bar.update(1), **kwargs)
+    _report(rows, as_json)
+
+
+def _grid_option(name: str, default: str, unit: str) -> Any:
+    return click.option(
+        f"--{name}",
+        name,
+        default=default,
+        show_default=True,
+        help=f"Comma-separated {unit} values of {name} (the grid is every combination).",
+    )
+
+
+@sim.command("cyskin")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file.")
+@click.option(
+    "--objects", default="scimeca2020", show_default=True, help="Object set or YAML file."
+)
+@click.option("--repeats", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Touches per object and pair.")  # fmt: skip
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--morphologies", default="0mm,3mm,5mm", show_default=True,
+              help="0mm (flat2mm), 3mm (cone3mm), 5mm (cone5mm), or any <h>mm.")  # fmt: skip
+@_grid_option("Ax", "-2.5,0,2.5", "amplitude (mm)")
+@_grid_option("Ay", "-2.5,0,2.5", "amplitude (mm)")
+@_grid_option("Az", "1", "amplitude (mm, into the object)")
+@_grid_option("wx", "3", "angular frequency (rad/s)")
+@_grid_option("wy", "3", "angular frequency (rad/s)")
+@_grid_option("wz", "1", "angular frequency (rad/s)")
+@click.option("--grid", type=click.Path(exists=True, dir_okay=False),
+              help="YAML mapping of Ax..wz to lists; overrides the options.")  # fmt: skip
+@click.option("--session", default="day1", show_default=True, help="Session label.")
+@click.option(
+    "--displacement", is_flag=True, help="Also record the probe path (robot/displacement)."
+)
+@json_option
+def sim_cyskin(
+    output: str,
+    objects: str,
+    repeats: int,
+    seed: int,
+    morphologies: str,
+    Ax: str,
+    Ay: str,
+    Az: str,
+    wx: str,
+    wy: str,
+    wz: str,
+    grid: str | None,
+    session: str,
+    displacement: bool,
+    as_json: bool,
+) -> None:
+    """Simulate Scimeca 2020's CySkin rig: 8 objects x 27 morphology-action pairs by default.
+
+    \b
+    tacticli acquire sim cyskin -o cyskin-sim.mcap --repeats 10 --seed 0
+    tacticli acquire sim cyskin -o small.mcap --morphologies 0mm,3mm --Ax=-2.5,2.5 --Ay 0
+    """
+    from tacticli.acquire import parse_morphology, resolve_objects, sinusoid_grid
+
+    objs = resolve_objects(objects, "cyskin")
+    axes = {"Ax": Ax, "Ay": Ay, "Az": Az, "wx": wx, "wy": wy, "wz": wz}
+    values = {k: _floats(f"--{k}", v) for k, v in axes.items()}
+    if grid:
+        values.update(_grid_file(grid))
+    movements = sinusoid_grid(**values)
+    names = [m.strip() for m in morphologies.split(",") if m.strip()]
+    if not names:
+        raise InputError("expected at least one morphology", field="--morphologies")
+    morphs = [parse_morphology(m) for m in names]
+    if len({m.id for m in morphs}) != len(morphs):
+        raise InputError("a morphology is given twice", field="--morphologies")
+    total = len(objs) * len(movements) * len(morphs) * repeats
+    _run(
+        "cyskin",
+        total,
+        as_json,
+        output=output,
+        objects=objs,
+        movements=movements,
+        morphologies=morphs,
+        repeats=repeats,
+        seed=seed,
+        session=session,
+        displacement=displacement,
+    )
+
+
+@sim.command("biotac")
+@click.option("-o", "--output", required=True, type=click.Path(),
+              help="MCAP file, or a folder for one file per session.")  # fmt: skip
+@click.option("--objects", default="xu2013", show_default=True, help="Object set or YAML file.")
+@click.option("--trials", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Trials per object, movement and session.")  # fmt: skip
+@click.option("--sessions", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Days; baselines and the room drift between them.")  # fmt: skip
+@click.option("--movements", default="press,slide,static", show_default=True,
+              help="Subset of press, slide, static.")  # fmt: skip
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@json_option
+def sim_biotac(
+    output: str, objects: str, trials: int, sessions: int, movements: str, seed: int, as_json: bool
+) -> None:
+    """Simulate Xu 2013's BioTac rig: press, slide and static contact on ten objects.
+
+    \b
+    tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
+    tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
+    """
+    from tacticli.acquire import XU2013_MOVEMENTS, resolve_objects
+
+    objs = resolve_objects(objects, "biotac")
+    known = {m.id: m for m in XU2013_MOVEMENTS}
+    names = [m.strip() for m in movements.split(",") if m.strip()]
+    unknown = [m for m in names if m not in known]
+    if unknown or not names:
+        raise InputError(
+            f"unknown movement {unknown[0]!r}; expected press, slide or static"
+            if unknown
+            else "expected at least one movement",
+            field="--movements",
+        )
+    if len(set(names)) != len(names):
+        raise InputError("a movement is given twice", field="--movements")
+    movs = [known[m] for m in names]
+    total = len(objs) * len(movs) * trials * sessions
+    _run(
+        "biotac",
+        total,
+        as_json,
+        output=output,
+        objects=objs,
+        movements=movs,
+        repeats=trials,
+        sessions=sessions,
+        seed=seed,
+    )
+
+
+if importlib.util.find_spec("tacticli.cli.serial") is not None:
+    from tacticli.cli.serial import serial
+
+    acquire.add_command(serial)
