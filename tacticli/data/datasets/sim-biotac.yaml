@@ -20,7 +20,7 @@ labels:
   object: [acrylic, brick, copper, damp_sponge, feather, foam, plush_toy, silicone, soft_foam, wood]
 movements:
   kind: [press, slide, static]
-  duration_s: {press: 4.0, static: 15.0}
+  duration_s: {press: 4.6, slide: 2.45, static: 15.8}  # recorded length incl. 0.5 s approach
 morphologies:
   none: bare BioTac
 trials:
