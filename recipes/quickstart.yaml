@@ -32,5 +32,6 @@ steps:
       task: texture
       policy: [bayes, systematic, random]
       seeds: 10
+      iterations: 54          # two sweeps of the 27 pairs
       output: coopt.json
   - view: {}

@@ -206,6 +206,23 @@ def _logger(target: str, arg: Callable[[Any], tuple[tuple[Any, ...], dict[str, A
 
 # ------------------------------------------------------------------------------------ steps
 
+
+def _log_fit(ctx: RunContext, step: Step, result: Beliefs) -> None:
+    from tacticli.viz.beliefs import log_beliefs
+
+    log_beliefs(ctx.sink, result.beliefs)
+
+
+def _log_replay(ctx: RunContext, step: Step, result: Replays) -> None:
+    import tacticli.viz.replay as vr
+
+    if result.protocol == "coopt":
+        vr.log_coopt_results(ctx.sink, list(result.results))
+    else:
+        for r in result.results:
+            vr.log_identify(ctx.sink, r)
+
+
 _COMMON = {"output": Option("path", help="file to write in the output folder")}
 
 
@@ -247,6 +264,7 @@ def _run_acquire(ctx: RunContext, step: Step) -> Trials:
 step_kind(
     StepKind(
         name="acquire",
+        log=_logger("tacticli.viz.raw:log_trials", lambda r: ((r.trials,), {})),
         help="Simulated rigs (tacticli acquire sim).",
         options={
             "rig": Option("str", required=True, choices=("cyskin", "biotac")),
@@ -304,6 +322,7 @@ def _run_import(ctx: RunContext, step: Step) -> Trials:
 step_kind(
     StepKind(
         name="import",
+        log=_logger("tacticli.viz.raw:log_trials", lambda r: ((r.trials,), {})),
         help="Real recordings (tacticli import scimeca|phac).",
         options={
             "format": Option("str", required=True, choices=("scimeca", "phac")),
@@ -348,6 +367,7 @@ _LENGTH = Option("str", "truncate", help="truncate, resample, or a frame count")
 step_kind(
     StepKind(
         name="encode",
+        log=_logger("tacticli.viz.beliefs:log_encoding", lambda r: ((r.table,), {})),
         help="Encoders (tacticli encode pca|biotac|lda|standard).",
         options={
             "method": Option("str", required=True, choices=("pca", "biotac", "lda", "standard")),
@@ -413,6 +433,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
 step_kind(
     StepKind(
         name="fit",
+        log=_log_fit,
         help="Beliefs per pair (tacticli fit).",
         options={
             "input": Option("step|path", required=True),
@@ -450,6 +471,7 @@ def _run_rank(ctx: RunContext, step: Step) -> Ranking:
 step_kind(
     StepKind(
         name="rank",
+        log=_logger("tacticli.viz.beliefs:log_ranking", lambda r: ((r.ranking,), {})),
         help="Rank pairs by benefit (tacticli rank).",
         options={
             "input": Option("step|path", required=True),
@@ -555,6 +577,7 @@ _POLICIES = ("bayes", "systematic", "random", "infogain", "fixed", "per_second")
 step_kind(
     StepKind(
         name="replay",
+        log=_log_replay,
         help="Offline exploration replays (tacticli replay coopt|identify).",
         options={
             "protocol": Option("str", required=True, choices=("coopt", "identify")),

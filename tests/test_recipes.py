@@ -166,3 +166,27 @@ def test_every_shipped_recipe_validates() -> None:
     assert recipes
     for r in recipes:
         assert load_recipe(r).steps
+
+
+def test_recipe_recording_holds_each_steps_results(tmp_path: Path) -> None:
+    """The one .rrd of a recipe gets raw signals, encodings, belief ellipses and the ranking;
+    a cached rerun logs the same content again."""
+    from tacticli.viz.readback import read_rrd
+
+    out = tmp_path / "out"
+    text = SMALL.format(out=out).replace("steps:\n", "rrd: small.rrd\nsteps:\n", 1)
+    p = write(tmp_path, text)
+    res = CliRunner().invoke(cli, ["run", str(p)])
+    assert res.exit_code == 0, res.output
+    rrd = read_rrd(out / "small.rrd")
+    paths = set(rrd.entities)
+    assert any(e.startswith("/raw/cyskin") for e in paths), sorted(paths)[:20]
+    assert any(e.startswith("/encode/") and e.endswith("/points") for e in paths)
+    assert any(e.startswith("/beliefs/") for e in paths)
+    assert any(e.startswith("/explore/benefit") for e in paths)
+    assert rrd.blueprints >= 1
+    report = json.loads((out / "report.json").read_text())
+    assert report["rrd"] == str(out / "small.rrd")
+    again = CliRunner().invoke(cli, ["run", str(p)])
+    assert again.exit_code == 0, again.output
+    assert set(read_rrd(out / "small.rrd").entities) == paths
