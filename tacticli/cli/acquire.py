@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from typing import Any
 
 import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli.serial import serial
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
 
 _GRID_KEYS = ("Ax", "Ay", "Az", "wx", "wy", "wz")
@@ -80,11 +81,12 @@ def _report(rows: list[dict[str, Any]], as_json: bool) -> None:
         echo_table(rows, ["file", "sensor", "objects", "pairs", "trials", "frames", "mib"])
 
 
-def _run(sensor: str, total: int, as_json: bool, **kwargs: Any) -> None:
+def _run(sensor: str, total: int, as_json: bool, viz: VizTarget, **kwargs: Any) -> None:
     from tacticli.acquire import record_simulation
 
     with progress(range(total), length=total, label=f"simulating {sensor}") as bar:
         rows = record_simulation(sensor, on_trial=lambda: bar.update(1), **kwargs)
+    viz.log("acquire", "tacticli.viz.raw:log_dataset", kwargs["output"])
     _report(rows, as_json)
 
 
@@ -121,6 +123,7 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
     "--displacement", is_flag=True, help="Also record the probe path (robot/displacement)."
 )
 @json_option
+@viz_options
 def sim_cyskin(
     output: str,
     objects: str,
@@ -137,6 +140,7 @@ def sim_cyskin(
     session: str,
     displacement: bool,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Simulate Scimeca 2020's CySkin rig: 8 objects x 27 morphology-action pairs by default.
 
@@ -163,6 +167,7 @@ def sim_cyskin(
         "cyskin",
         total,
         as_json,
+        viz,
         output=output,
         objects=objs,
         movements=movements,
@@ -186,8 +191,16 @@ def sim_cyskin(
               help="Subset of press, slide, static.")  # fmt: skip
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
+@viz_options
 def sim_biotac(
-    output: str, objects: str, trials: int, sessions: int, movements: str, seed: int, as_json: bool
+    output: str,
+    objects: str,
+    trials: int,
+    sessions: int,
+    movements: str,
+    seed: int,
+    as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Simulate Xu 2013's BioTac rig: press, slide and static contact on ten objects.
 
@@ -216,6 +229,7 @@ def sim_biotac(
         "biotac",
         total,
         as_json,
+        viz,
         output=output,
         objects=objs,
         movements=movs,
@@ -225,7 +239,4 @@ def sim_biotac(
     )
 
 
-if importlib.util.find_spec("tacticli.cli.serial") is not None:
-    from tacticli.cli.serial import serial
-
-    acquire.add_command(serial)
+acquire.add_command(serial)

@@ -17,6 +17,7 @@ from tacticli.beliefs import (
 )
 from tacticli.cli._common import echo_json, echo_table, json_option
 from tacticli.cli.encode import filter_options, is_table, load_input
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.explore import rank as rank_pairs
 
@@ -75,6 +76,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
 )
 @filter_options
 @json_option
+@viz_options
 def fit(
     table: str,
     task: str,
@@ -85,6 +87,7 @@ def fit(
     reg: float,
     half_life: float | None,
     as_json: bool,
+    viz: VizTarget,
     **filters: Any,
 ) -> None:
     """Fit one class-conditional belief per (movement, morphology) pair and save it.
@@ -109,6 +112,7 @@ def fit(
         if np.isfinite(d).any():
             durations[p] = float(np.nanmedian(d))
     write_beliefs(output, beliefs, task=task, source=str(table), durations_s=durations)
+    viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
     rows = [
         {
@@ -147,6 +151,7 @@ def fit(
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for --info-samples.")
 @click.option("--top", type=click.IntRange(1), default=None, help="Show only the best N pairs.")
 @json_option
+@viz_options
 def rank(
     beliefs_file: str,
     prior: tuple[str, ...],
@@ -155,6 +160,7 @@ def rank(
     seed: int,
     top: int | None,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Rank pairs by how well they separate the classes (Bhattacharyya confusion, best first).
 
@@ -181,6 +187,8 @@ def rank(
         n_info_samples=info_samples,
     )
     ranked = ranked[:top] if top else ranked
+    log = "tacticli.viz.beliefs:log_ranking"
+    viz.log("rank", log, ranked, classes=beliefs.classes_, beliefs=beliefs)
     if as_json:
         echo_json(
             {

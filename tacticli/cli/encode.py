@@ -10,6 +10,7 @@ import click
 import numpy as np
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer, encoder_from_dict
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, read_table, write_table
@@ -63,6 +64,7 @@ def filter_options(f: Callable) -> Callable:
 
 
 def common_options(f: Callable) -> Callable:
+    f = viz_options(f)
     f = json_option(f)
     f = click.option(
         "--using",
@@ -87,6 +89,7 @@ def run(
     using: str | None,
     filters: dict[str, Any],
     as_json: bool,
+    viz: VizTarget | None = None,
 ) -> None:
     data = load_input(source, filters)
     if using is not None:
@@ -106,6 +109,9 @@ def run(
     else:
         table = encoder.transform(data) if using is not None else encoder.fit_transform(data)
     write_table(table, output)
+    if viz:
+        task = getattr(encoder, "task", None)
+        viz.log("encode", "tacticli.viz.beliefs:log_encoding", table, task)
     rows = []
     maps = getattr(encoder, "maps_", {})
     for p in table.pairs:
@@ -200,6 +206,7 @@ def pca(
         using,
         filters,
         as_json,
+        viz=kw.pop("viz"),
     )
 
 
@@ -243,6 +250,7 @@ def lda(
         using,
         filters,
         as_json,
+        viz=kw.pop("viz"),
     )
 
 
@@ -274,6 +282,7 @@ def standard(
         using,
         filters,
         as_json,
+        viz=kw.pop("viz"),
     )
 
 
@@ -358,4 +367,4 @@ def biotac(
         avg_s=avg_s,
         fingers=fingers,
     )
-    run(enc, source, output, using, filters, as_json)
+    run(enc, source, output, using, filters, as_json, viz=kw.pop("viz"))

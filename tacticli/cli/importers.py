@@ -7,10 +7,12 @@ from pathlib import Path
 import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.importers import ImportSummary
 
 
-def _report(summary: ImportSummary, as_json: bool) -> None:
+def _report(summary: ImportSummary, as_json: bool, viz: VizTarget, output: Path) -> None:
+    viz.log("import", "tacticli.viz.raw:log_dataset", output)
     if as_json:
         echo_json(summary.as_dict())
         return
@@ -43,7 +45,8 @@ def import_group() -> None:
     help="A .mcap file (every session in it) or a folder (one <session>.mcap per experiment).",
 )
 @json_option
-def scimeca(src: Path, output: Path, as_json: bool) -> None:
+@viz_options
+def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
     """Scimeca 2020 CySkin HDF5: an experiment_N folder, or the folder holding several.
 
     Each experiment is one session named after its folder; trials keep the recording order.
@@ -54,7 +57,7 @@ def scimeca(src: Path, output: Path, as_json: bool) -> None:
     """
     from tacticli.importers.scimeca import import_scimeca
 
-    _report(import_scimeca(src, output, progress=progress), as_json)
+    _report(import_scimeca(src, output, progress=progress), as_json, viz, output)
 
 
 @import_group.command("phac")
@@ -64,7 +67,8 @@ def scimeca(src: Path, output: Path, as_json: bool) -> None:
 )
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
-def phac(src: Path, output: Path, session: str | None, as_json: bool) -> None:
+@viz_options
+def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTarget) -> None:
     """PHAC-2 BioTac .mat files ({object}_{id}_{trial}_{PROCEDURE}.mat): a folder or one file.
 
     \b
@@ -72,7 +76,7 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool) -> None:
     """
     from tacticli.importers.phac import import_phac
 
-    _report(import_phac(src, output, session=session, progress=progress), as_json)
+    _report(import_phac(src, output, session=session, progress=progress), as_json, viz, output)
 
 
 @import_group.command("csv")
@@ -112,6 +116,7 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool) -> None:
     "--delimiter", default=None, help="Field delimiter (default: guessed from the header)."
 )
 @json_option
+@viz_options
 def csv_(
     pattern: str,
     output: Path,
@@ -127,6 +132,7 @@ def csv_(
     stream: str | None,
     delimiter: str | None,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Per-trial CSV files matching a glob (quote it), labels parsed from their paths.
 
@@ -153,4 +159,4 @@ def csv_(
         stream=stream,
         delimiter=delimiter,
     )
-    _report(summary, as_json)
+    _report(summary, as_json, viz, output)

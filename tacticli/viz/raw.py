@@ -1,0 +1,290 @@
+"""Raw signals: every stream's channels as time series, CySkin also as a hex heatmap image.
+
+Entities (``<stream>`` is the trial's stream key, e.g. ``cyskin/0``, ``biotac/F0``,
+``robot/displacement``):
+
+- ``raw/cyskin/<module>/taxels``: Scalars, one series per taxel, at the frame rate (50 Hz).
+- ``raw/cyskin/<module>/heatmap``: DepthImage (float16, colormapped) of the 7 taxels on their
+  hexagonal layout, one image per frame. Half floats halve the heaviest part of a CySkin
+  recording; they are exact to 2048 and within 0.05 % above (the series hold the exact values).
+- ``raw/biotac/<finger>/electrodes`` (19 series), ``pdc``, ``tac``, ``tdc``: at the frame rate
+  (100 Hz); ``pac``: one scalar per PAC sample, the 22 samples of a frame expanded onto their own
+  timestamps ``t + j * period / 22`` (2.2 kHz), so the plot shows the vibration signal itself.
+- ``raw/<stream>/<field>`` for any other stream (displacement, effort).
+- ``raw/trials``: TextLog, one line per trial (object, pair, session, labels).
+
+Rows are batched across trials and sent with ``send_columns`` (``max_rows`` per call), so
+logging a 2160-trial session costs a handful of calls, not one per frame.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from tacticli.records import Trial
+from tacticli.viz import Sink
+from tacticli.viz.blueprints import entity, raw_view
+
+BIOTAC_CHANNELS = ("electrodes", "pdc", "tac", "tdc", "pac")
+CYSKIN_PITCH_MM = 7.0  # Scimeca 2020 §III: 4 mm taxels on a 7 mm pitch
+# Taxel centres (x, y) in pitch units: a hexagon read row by row (2, 3, 2), so taxel 3 is the
+# centre. The recordings do not say which index sits where; this is the assumed order.
+CYSKIN_HEX_LAYOUT = np.array(
+    [
+        [-0.5, -np.sqrt(3) / 2],
+        [0.5, -np.sqrt(3) / 2],
+        [-1.0, 0.0],
+        [0.0, 0.0],
+        [1.0, 0.0],
+        [-0.5, np.sqrt(3) / 2],
+        [0.5, np.sqrt(3) / 2],
+    ]
+)
+HEATMAP_PX_PER_PITCH = 8
+
+
+def hex_index_map(
+    layout: np.ndarray = CYSKIN_HEX_LAYOUT, px_per_pitch: int = HEATMAP_PX_PER_PITCH
+) -> np.ndarray:
+    """(H, W) int: the taxel each pixel shows (-1 outside every cell).
+
+    A cell is the taxel's hexagon of the lattice (inradius half a pitch, flat sides facing its
+    neighbours at 0, 60 and 120 degrees), i.e. its Voronoi cell cropped to the sensor.
+    """
+    lo = layout.min(axis=0) - 0.6
+    hi = layout.max(axis=0) + 0.6
+    w, h = np.ceil((hi - lo) * px_per_pitch).astype(int)
+    xs = lo[0] + (np.arange(w) + 0.5) / px_per_pitch
+    ys = lo[1] + (np.arange(h) + 0.5) / px_per_pitch
+    P = np.stack(np.meshgrid(xs, ys), axis=-1)  # (H, W, 2)
+    ang = np.deg2rad([0.0, 60.0, 120.0])
+    U = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (3, 2) neighbour directions
+    d = P[:, :, None, :] - layout[None, None]  # (H, W, n, 2)
+    hexnorm = np.abs(d @ U.T).max(axis=-1)  # (H, W, n)
+    idx = hexnorm.argmin(axis=-1)
+    inside = np.take_along_axis(hexnorm, idx[..., None], axis=-1)[..., 0] <= 0.5
+    return np.where(inside, idx, -1)
+
+
+def heatmap_images(values: np.ndarray, index_map: np.ndarray) -> np.ndarray:
+    """(N, H, W) float16 images of (N, n_taxels) frames; 0 (a depth image's "no value", drawn
+    transparent) outside the taxels."""
+    v = np.asarray(values, dtype=np.float16)
+    img = v[:, np.maximum(index_map, 0)]
+    img[:, index_map < 0] = 0.0
+    return img
+
+
+@dataclass
+class _Batch:
+    """Rows of one entity waiting to be sent: values plus their three time columns."""
+
+    values: list[Any] = field(default_factory=list)
+    trial: list[int] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    sample_ns: list[np.ndarray] = field(default_factory=list)
+    time_ns: list[np.ndarray] = field(default_factory=list)
+    rows: int = 0
+
+    def add(self, values: Any, trial: int, sample_ns: np.ndarray, time_ns: np.ndarray) -> None:
+        self.values.append(values)
+        self.trial.append(trial)
+        self.lengths.append(len(sample_ns))
+        self.sample_ns.append(sample_ns)
+        self.time_ns.append(time_ns)
+        self.rows += len(sample_ns)
+
+    def indexes(self) -> list[rr.TimeColumn]:
+        trial = np.repeat(np.asarray(self.trial, np.int64), self.lengths)
+        return [
+            rr.TimeColumn("trial", sequence=trial),
+            rr.TimeColumn(
+                "sample_time", duration=np.concatenate(self.sample_ns).view("timedelta64[ns]")
+            ),
+            rr.TimeColumn("time", timestamp=np.concatenate(self.time_ns).view("datetime64[ns]")),
+        ]
+
+
+@dataclass
+class RawSummary:
+    """What was logged: trials, and rows per entity path."""
+
+    trials: int = 0
+    rows: dict[str, int] = field(default_factory=dict)
+    streams: dict[str, list[str]] = field(default_factory=dict)
+
+
+class RawLogger:
+    """Accumulates trials and sends them in batches; use :func:`log_trials` unless streaming."""
+
+    def __init__(self, sink: Sink, *, heatmap: bool = True, max_rows: int = 250_000):
+        self.sink = sink
+        self.heatmap = heatmap
+        self.max_rows = max_rows
+        self.batches: dict[str, _Batch] = defaultdict(_Batch)
+        self.kinds: dict[str, str] = {}
+        self.summary = RawSummary()
+        self.texts: list[str] = []
+        self.text_times: list[int] = []
+        self._pending = 0
+        self._hex = hex_index_map()
+        self._range: dict[str, tuple[float, float]] = {}
+        self._paths: dict[tuple[str, str], str] = {}
+
+    # ------------------------------------------------------------------ per trial
+    def add(self, trial: Trial) -> None:
+        i = self.summary.trials
+        self.summary.trials += 1
+        self.texts.append(_describe(trial))
+        self.text_times.append(int(trial.start_ns))
+        for name, s in trial.streams.items():
+            if not len(s) or not s.fields:
+                continue
+            t = np.asarray(s.t_ns, np.int64)
+            rel = t - np.int64(trial.start_ns)
+            sensor = name.split("/")[0]
+            for ch, arr in s.fields.items():
+                a = np.asarray(arr)
+                if sensor == "biotac" and ch == "pac":
+                    self._pac(name, a, i, rel, t)
+                    continue
+                self._put(name, ch, a.reshape(len(a), -1), i, rel, t, "scalars")
+                if (
+                    sensor == "cyskin"
+                    and ch == "taxels"
+                    and self.heatmap
+                    and a.shape[1] == len(CYSKIN_HEX_LAYOUT)
+                ):
+                    self._put(name, "heatmap", a, i, rel, t, "heatmap")
+        if self._pending >= self.max_rows:
+            self.flush()
+
+    def _pac(self, stream: str, pac: np.ndarray, i: int, rel: np.ndarray, t: np.ndarray) -> None:
+        k = pac.shape[1] if pac.ndim == 2 else 1
+        period = int(np.median(np.diff(t))) if len(t) > 1 else 10_000_000
+        offs = np.arange(k, dtype=np.int64) * period // k  # sample j of a frame, evenly spaced
+        tt = (t[:, None] + offs[None]).reshape(-1)
+        rr_ = (rel[:, None] + offs[None]).reshape(-1)
+        self._put(stream, "pac", pac.reshape(-1, 1), i, rr_, tt, "scalars")
+
+    def _put(
+        self,
+        stream: str,
+        ch: str,
+        values: np.ndarray,
+        i: int,
+        rel: np.ndarray,
+        t: np.ndarray,
+        kind: str,
+    ) -> None:
+        path = self._paths.get((stream, ch))
+        if path is None:
+            path = self._paths[(stream, ch)] = entity("raw", *stream.split("/"), ch)
+            self.kinds[path] = kind
+            self.summary.streams.setdefault(stream, []).append(ch)
+            self._static(path, stream, ch, values, kind)
+        self.batches[path].add(values, i, rel, t)
+        self._pending += len(t)
+
+    def _static(self, path: str, stream: str, ch: str, values: np.ndarray, kind: str) -> None:
+        rec = self.sink.rec
+        if kind == "heatmap":
+            h, w = self._hex.shape
+            fmt = rr.components.ImageFormat(
+                width=w, height=h, channel_datatype="F16", color_model="L"
+            )
+            rec.log(
+                path,
+                rr.DepthImage.from_fields(
+                    format=fmt, meter=1.0, colormap="Viridis", magnification_filter="Nearest"
+                ),
+                static=True,
+            )
+            return
+        width = values.shape[1]
+        if width == 1:
+            names = [ch]
+        elif ch == "taxels":
+            names = [f"taxel {j}" for j in range(width)]
+        elif ch == "electrodes":
+            names = [f"E{j + 1}" for j in range(width)]
+        else:
+            names = [f"{ch}[{j}]" for j in range(width)]
+        rec.log(path, rr.SeriesLines(names=names, widths=[1.0] * width), static=True)
+
+    # ------------------------------------------------------------------ sending
+    def flush(self) -> None:
+        rec = self.sink.rec
+        for path, b in self.batches.items():
+            if not b.rows:
+                continue
+            vals = np.concatenate(b.values)  # one conversion per batch, not per trial
+            if self.kinds[path] == "heatmap":
+                lo, hi = self._range.get(path, (np.inf, -np.inf))
+                self._range[path] = (min(lo, float(vals.min())), max(hi, float(vals.max())))
+                imgs = heatmap_images(vals, self._hex)
+                cols = rr.DepthImage.columns(
+                    buffer=np.ascontiguousarray(imgs).reshape(len(imgs), -1).view(np.uint8)
+                )
+            else:
+                cols = rr.Scalars.columns(scalars=vals.reshape(-1).astype(np.float64)).partition(
+                    np.full(len(vals), vals.shape[1])
+                )
+            rec.send_columns(path, indexes=b.indexes(), columns=cols)
+            self.summary.rows[path] = self.summary.rows.get(path, 0) + b.rows
+        self.batches.clear()
+        self._pending = 0
+        if self.texts:
+            path = entity("raw", "trials")
+            n = len(self.texts)
+            start = np.asarray(self.text_times, np.int64)
+            first = self.summary.trials - n
+            rec.send_columns(
+                path,
+                indexes=[
+                    rr.TimeColumn("trial", sequence=np.arange(first, first + n)),
+                    rr.TimeColumn("sample_time", duration=np.zeros(n, "timedelta64[ns]")),
+                    rr.TimeColumn("time", timestamp=start.view("datetime64[ns]")),
+                ],
+                columns=rr.TextLog.columns(text=self.texts, level=["INFO"] * n),
+            )
+            self.summary.rows[path] = self.summary.rows.get(path, 0) + n
+            self.texts, self.text_times = [], []
+
+    def finish(self) -> RawSummary:
+        self.flush()
+        for path, (lo, hi) in self._range.items():  # one colour scale for the whole dataset
+            self.sink.rec.log(path, rr.DepthImage.from_fields(depth_range=[lo, hi]), static=True)
+        self.sink.add_view("raw", raw_view(self.summary.streams))
+        return self.summary
+
+
+def _describe(t: Trial) -> str:
+    labels = ", ".join(f"{k}={v}" for k, v in t.labels.items() if k != "object")
+    return f"{t.trial_id}: {t.object} {t.pair} session {t.session}" + (
+        f" ({labels})" if labels else ""
+    )
+
+
+def log_trials(
+    sink: Sink, trials: Iterable[Trial], *, heatmap: bool = True, max_rows: int = 250_000
+) -> RawSummary:
+    """Log the raw streams of ``trials`` (numbered 0, 1, ... on the ``trial`` timeline)."""
+    logger = RawLogger(sink, heatmap=heatmap, max_rows=max_rows)
+    for t in trials:
+        logger.add(t)
+    return logger.finish()
+
+
+def log_dataset(sink: Sink, path: str | os.PathLike[str], **filters: object) -> RawSummary:
+    """Read a session file or folder (decoding every frame) and log its raw streams."""
+    from tacticli.store import iter_trials
+
+    return log_trials(sink, iter_trials(path, **filters))  # type: ignore[arg-type]

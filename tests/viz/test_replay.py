@@ -1,0 +1,158 @@
+"""Replay curves, chosen pairs, rebuilt beliefs and identification posteriors in the .rrd."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tacticli.beliefs import PairBeliefs
+from tacticli.features import FeatureTable
+from tacticli.replay import replay_coopt
+from tacticli.viz import Sink
+from tacticli.viz.blueprints import entity
+from tacticli.viz.readback import blueprint_views, read_rrd
+from tacticli.viz.replay import accuracy_matrix, log_coopt, log_presentation
+
+
+def coopt_table(seed: int = 0, per: int = 6) -> FeatureTable:
+    """3 pairs x 4 objects (2 rough, 2 smooth) x ``per`` trials; pair a2 separates best."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for p, sep in (("a0", 0.3), ("a1", 1.0), ("a2", 3.0)):
+        for o, cls in (("r1", "rough"), ("r2", "rough"), ("s1", "smooth"), ("s2", "smooth")):
+            mu = sep if cls == "rough" else -sep
+            for _ in range(per):
+                rows.append((p, o, cls, rng.normal([mu, 0.0], 1.0)))
+    return FeatureTable(
+        trial_id=[f"t{i}" for i in range(len(rows))],
+        object=[r[1] for r in rows],
+        movement=[r[0] for r in rows],
+        morphology=["3mm"] * len(rows),
+        X=np.stack([r[3] for r in rows]),
+        labels={"texture": [r[2] for r in rows]},
+    )
+
+
+@pytest.fixture(scope="module")
+def result():
+    return replay_coopt(
+        coopt_table(), "texture", policies=("bayes", "systematic"), n_seeds=3, iterations=8
+    )
+
+
+@pytest.fixture(scope="module")
+def contents(tmp_path_factory: pytest.TempPathFactory, result):
+    out = tmp_path_factory.mktemp("replay") / "coopt.rrd"
+    with Sink(out, command="coopt") as sink:
+        curves = log_coopt(sink, result)
+    return read_rrd(out), curves, out
+
+
+def test_accuracy_curves_are_the_mean_over_seeds(result, contents) -> None:
+    c, curves, path = contents
+    for policy in result.policies:
+        runs = result.runs_of(policy)
+        # independent: a plain loop over the runs' best-so-far accuracies
+        want = [np.mean([r.best_so_far[t] for r in runs]) for t in range(8)]
+        ent = c[entity("replay", policy, "accuracy")]
+        np.testing.assert_allclose(ent.array("Scalars:scalars", "iteration")[:, 0], want)
+        assert ent.rows.column("iteration").to_pylist() == list(range(1, 9))
+        np.testing.assert_allclose(curves[policy], want)
+        lo = c[entity("replay", policy, "accuracy", "p10")].array("Scalars:scalars", "iteration")[
+            :, 0
+        ]
+        hi = c[entity("replay", policy, "accuracy", "p90")].array("Scalars:scalars", "iteration")[
+            :, 0
+        ]
+        assert np.all(lo <= np.asarray(want) + 1e-12) and np.all(np.asarray(want) <= hi + 1e-12)
+    views = blueprint_views(path)
+    assert ("TimeSeries", "replay: best-so-far accuracy") in views
+    assert ("TextLog", "decisions") in views
+    assert sum(k == "2D" for k, _ in views) == len(result.data.pairs)  # beliefs per pair
+
+
+def test_chosen_pairs_and_decision_log(result, contents) -> None:
+    c, _, _ = contents
+    pairs = list(result.data.pairs)
+    for policy in result.policies:
+        run = next(r for r in result.runs_of(policy) if r.seed == 0)
+        got = c[entity("replay", policy, "chosen")].array("Scalars:scalars", "iteration")[:, 0]
+        np.testing.assert_array_equal(got, [pairs.index(p) for p in run.chosen])
+        text = [
+            t[0] for t in c[entity("replay", policy, "log")].values("TextLog:text", "iteration")
+        ]
+        assert len(text) == run.iterations
+        assert all(f"chose {p}" in line for p, line in zip(run.chosen, text, strict=True))
+
+
+def test_rebuilt_beliefs_match_a_fresh_fit_on_the_gathered_trials(result, contents) -> None:
+    c, _, _ = contents
+    run = next(r for r in result.runs_of("bayes") if r.seed == 0)
+    d = result.data
+    last = run.chosen[-1]
+    p = d.pairs.index(last)
+    gathered = np.concatenate(
+        [
+            run.initial_rows[p],
+            *[rows for q, rows in zip(run.chosen, run.drawn, strict=True) if q == last],
+        ]
+    )
+    fresh = PairBeliefs(classes=list(d.classes)).fit(
+        d.X[gathered], d.y[gathered], [last] * len(gathered)
+    )
+    means = c[entity("beliefs", last, "means")]
+    final = np.asarray(means.values("Points2D:positions", "iteration")[-1])
+    np.testing.assert_allclose(final, fresh.mean(last), rtol=1e-5, atol=1e-6)
+    pts = c[entity("encode", last, "points")]
+    assert len(pts.values("Points2D:positions", "iteration")[-1]) == len(gathered)
+    # iteration 0 holds every pair's initial belief
+    for q in d.pairs:
+        assert c[entity("beliefs", q, "ellipses")].rows.column("iteration").to_pylist()[0] == 0
+    # the chosen pair of the last iteration is drawn thicker than at iteration 0
+    radii = c[entity("beliefs", last, "ellipses")].values("LineStrips2D:radii", "iteration")
+    assert abs(radii[-1][0]) > abs(radii[0][0])
+
+
+def test_accuracy_matrix_pads_short_runs(result) -> None:
+    A = accuracy_matrix(result.runs_of("bayes"))
+    assert A.shape == (3, 8) and np.isfinite(A).all()
+
+
+def test_identification_posteriors(tmp_path: Path) -> None:
+    classes = ["cork", "foam", "steel"]
+    post = np.array([[1 / 3] * 3, [0.2, 0.5, 0.3], [0.05, 0.9, 0.05], [0.01, 0.985, 0.005]])
+    out = tmp_path / "id.rrd"
+    with Sink(out, command="identify") as sink:
+        log_presentation(
+            sink,
+            "0",
+            post,
+            classes,
+            movements=["press", "slide", "hold"],
+            truth="foam",
+            claim="foam",
+        )
+    c = read_rrd(out)
+    for k, obj in enumerate(classes):
+        ent = c[entity("identify", "0", "posterior", obj)]
+        np.testing.assert_allclose(ent.array("Scalars:scalars", "movement")[:, 0], post[:, k])
+        assert ent.rows.column("movement").to_pylist() == [0, 1, 2, 3]
+    log = [t[0] for t in c["/identify/log"].values("TextLog:text", "movement")]
+    assert len(log) == 3 and log[-1].endswith("claims foam, truth foam")
+
+
+def test_several_tasks_get_their_own_roots(tmp_path: Path, result) -> None:
+    from tacticli.viz.replay import log_coopt_results
+
+    other = replay_coopt(
+        coopt_table(seed=1), "texture", policies=("random",), n_seeds=2, iterations=4
+    )
+    out = tmp_path / "two.rrd"
+    with Sink(out, command="coopt") as sink:
+        log_coopt_results(sink, [result, other])
+    c = read_rrd(out)
+    assert entity("replay", "texture", "bayes", "accuracy") in c
+    assert entity("replay", "texture", "random", "accuracy") in c
+    assert entity("replay", "bayes", "accuracy") not in c
