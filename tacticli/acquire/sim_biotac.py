@@ -23,7 +23,6 @@ wander from day to day as random walks, as the paper saw.
 from __future__ import annotations
 
 import functools
-import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ import numpy as np
 from scipy.signal import butter, lfilter, sosfilt
 
 from tacticli.acquire.objects import XU2013_OBJECTS, BioTacObject
+from tacticli.acquire.seeding import keyed_rng, seed_of
 from tacticli.errors import InputError
 from tacticli.records import (
     BIOTAC_FRAME_HZ,
@@ -118,22 +118,6 @@ class BioTacRig:
     object_day_sd: float = 0.08  # per object and day (log): placement, moisture, shims, dust
 
 
-def _stable(key: object) -> int:
-    return zlib.crc32(str(key).encode())
-
-
-def _rng(seed: int, *keys: object) -> np.random.Generator:
-    return np.random.default_rng([seed, *(_stable(k) for k in keys)])
-
-
-def _seed_of(seed: int | np.random.Generator) -> int:
-    if isinstance(seed, np.random.Generator):
-        return int(seed.integers(0, 2**63 - 1))
-    if isinstance(seed, bool | float) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise InputError(f"expected a non-negative integer seed, got {seed!r}", field="seed")
-    return int(seed)
-
-
 @dataclass(frozen=True)
 class Day:
     """The state of rig and room on one session day."""
@@ -150,7 +134,7 @@ class Day:
 
 
 def _days(base: int, n: int, objects: Sequence[BioTacObject], rig: BioTacRig) -> list[Day]:
-    rng = _rng(base, "days")
+    rng = keyed_rng(base, "days")
 
     def drift(width: int) -> np.ndarray:
         # Steady drift in a direction of its own per quantity, plus day-to-day noise: day 3
@@ -167,7 +151,7 @@ def _days(base: int, n: int, objects: Sequence[BioTacObject], rig: BioTacRig) ->
     for k in range(n):
         w = walk[k]
         per_obj = {
-            o.name: rig.object_day_sd * _rng(base, "object-day", o.name, k).standard_normal(4)
+            o.name: rig.object_day_sd * keyed_rng(base, "object-day", o.name, k).standard_normal(4)
             for o in objects
         }
         out.append(
@@ -196,7 +180,7 @@ class _Sensor:
 
 
 def _sensor(base: int) -> _Sensor:
-    rng = _rng(base, "sensor")
+    rng = keyed_rng(base, "sensor")
     return _Sensor(
         electrodes=REST_ELECTRODES + 20.0 * rng.standard_normal(BIOTAC_N_ELECTRODES),
         pdc=980.0 + 40.0 * rng.standard_normal(),
@@ -376,7 +360,7 @@ def simulate_biotac(
     """
     objs = list(objects)
     movs = list(movements)
-    base = _seed_of(seed)
+    base = seed_of(seed)
     for name, v in (("trials", trials), ("sessions", sessions)):
         if not isinstance(v, int | np.integer) or isinstance(v, bool) or v < 1:
             raise InputError(f"expected a positive integer, got {v!r}", field=name)
@@ -404,7 +388,7 @@ def simulate_biotac(
         for obj in objs:
             for rep in range(trials):
                 for mv in movs:
-                    rng = _rng(base, "trial", k, obj.name, mv.id, rep)
+                    rng = keyed_rng(base, "trial", k, obj.name, mv.id, rep)
                     fields, disp = simulate_movement(obj, mv, rng, day=day, sensor=sensor, rig=rig)
                     n = disp.shape[0]
                     dev = clock + np.arange(n, dtype=np.int64) * FRAME_NS

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -46,6 +45,7 @@ from tacticli.acquire.objects import (
     FilterMorphology,
     parse_morphology,
 )
+from tacticli.acquire.seeding import keyed_rng, seed_of
 from tacticli.errors import InputError
 from tacticli.records import CYSKIN_FRAME_HZ, Movement, Stream, Trial
 
@@ -234,23 +234,6 @@ class CySkinRig:
     object_texture_sd: float = 0.15  # per object: log-sd of how well protrusions came out
 
 
-def _stable(key: object) -> int:
-    return zlib.crc32(str(key).encode())
-
-
-def _rng(seed: int, *keys: object) -> np.random.Generator:
-    """A generator keyed by names, so a trial does not depend on which others are simulated."""
-    return np.random.default_rng([seed, *(_stable(k) for k in keys)])
-
-
-def _seed_of(seed: int | np.random.Generator) -> int:
-    if isinstance(seed, np.random.Generator):
-        return int(seed.integers(0, 2**63 - 1))
-    if isinstance(seed, bool | float) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise InputError(f"expected a non-negative integer seed, got {seed!r}", field="seed")
-    return int(seed)
-
-
 @dataclass(frozen=True)
 class Specimen:
     """How one printed object departs from its design, and where the robot was taught it is."""
@@ -371,7 +354,7 @@ def simulate_cyskin(
     objs = list(objects)
     movs = list(sinusoid_grid() if movements is None else movements)
     morphs = [parse_morphology(m) if isinstance(m, str) else m for m in morphologies]
-    base = _seed_of(seed)
+    base = seed_of(seed)
     if not isinstance(repeats, int | np.integer) or isinstance(repeats, bool) or repeats < 1:
         raise InputError(f"expected a positive number of repeats, got {repeats!r}", field="repeats")
     for what, items in (("objects", objs), ("movements", movs), ("morphologies", morphs)):
@@ -384,17 +367,17 @@ def simulate_cyskin(
         if m.kind != "sinusoid":
             raise InputError(f"the CySkin rig runs sinusoid movements, got {m.kind!r}", field=m.id)
 
-    rig_rng = _rng(base, "rig")
+    rig_rng = keyed_rng(base, "rig")
     baseline = rig.baseline_counts + rig.baseline_sd * rig_rng.standard_normal(N_TAXELS)
     taxel_gain = np.clip(1.0 + rig.taxel_gain_sd * rig_rng.standard_normal(N_TAXELS), 0.5, 1.5)
-    specimens = {o.name: Specimen.draw(_rng(base, "specimen", o.name), rig) for o in objs}
+    specimens = {o.name: Specimen.draw(keyed_rng(base, "specimen", o.name), rig) for o in objs}
     preload = {}
     for m in morphs:
         mean, sd = filter_physics(m).preload_counts
-        preload[m.id] = mean + sd * _rng(base, "preload", m.id).standard_normal(N_TAXELS)
+        preload[m.id] = mean + sd * keyed_rng(base, "preload", m.id).standard_normal(N_TAXELS)
 
     total = len(objs) * len(movs) * len(morphs) * repeats
-    walk = _rng(base, "session-drift", session).standard_normal((total, N_TAXELS))
+    walk = keyed_rng(base, "session-drift", session).standard_normal((total, N_TAXELS))
     walk = np.cumsum(rig.session_drift_counts * walk, axis=0)
     # between touches: ascent, travel, 8 s for the filter to recover, descent (~10-12 s)
     clock = start_ns
@@ -403,7 +386,7 @@ def simulate_cyskin(
         for mov in movs:
             for rep in range(repeats):
                 for obj in objs:
-                    rng = _rng(base, "touch", session, obj.name, mov.id, morph.id, rep)
+                    rng = keyed_rng(base, "touch", session, obj.name, mov.id, morph.id, rep)
                     counts, path = simulate_touch(
                         obj,
                         mov,
