@@ -542,6 +542,8 @@ class Acquisition:
                     if answer == "r":
                         prev, prev_id = done.pop()
                         self.result.discarded.append(prev_id)
+                        # stays on disk (nothing recorded is lost); readers skip it
+                        self.writer.discard_trial(prev_id, time.time_ns())
                         todo.appendleft(prev)
                         continue
                 n += 1

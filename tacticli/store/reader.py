@@ -215,6 +215,7 @@ class _Assembler:
         self.schemas: dict[int, str] = {}
         self.channels: dict[int, tuple[str, str]] = {}  # id -> (topic, schema name)
         self.open: dict[str, Any] | None = None
+        self.pending: Trial | None = None
         self.skip = False
         self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
 
@@ -234,36 +235,56 @@ class _Assembler:
         elif m.name == SESSION_METADATA:
             self.report.sessions.append(dict(m.metadata))
 
-    def message(self, content: memoryview) -> Trial | None:
+    def message(self, content: memoryview) -> list[Trial]:
         cid, _seq, log_time, pub_time = _MSG.unpack_from(content, 0)
         ch = self.channels.get(cid)
         if ch is None:
             self.report.frames_orphaned += 1
-            return None
+            return []
         topic, _schema = ch
         if topic == TRIAL_TOPIC:
             return self._trial_event(json.loads(bytes(content[_MSG.size :])))
         if self.open is None:
             self.report.frames_orphaned += 1
-            return None
+            return []
         if not self.skip:
             self.frames.setdefault(topic, []).append((log_time, pub_time, content[_MSG.size :]))
-        return None
+        return []
 
-    def _trial_event(self, ev: dict[str, Any]) -> Trial | None:
-        done = None
-        if ev.get("event") == "start":
+    def _trial_event(self, ev: dict[str, Any]) -> list[Trial]:
+        """Trials this event completes. A finished trial is held back until the next trial
+        starts (or the file ends), because an operator's redo discards it afterwards."""
+        kind = ev.get("event")
+        out: list[Trial] = []
+        if kind == "start":
+            out = self._release()
             if self.open is not None:
-                done = self._close(None)
+                out += self._some(self._close(None))
             self.open = ev
             self.skip = not self.keep(ev)
             self.frames = {}
-        elif ev.get("event") == "end":
+        elif kind == "end":
             if self.open is None or self.open["trial_id"] != ev.get("trial_id"):
                 self.report.trials_incomplete.append(str(ev.get("trial_id")))
-                return None
-            done = self._close(ev)
-        return done
+                return []
+            out = self._release()
+            self.pending = self._close(ev)
+        elif kind == "discard":
+            held = self.pending
+            if held is not None and held.trial_id == ev.get("trial_id"):
+                self.pending = None
+                self.report.trials_discarded += 1
+                self.report.trials_ok -= int(held.complete)
+                self.report.frames_ok -= sum(len(s) for s in held.streams.values())
+        return out
+
+    def _release(self) -> list[Trial]:
+        held, self.pending = self.pending, None
+        return self._some(held)
+
+    @staticmethod
+    def _some(t: Trial | None) -> list[Trial]:
+        return [] if t is None else [t]
 
     def _close(self, end: dict[str, Any] | None) -> Trial | None:
         head, frames, skipped = self.open, self.frames, self.skip
@@ -303,10 +324,11 @@ class _Assembler:
             "biotac": "tacticli.BioTacFrame",
         }.get(kind, "tacticli.Displacement")
 
-    def finish(self) -> Trial | None:
+    def finish(self) -> list[Trial]:
+        out = self._release()
         if self.open is not None:
-            return self._close(None)
-        return None
+            out += self._some(self._close(None))
+        return out
 
 
 def topic_stream(topic: str) -> str:
@@ -441,21 +463,15 @@ def _iter_buffer(
                 rep.problems.append(str(exc))
                 continue
             for iop, content in inner:
-                t = _dispatch(asm, iop, content)
-                if t is not None:
-                    yield t
+                yield from _dispatch(asm, iop, content)
         else:
-            t = _dispatch(asm, op, payload)
-            if t is not None:
-                yield t
-    t = asm.finish()
-    if t is not None:
-        yield t
+            yield from _dispatch(asm, op, payload)
+    yield from asm.finish()
     if not rep.finished and not any("cut" in p for p in rep.problems):
         rep.problems.append("file was not finished (no footer)")
 
 
-def _dispatch(asm: _Assembler, op: int, content: memoryview) -> Trial | None:
+def _dispatch(asm: _Assembler, op: int, content: memoryview) -> list[Trial]:
     try:
         if op == OP_MESSAGE:
             return asm.message(content)
@@ -467,7 +483,7 @@ def _dispatch(asm: _Assembler, op: int, content: memoryview) -> Trial | None:
             asm.metadata(content)
     except (struct.error, ValueError, KeyError, UnicodeDecodeError, McapError) as exc:
         asm.report.problems.append(f"unreadable record (opcode {op}): {exc!r}")
-    return None
+    return []
 
 
 def iter_trials(

@@ -106,7 +106,7 @@ TRIAL_JSON_SCHEMA = {
     "title": "tacticli.Trial",
     "type": "object",
     "properties": {
-        "event": {"enum": ["start", "end"]},
+        "event": {"enum": ["start", "end", "discard"]},
         "trial_id": {"type": "string"},
         "sensor": {"type": "string"},
         "object": {"type": "string"},

@@ -166,6 +166,14 @@ class SessionWriter:
         self._open = None
         self.n_trials += 1
 
+    def discard_trial(self, trial_id: str, t_ns: int) -> None:
+        """Mark the trial that just ended as discarded (an operator's redo): it stays in the
+        file, readers skip it. Only the last ended trial can be discarded."""
+        if self._open is not None:
+            raise StoreError("discard_trial while a trial is open", path=self.path)
+        ev = {"event": "discard", "trial_id": trial_id}
+        self._message(self._trial_channel, t_ns, t_ns, dumps(ev).encode())
+
     def _message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
         self._seq += 1
         self._mcap.add_message(

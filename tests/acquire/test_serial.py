@@ -22,7 +22,7 @@ from tacticli.cli.main import cli
 from tacticli.cli.serial import serial as serial_cmd
 from tacticli.errors import InputError
 from tacticli.records import Movement, Stream, Trial
-from tacticli.store import iter_file, read_trials, write_session
+from tacticli.store import iter_file, read_trials, validate, write_session
 
 
 def biotac_trials(
@@ -259,10 +259,13 @@ def test_plan_with_operator_prompts_redo_and_quit(tmp_path):
     assert res["stopped"] == "quit" and res["discarded"] == ["day2-001"]
     assert r.stderr.count("Enter: start") == 5 and "[1/3] copper / hold / none" in r.stderr
     got = read_trials(out)
-    assert [t.trial_id for t in got] == ["day2-001", "day2-002", "day2-003"]
-    assert [t.object for t in got] == ["copper", "copper", "foam"]
-    assert got[1].labels == {"material": "metal"} and got[1].movement.duration_s == 0.3
-    assert got[2].morphology.id == "bare" and got[2].session == "day2"
+    # the redone trial stays on disk, flagged; readers skip it
+    assert [t.trial_id for t in got] == ["day2-002", "day2-003"]
+    assert [t.object for t in got] == ["copper", "foam"]
+    assert got[0].labels == {"material": "metal"} and got[0].movement.duration_s == 0.3
+    assert got[1].morphology.id == "bare" and got[1].session == "day2"
+    [rep] = validate(out)
+    assert rep.intact and rep.trials_discarded == 1
     sent = by_stream(frames)
     for t in got:
         for name, s in t.streams.items():

@@ -57,6 +57,22 @@ def test_discarded_trials_are_kept_but_skipped(tmp_path: Path, trials: list[Tria
     assert rep.intact and rep.trials_discarded == 1
 
 
+def test_a_redo_discards_the_trial_that_just_ended(tmp_path: Path, trials: list[Trial]) -> None:
+    """The operator answers 'r' after a trial ended: it stays on disk but no reader yields it."""
+    path = tmp_path / "redo-after.mcap"
+    with SessionWriter(path) as w:
+        w.write_trial(trials[0])
+        w.write_trial(trials[1])
+        w.discard_trial(trials[1].trial_id, trials[1].end_ns + 1)
+        w.write_trial(trials[2])
+        w.write_trial(trials[3])
+        w.discard_trial(trials[3].trial_id, trials[3].end_ns + 1)
+    got = [t.trial_id for t in read_trials(path)]
+    assert got == [trials[0].trial_id, trials[2].trial_id]
+    [rep] = validate(path)
+    assert rep.intact and rep.trials_discarded == 2 and rep.trials_ok == 2
+
+
 def test_validate_and_recover_exit_codes(session_file: Path, tmp_path: Path) -> None:
     runner = CliRunner()
     ok = runner.invoke(cli, ["validate", str(session_file)])
