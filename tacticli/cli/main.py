@@ -13,8 +13,20 @@ from tacticli.errors import TacticliError
 # (module, attribute) of every command or group; imported lazily so `tacticli --help` stays fast.
 COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("tacticli.cli.store", "info"),
+    "acquire": ("tacticli.cli.acquire", "acquire"),
     "validate": ("tacticli.cli.store", "validate"),
     "recover": ("tacticli.cli.store", "recover"),
+    "view": ("tacticli.cli.viz", "view"),
+    "import": ("tacticli.cli.importers", "import_group"),
+    "datasets": ("tacticli.cli.datasets", "datasets"),
+    "emulate": ("tacticli.cli.serial", "emulate"),
+    "encode": ("tacticli.cli.encode", "encode_group"),
+    "evaluate": ("tacticli.cli.evaluate", "evaluate"),
+    "replay": ("tacticli.cli.replay", "replay"),
+    "fit": ("tacticli.cli.beliefs", "fit"),
+    "rank": ("tacticli.cli.beliefs", "rank"),
+    "classify": ("tacticli.cli.beliefs", "classify"),
+    "run": ("tacticli.cli.run", "run"),
 }
 
 

@@ -1,0 +1,498 @@
+"""``tacticli replay coopt|identify``: offline exploration replays over many seeds (DESIGN §6)."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+from tacticli.beliefs import COVARIANCES, DENSITIES
+from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.errors import InputError
+from tacticli.features import read_table
+from tacticli.parallel import BACKENDS, check_settings, runner
+from tacticli.replay import (
+    COOPT_POLICIES,
+    IDENTIFY_POLICIES,
+    LEARN,
+    SWEEPS,
+    check_iterations,
+    jsonable,
+    prepare_coopt,
+    prepare_identify,
+    replay_coopt,
+    replay_identify,
+)
+
+
+def _parallel_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    f = click.option(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); implies --backend dask.",
+    )(f)
+    f = click.option(
+        "--backend",
+        type=click.Choice(BACKENDS),
+        default=None,
+        help="sequential (jobs 1), loky (local processes), threading, or dask.",
+    )(f)
+    f = click.option(
+        "--jobs",
+        "-j",
+        type=int,
+        default=1,
+        show_default=True,
+        help="Local worker processes (-1: all cores).",
+    )(f)
+    return f
+
+
+def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    f = click.option(
+        "--density", type=click.Choice(DENSITIES), default="gaussian", show_default=True
+    )(f)
+    f = click.option(
+        "--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True
+    )(f)
+    return f
+
+
+def _output_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    f = click.option(
+        "--table-format",
+        type=click.Choice(["parquet", "csv"]),
+        default="parquet",
+        show_default=True,
+        help="Format of the per-iteration / per-presentation table written next to -o.",
+    )(f)
+    f = click.option(
+        "-o",
+        "--output",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="Results file (.json); the long table goes beside it.",
+    )(f)
+    return f
+
+
+def _side_table(output: Path, kind: str, fmt: str) -> Path:
+    stem = output.name[: -len(output.suffix)] if output.suffix else output.name
+    return output.with_name(f"{stem}.{kind}.{fmt}")
+
+
+def _check_output(output: str | None) -> None:
+    if output is not None and Path(output).suffix.lower() != ".json":
+        raise InputError(
+            "expected a results file name ending in .json", path=output, field="--output"
+        )
+
+
+def _write(
+    output: str, payload: dict[str, Any], rows: Sequence[dict[str, Any]], kind: str, fmt: str
+) -> list[Path]:
+    out = Path(output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    side = _side_table(out, kind, fmt)
+    payload = {**payload, "table": side.name}
+    out.write_text(to_json(jsonable(payload)) + "\n", encoding="utf-8")
+    if fmt == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(pa.Table.from_pylist(list(rows)), side)
+    else:
+        with open(side, "w", newline="", encoding="utf-8") as fh:
+            if rows:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+    return [out, side]
+
+
+def _ci(row: dict[str, Any], key: str, lo: str, hi: str, digits: int = 1) -> str:
+    return f"{row[key]:.{digits}f} [{row[lo]:.{digits}f}, {row[hi]:.{digits}f}]"
+
+
+@click.group()
+def replay() -> None:
+    """Replay explorations offline on recorded trials and compare policies over seeds.
+
+    \b
+    tacticli replay coopt scimeca.features.parquet --task texture --seeds 50 -o texture.json
+    tacticli replay identify xu.features.parquet --train-session 1 --correct-session 2 \\
+        --test-session 3
+    """
+
+
+@replay.command()
+@click.argument("table", type=click.Path(dir_okay=False))
+@click.option(
+    "--task",
+    "tasks",
+    multiple=True,
+    required=True,
+    help="Task whose classes to separate; repeatable.",
+)
+@click.option(
+    "--policy",
+    "policies",
+    multiple=True,
+    type=click.Choice(COOPT_POLICIES),
+    help="Policy to replay; repeatable (default: bayes and systematic).",
+)
+@click.option(
+    "--seeds", type=click.IntRange(1), default=50, show_default=True, help="Replays per policy."
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Root seed (SeedSequence).")
+@click.option(
+    "--iterations",
+    type=click.IntRange(0),
+    default=None,
+    help="Iterations per replay (default: until every pair is exhausted).",
+)
+@click.option(
+    "--sweep",
+    type=click.Choice(SWEEPS),
+    default="shuffled",
+    show_default=True,
+    help="Systematic sweep order: drawn once per seed, or pair-id order.",
+)
+@click.option(
+    "--info-samples",
+    type=click.IntRange(1),
+    default=64,
+    show_default=True,
+    help="Monte Carlo draws per class for the infogain policy.",
+)
+@click.option(
+    "--max-combinations",
+    type=click.IntRange(1),
+    default=None,
+    help="Held-out combinations for the accuracy (default all).",
+)
+@click.option(
+    "--tolerance",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=0.0,
+    show_default=True,
+    help="Pairs within this accuracy of the best count as best pairs.",
+)
+@click.option(
+    "--keep-beliefs",
+    is_flag=True,
+    help="Store the chosen pair's means and covariances per iteration.",
+)
+@_model_options
+@_parallel_options
+@_output_options
+@json_option
+def coopt(
+    table: str,
+    tasks: tuple[str, ...],
+    policies: tuple[str, ...],
+    seeds: int,
+    seed: int,
+    iterations: int | None,
+    sweep: str,
+    info_samples: int,
+    max_combinations: int | None,
+    tolerance: float,
+    keep_beliefs: bool,
+    covariance: str,
+    density: str,
+    jobs: int,
+    backend: str | None,
+    scheduler: str | None,
+    output: str | None,
+    table_format: str,
+    as_json: bool,
+) -> None:
+    """Co-optimisation replay (Scimeca 2020, figure 7): how soon each policy finds the best pair.
+
+    One trial per object under every pair forms the initial belief; each iteration the policy
+    picks a pair and one more recorded trial per object joins it (without replacement). The best
+    pair is the one with the highest full-data best-pair accuracy (tacticli evaluate).
+
+    \b
+    tacticli replay coopt scimeca.features.parquet --task texture \\
+        --policy bayes --policy systematic --policy random --seeds 50 --jobs 2 -o texture.json
+    """
+    _check_output(output)
+    check_settings(jobs, backend, scheduler)
+    policies = policies or ("bayes", "systematic")
+    ft = read_table(table)
+    results = []
+    for task in tasks:
+        data = prepare_coopt(
+            ft,
+            task,
+            covariance=covariance,
+            density=density,
+            max_combinations=max_combinations,
+            seed=seed,
+            tolerance=tolerance,
+        )
+        check_iterations(data, iterations)
+        with progress(None, length=len(policies) * seeds, label=f"coopt {task}") as bar:
+            run = runner(jobs, backend, scheduler, on_result=lambda _r: bar.update(1))
+            results.append(
+                replay_coopt(
+                    data,
+                    policies=policies,
+                    n_seeds=seeds,
+                    seed=seed,
+                    iterations=iterations,
+                    sweep=sweep,
+                    n_info_samples=info_samples,
+                    keep_beliefs=keep_beliefs,
+                    runner=run,
+                )
+            )
+    summary = [row for r in results for row in r.summary]
+    ratios = [row for r in results for row in r.ratios]
+    written = []
+    if output:
+        payload = {"protocol": "coopt", "source": table, "tasks": [r.as_dict() for r in results]}
+        rows = [row for r in results for row in r.iteration_rows()]
+        written = _write(output, payload, rows, "iterations", table_format)
+    if as_json:
+        echo_json(
+            jsonable(
+                {
+                    "protocol": "coopt",
+                    "source": table,
+                    "summary": summary,
+                    "ratios": ratios,
+                    "best_pairs": {r.data.task: r.data.best_pairs for r in results},
+                    "written": [str(p) for p in written],
+                }
+            )
+        )
+        return
+    for r in results:
+        click.echo(
+            f"task {r.data.task}: best pair {', '.join(r.data.best_pairs)} "
+            f"(full-data accuracy {r.data.full_accuracy.max():.1%}, "
+            f"{len(r.data.combos)} held-out combinations)"
+        )
+    echo_table(
+        [
+            {
+                "task": s["task"],
+                "policy": s["policy"],
+                "seeds": s["seeds"],
+                "iterations": s["iterations"],
+                "found best [95% CI]": _ci(s, "found_best", "found_lo", "found_hi"),
+                "found": f"{s['found_rate']:.0%}",
+                "final best [95% CI]": _ci(s, "final_best", "final_lo", "final_hi"),
+                "best accuracy": f"{s['final_accuracy']:.3f}",
+            }
+            for s in summary
+        ]
+    )
+    if ratios:
+        click.echo()
+        echo_table(
+            [
+                {
+                    "task": q["task"],
+                    "ratio": q["ratio"],
+                    "metric": q["metric"],
+                    "value [95% CI]": f"{q['value']:.2f} [{q['lo']:.2f}, {q['hi']:.2f}]",
+                }
+                for q in ratios
+            ]
+        )
+    click.echo("intervals: 95% percentile bootstrap over seeds (ratios paired by seed)")
+    for p in written:
+        click.echo(f"wrote {p}")
+
+
+@replay.command()
+@click.argument("table", type=click.Path(dir_okay=False))
+@click.option(
+    "--policy",
+    "policies",
+    multiple=True,
+    type=click.Choice(IDENTIFY_POLICIES),
+    help="Policy to replay; repeatable (default: bayes, random and fixed).",
+)
+@click.option("--train-session", required=True, help="Session whose trials form the memory.")
+@click.option(
+    "--correct-session",
+    default=None,
+    help="Session of the supervised correction (omit to skip it).",
+)
+@click.option("--test-session", required=True, help="Session of the validation (no learning).")
+@click.option("--task", default=None, help="Identify a task's classes instead of the objects.")
+@click.option(
+    "--threshold",
+    type=click.FloatRange(0, 1, min_open=True),
+    default=0.98,
+    show_default=True,
+    help="Stop when the max posterior reaches it.",
+)
+@click.option(
+    "--budget",
+    type=click.IntRange(1),
+    default=10,
+    show_default=True,
+    help="Most movements per identification.",
+)
+@click.option(
+    "--n-train",
+    type=click.IntRange(1),
+    default=5,
+    show_default=True,
+    help="Training trials per object and movement.",
+)
+@click.option(
+    "--correct-presentations",
+    type=click.IntRange(1),
+    default=1,
+    show_default=True,
+    help="Correction presentations per object.",
+)
+@click.option(
+    "--test-presentations",
+    type=click.IntRange(1),
+    default=10,
+    show_default=True,
+    help="Validation presentations per object.",
+)
+@click.option(
+    "--learn",
+    type=click.Choice(LEARN),
+    default="all",
+    show_default=True,
+    help="Correction: every presentation's movements join memory, or only after a wrong answer.",
+)
+@click.option(
+    "--half-life",
+    type=click.FloatRange(0, min_open=True),
+    default=None,
+    help="Forget: the training memory's weight halves every this many sessions.",
+)
+@click.option(
+    "--no-uncorrected", is_flag=True, help="Skip the validation on the memory before correction."
+)
+@click.option("--info-samples", type=click.IntRange(1), default=64, show_default=True)
+@click.option("--seeds", type=click.IntRange(1), default=10, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@_model_options
+@_parallel_options
+@_output_options
+@json_option
+def identify(
+    table: str,
+    policies: tuple[str, ...],
+    train_session: str,
+    correct_session: str | None,
+    test_session: str,
+    task: str | None,
+    threshold: float,
+    budget: int,
+    n_train: int,
+    correct_presentations: int,
+    test_presentations: int,
+    learn: str,
+    half_life: float | None,
+    no_uncorrected: bool,
+    info_samples: int,
+    seeds: int,
+    seed: int,
+    covariance: str,
+    density: str,
+    jobs: int,
+    backend: str | None,
+    scheduler: str | None,
+    output: str | None,
+    table_format: str,
+    as_json: bool,
+) -> None:
+    """Identification replay (Xu 2013): movements until the posterior passes the threshold.
+
+    Memory from the training session; supervised correction on a later session (only the chosen
+    movements' trials join memory); validation without learning, also on the uncorrected memory.
+    With 5 training trials a plug-in Gaussian is overconfident under drift: --density student
+    (posterior predictive) is what reaches 99 % on the simulated rig.
+
+    \b
+    tacticli replay identify xu.features.parquet --policy bayes --policy random \\
+        --threshold 0.98 --train-session 1 --correct-session 2 --test-session 3
+    tacticli replay identify xu.features.parquet ... --backend dask --scheduler tcp://10.0.0.5:8786
+    """
+    _check_output(output)
+    check_settings(jobs, backend, scheduler)
+    policies = policies or ("bayes", "random", "fixed")
+    sessions = [train_session, test_session] + ([correct_session] if correct_session else [])
+    data = prepare_identify(
+        read_table(table), sessions=sessions, task=task, covariance=covariance, density=density
+    )
+    with progress(None, length=len(policies) * seeds, label="identify") as bar:
+        run = runner(jobs, backend, scheduler, on_result=lambda _r: bar.update(1))
+        result = replay_identify(
+            data,
+            policies=policies,
+            n_seeds=seeds,
+            train_session=train_session,
+            test_session=test_session,
+            correct_session=correct_session,
+            seed=seed,
+            runner=run,
+            n_train=n_train,
+            correct_presentations=correct_presentations,
+            test_presentations=test_presentations,
+            threshold=threshold,
+            budget=budget,
+            learn=learn,
+            half_life=half_life,
+            compare_uncorrected=not no_uncorrected,
+            n_info_samples=info_samples,
+        )
+    written = []
+    if output:
+        written = _write(
+            output,
+            {"source": table, **result.as_dict()},
+            result.presentation_rows(),
+            "presentations",
+            table_format,
+        )
+    if as_json:
+        echo_json(
+            jsonable(
+                {
+                    "protocol": "identify",
+                    "source": table,
+                    "summary": list(result.summary),
+                    "written": [str(p) for p in written],
+                }
+            )
+        )
+        return
+    echo_table(
+        [
+            {
+                "policy": s["policy"],
+                "arm": s["arm"],
+                "seeds": s["seeds"],
+                "accuracy [95% CI]": (
+                    f"{s['accuracy']:.1%} [{s['accuracy_lo']:.1%}, {s['accuracy_hi']:.1%}]"
+                ),
+                "movements [95% CI]": _ci(s, "movements", "movements_lo", "movements_hi", 2),
+                "seconds": round(s["seconds"], 1),
+                "wrong >= threshold": f"{s['wrong_confident']}/{s['confident']}",
+            }
+            for s in result.summary
+        ]
+    )
+    click.echo(
+        f"validation on session {test_session}; intervals: 95% percentile bootstrap over seeds"
+    )
+    for p in written:
+        click.echo(f"wrote {p}")
