@@ -31,6 +31,7 @@ steps:
       task: [geometry, texture, stiffness]
       policy: [bayes, systematic, random]
       seeds: 50
+      iterations: 60        # > 2 sweeps of the 27 pairs: systematic has seen every pair
       jobs: 2
       output: coopt.json
   - view: {}

@@ -1,9 +1,11 @@
 # Xu, Loeb & Fishel 2013 on the simulated BioTac rig: ten objects, press / slide / static
-# contact, three days with drift. Train on day 1; on day 3, as in the paper, a few supervised
-# presentations first absorb the day's drift (wrong answers corrected, only the chosen movements'
-# trials join memory), then a validation without learning on that day's unused trials. Bayesian
-# exploration (min U_m) against random, fixed-order and benefit-per-second movement choice; the
-# report also gives the validation on the uncorrected memory.
+# contact, three days with drift. Memory from day 1 (5 trials per object and movement); on day 2
+# three supervised presentations per object absorb drift (wrong answers corrected, only the
+# chosen movements' trials join memory); day 3 is the validation without learning. Bayesian
+# exploration (min U_m) against random, fixed order, information gain and benefit per second;
+# the report also gives the day-3 validation on the uncorrected memory. With five training
+# trials a plug-in Gaussian is overconfident under drift: the Student-t posterior predictive
+# (density: student) is the calibrated choice.
 # tacticli run recipes/xu2013-sim.yaml
 name: xu2013-sim
 output: out/xu2013-sim
@@ -12,10 +14,9 @@ steps:
   - acquire:
       rig: biotac
       objects: xu2013
-      trials: 10
+      trials: 20
       sessions: 3
       seed: 0
-      output: biotac-sim.mcap
   - encode:
       method: biotac
       input: acquire
@@ -29,12 +30,14 @@ steps:
   - replay:
       protocol: identify
       input: encode
-      policy: [bayes, random, fixed, per_second]
+      policy: [bayes, random, fixed, infogain, per_second]
       train_session: day1
-      correct_session: day3
+      correct_session: day2
       test_session: day3
+      correct_presentations: 3
       threshold: 0.98
-      seeds: 10
+      density: student
+      seeds: 20
       jobs: 2
       output: identify.json
   - view: {}

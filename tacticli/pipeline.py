@@ -532,6 +532,7 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
                     iterations=ctx.param(step, "iterations"),
                     max_combinations=ctx.param(step, "max_combinations"),
                     covariance=ctx.param(step, "covariance"),
+                    density=ctx.param(step, "density"),
                     runner=run,
                 )
             )
@@ -559,6 +560,7 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
                 task=ctx.param(step, "task"),
                 seed=ctx.param(step, "seed"),
                 covariance=ctx.param(step, "covariance"),
+                density=ctx.param(step, "density"),
                 runner=run,
                 **kw,
             )
@@ -586,6 +588,7 @@ step_kind(
             "seeds": Option("int", 10, min=1),
             "seed": Option("int", 0, min=0),
             "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "jobs": Option("int", 1, min=1),
             **_COMMON,
         },

@@ -866,6 +866,8 @@ class Presentation:
     max_posterior: float
     confident: bool
     reused: int = 0
+    # (S + 1, K): row 0 the prior, row s the posterior after movement s
+    posteriors: tuple[tuple[float, ...], ...] = ()
 
     @property
     def correct(self) -> bool:
@@ -968,12 +970,14 @@ def _identify_one(
     threshold: float,
     budget: int,
     n_info_samples: int,
-) -> tuple[int, list[int], list[int], float, int]:
-    """(claim class index, movement indices, rows, max posterior, reused) of one presentation."""
+) -> tuple[int, list[int], list[int], float, int, np.ndarray]:
+    """(claim class index, movement indices, rows, max posterior, reused, posteriors (S+1, K))
+    of one presentation."""
     K = len(data.classes)
     lp = np.full(K, -np.log(K))
     movs: list[int] = []
     rows: list[int] = []
+    trail = [lp]
     r0 = pools.reused
     while len(movs) < budget:
         m = _next_movement(
@@ -983,9 +987,11 @@ def _identify_one(
         lp = memory.beliefs.log_posterior(data.X[r : r + 1], data.movements[m], log_prior=lp)[0]
         movs.append(m)
         rows.append(r)
+        trail.append(lp)
         if np.exp(lp.max()) >= threshold:
             break
-    return int(np.argmax(lp)), movs, rows, float(np.exp(lp.max())), pools.reused - r0
+    post = np.exp(np.array(trail))
+    return int(np.argmax(lp)), movs, rows, float(np.exp(lp.max())), pools.reused - r0, post
 
 
 @dataclass(frozen=True)
@@ -1085,7 +1091,7 @@ def identify_run(
         order = _presentation_order(n_obj, per_object, rng_seq)
         pools = _Pools(data, session, rng_seq)
         for i, o in enumerate(order):
-            claim, movs, rows, pmax, reused = _identify_one(
+            claim, movs, rows, pmax, reused, post = _identify_one(
                 data, memory, int(o), pools, policy, prng, threshold, budget, n_info_samples
             )
             truth = int(data.object_class[o])
@@ -1103,6 +1109,7 @@ def identify_run(
                     max_posterior=pmax,
                     confident=pmax >= threshold,
                     reused=reused,
+                    posteriors=tuple(map(tuple, post.tolist())),
                 )
             )
             if learning and (learn == "all" or claim != truth):

@@ -11,6 +11,7 @@ import click
 
 from tacticli.beliefs import COVARIANCES, DENSITIES
 from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
 from tacticli.parallel import BACKENDS, check_settings, runner
@@ -190,6 +191,7 @@ def replay() -> None:
 @_parallel_options
 @_output_options
 @json_option
+@viz_options
 def coopt(
     table: str,
     tasks: tuple[str, ...],
@@ -210,6 +212,7 @@ def coopt(
     output: str | None,
     table_format: str,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Co-optimisation replay (Scimeca 2020, figure 7): how soon each policy finds the best pair.
 
@@ -252,6 +255,7 @@ def coopt(
                     runner=run,
                 )
             )
+    viz.log("coopt", "tacticli.viz.replay:log_coopt_results", results)
     summary = [row for r in results for row in r.summary]
     ratios = [row for r in results for row in r.ratios]
     written = []
@@ -387,6 +391,7 @@ def coopt(
 @_parallel_options
 @_output_options
 @json_option
+@viz_options
 def identify(
     table: str,
     policies: tuple[str, ...],
@@ -413,6 +418,7 @@ def identify(
     output: str | None,
     table_format: str,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Identification replay (Xu 2013): movements until the posterior passes the threshold.
 
@@ -454,6 +460,7 @@ def identify(
             compare_uncorrected=not no_uncorrected,
             n_info_samples=info_samples,
         )
+    viz.log("identify", "tacticli.viz.replay:log_identify", result)
     written = []
     if output:
         written = _write(

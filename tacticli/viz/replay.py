@@ -235,7 +235,7 @@ def log_identify(
     for p in run.presentations[:max_presentations]:
         name = f"{policy}-{p.arm}-{p.phase}-{p.index}"
         post = getattr(p, "posteriors", None)
-        if post is not None:
+        if post:
             log_presentation(
                 sink,
                 name,

@@ -156,3 +156,34 @@ def test_several_tasks_get_their_own_roots(tmp_path: Path, result) -> None:
     assert entity("replay", "texture", "bayes", "accuracy") in c
     assert entity("replay", "texture", "random", "accuracy") in c
     assert entity("replay", "bayes", "accuracy") not in c
+
+
+def test_replayed_identification_logs_each_presentations_posterior_trajectory(
+    tmp_path: Path,
+) -> None:
+    """The worked-out table of tests/test_replay.py: each movement at log LR 1 moves the
+    posterior to e^s / (1 + e^s); the replay records it and the viewer file holds it."""
+    from tacticli.replay import replay_identify
+    from tacticli.viz.replay import log_identify
+
+    from ..test_replay import xu_like
+
+    res = replay_identify(
+        xu_like(), policies=["fixed"], n_seeds=1, train_session="1", test_session="3",
+        n_train=2, test_presentations=1, compare_uncorrected=False,
+    )  # fmt: skip
+    run = res.runs[0]
+    p = next(p for p in run.presentations if p.object == "A" and p.phase == "test")
+    post = np.asarray(p.posteriors)
+    assert post.shape == (len(p.movements) + 1, 2)
+    np.testing.assert_allclose(post.sum(axis=1), 1.0)
+    np.testing.assert_allclose(post[0], 0.5)
+    assert post[-1].max() == pytest.approx(p.max_posterior)
+    out = tmp_path / "identify.rrd"
+    with Sink(out, command="identify") as sink:
+        names = log_identify(sink, res)
+    c = read_rrd(out)
+    name = names[[q for q in run.presentations].index(p)]
+    for k, obj in enumerate(res.data.classes):
+        ent = c[entity("identify", name, "posterior", str(obj))]
+        np.testing.assert_allclose(ent.array("Scalars:scalars", "movement")[:, 0], post[:, k])
