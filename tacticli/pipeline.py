@@ -497,6 +497,7 @@ def _run_evaluate(ctx: RunContext, step: Step) -> Evaluations:
 step_kind(
     StepKind(
         name="evaluate",
+        log=_logger("tacticli.viz.beliefs:log_evaluations", lambda r: ((r.evaluations,), {})),
         help="Best-pair accuracy, Scimeca Table I protocol (tacticli evaluate).",
         options={
             "input": Option("step|path", required=True),

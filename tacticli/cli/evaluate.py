@@ -9,6 +9,7 @@ import numpy as np
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer
 from tacticli.errors import InputError
 from tacticli.evaluate import PROTOCOL, best_pair_accuracy, n_combinations
@@ -70,6 +71,7 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for --max-combinations.")
 @filter_options
 @json_option
+@viz_options
 def evaluate(
     source: str,
     tasks: tuple[str, ...],
@@ -81,6 +83,7 @@ def evaluate(
     max_combinations: int | None,
     seed: int,
     as_json: bool,
+    viz: VizTarget,
     **filters: Any,
 ) -> None:
     """Best-pair accuracy: train on all but one object per class, test on the held-out objects.
@@ -126,6 +129,7 @@ def evaluate(
                     progress=bar.update,
                 )
             )
+    viz.log("evaluate", "tacticli.viz.beliefs:log_evaluations", results)
     if as_json:
         echo_json({"source": source, "protocol": PROTOCOL, "tasks": [r.as_dict() for r in results]})
         return

@@ -307,3 +307,39 @@ def ranking_markdown(ranking: Sequence[RankedPair], classes: Sequence[str] | Non
     if classes:
         text += f"\n\nClasses ({len(classes)}): " + ", ".join(classes)
     return text
+
+
+# ---------------------------------------------------------------------- evaluation
+def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
+    """Best-pair accuracy per task (``tacticli evaluate``): a bar chart of every pair's accuracy,
+    best first, at ``evaluate/<task>/accuracy``, and the table as text."""
+    import rerun.blueprint as rrb
+
+    views = []
+    for ev in evaluations:
+        acc = np.array([s.accuracy for s in ev.scores], dtype=np.float64)
+        sink.rec.log(
+            entity("evaluate", ev.task, "accuracy"),
+            rr.BarChart(acc, color=[0, 158, 115]),
+            static=True,
+        )
+        rows = "\n".join(
+            f"| {i + 1} | {s.pair} | {s.accuracy:.3f} |" for i, s in enumerate(ev.scores)
+        )
+        text = (
+            f"**{ev.task}**: best {ev.best.pair} {ev.best.accuracy:.3f}, mean "
+            f"{ev.mean_accuracy:.3f}, chance {ev.chance:.3f}, {len(ev.combinations)} held-out "
+            f"combinations\n\n| bar | pair | accuracy |\n|---|---|---|\n{rows}\n"
+        )
+        sink.rec.log(
+            entity("evaluate", ev.task, "table"),
+            rr.TextDocument(text, media_type="text/markdown"),
+            static=True,
+        )
+        views.append(
+            rrb.Horizontal(
+                rrb.BarChartView(origin=entity("evaluate", ev.task, "accuracy"), name=ev.task),
+                rrb.TextDocumentView(origin=entity("evaluate", ev.task, "table"), name="pairs"),
+            )
+        )
+    sink.add_view("evaluate", rrb.Vertical(*views, name="evaluate"))

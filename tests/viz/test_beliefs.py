@@ -187,3 +187,27 @@ def test_fit_view_and_encoding_by_object(
     objects = sorted(set(table.object[table.rows("a0@0mm")].tolist()))
     assert ids == [objects.index(o) for o in table.object[table.rows("a0@0mm")]]
     assert entity("beliefs", "a2@5mm", "ellipses") in c
+
+
+def test_evaluate_logs_every_pairs_accuracy_best_first(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from tacticli.acquire import simulate_cyskin, sinusoid_grid
+    from tacticli.cli.main import cli
+    from tacticli.encode import PairPCA
+    from tacticli.evaluate import best_pair_accuracy
+    from tacticli.features import write_table
+
+    trials = list(
+        simulate_cyskin(movements=sinusoid_grid(Ax=[2.5], Ay=[0.0]), morphologies=["0mm", "3mm"],
+                        repeats=3, seed=2)
+    )  # fmt: skip
+    table = PairPCA().fit_transform(trials)
+    src = tmp_path / "t.csv"
+    write_table(table, src)
+    out = tmp_path / "ev.rrd"
+    res = CliRunner().invoke(cli, ["evaluate", str(src), "--task", "stiffness", "--rrd", str(out)])
+    assert res.exit_code == 0, res.output
+    expected = best_pair_accuracy(table, "stiffness")
+    bars = read_rrd(out)[entity("evaluate", "stiffness", "accuracy")].static["BarChart:values"][0]
+    np.testing.assert_allclose(bars["buffer"], [s.accuracy for s in expected.scores])
