@@ -22,6 +22,7 @@ from typing import Any
 
 from tacticli.errors import FormatError, InputError
 from tacticli.records import Morphology
+from tacticli.yamlfile import load_yaml
 
 GEOMETRIES = ("round", "edged")
 TEXTURES = ("rough", "smooth")
@@ -219,15 +220,8 @@ def load_objects_yaml(path: str | os.PathLike[str], sensor: str) -> tuple[Any, .
     BioTac keys: name, compliance_mm_n, roughness, fineness_hz, effusivity, labels (optional).
     CySkin keys: name, geometry, texture, stiffness, protrusion_mm, pitch_mm (last two optional).
     """
-    import yaml
-
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=p) from exc
-    except yaml.YAMLError as exc:
-        raise FormatError(f"not valid YAML: {exc}".splitlines()[0], path=p) from exc
+    doc = load_yaml(p)
     if isinstance(doc, Mapping) and "objects" in doc:
         doc = doc["objects"]
     if not isinstance(doc, Sequence) or isinstance(doc, str) or not doc:

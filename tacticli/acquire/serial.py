@@ -32,6 +32,7 @@ import numpy as np
 from tacticli.acquire import tsf
 from tacticli.errors import InputError
 from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Trial
+from tacticli.yamlfile import load_yaml
 
 TRIGGERS = ("duration", "contact", "event")
 _DATA_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.CYSKIN, tsf.DISPLACEMENT)
@@ -69,15 +70,8 @@ def load_plan(path: str | Path) -> Plan:
     ``movements: {id: {kind, params, duration_s}}`` and ``morphologies: {id: description}``
     define them once. ``session`` and ``sensor`` set defaults for the command.
     """
-    import yaml
-
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read plan: {exc.strerror}", path=p) from exc
-    except yaml.YAMLError as exc:
-        raise InputError(f"not valid YAML: {exc}".splitlines()[0], path=p) from exc
+    doc = load_yaml(p, "plan")
     if not isinstance(doc, dict) or not isinstance(doc.get("trials"), list) or not doc["trials"]:
         raise InputError(
             "expected a mapping with a non-empty list `trials`", path=p, field="trials"

@@ -11,6 +11,7 @@ from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.serial import serial
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
+from tacticli.yamlfile import load_yaml
 
 _GRID_KEYS = ("Ax", "Ay", "Az", "wx", "wy", "wz")
 
@@ -45,15 +46,8 @@ def _floats(name: str, text: str) -> list[float]:
 
 
 def _grid_file(path: str) -> dict[str, list[float]]:
-    import yaml
-
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=p) from exc
-    except yaml.YAMLError as exc:
-        raise FormatError(f"not valid YAML: {exc}".splitlines()[0], path=p) from exc
+    doc = load_yaml(p)
     if not isinstance(doc, dict) or not doc:
         raise FormatError(
             f"expected a mapping of {', '.join(_GRID_KEYS)} to lists of numbers", path=p
