@@ -39,6 +39,30 @@ def timed(fn) -> tuple[float, float, object]:
     return time.perf_counter() - w, time.process_time() - c, out
 
 
+def _burn(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def machine_ceiling(n: int = 20_000_000) -> float:
+    """Wall-time speed-up of two independent pure-Python loops in two processes over one
+    process running both: the most any 2-worker run can gain on this machine right now."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    _burn(n)
+    _burn(n)
+    serial = time.perf_counter() - t0
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [1000, 1000])  # start both workers first
+        t0 = time.perf_counter()
+        pool.map(_burn, [n, n])
+        parallel = time.perf_counter() - t0
+    return serial / parallel
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -82,6 +106,8 @@ def main() -> None:
     speed = w1 / w2
     # CPU seconds inside the runs: what the second worker costs in overhead, whatever the load
     est = 2.0 * c1 / c2
+    # what this machine's second core gives at all: two independent busy loops, same run
+    ceiling = machine_ceiling()
     print_table(
         f"{seeds} seeds x {seed_iters} iterations on 1 vs 2 workers ({os.cpu_count()} cores, "
         f"load average {os.getloadavg()[0]:.1f})",
@@ -105,6 +131,16 @@ def main() -> None:
                 "identical": same,
                 "target": ">= 1.7x",
                 "verdict": verdict(speed >= 1.7 and same),
+            },
+            {
+                "workers": 2,
+                "backend": "machine: 2 independent busy processes",
+                "wall_s": "",
+                "task_cpu_s": "",
+                "speedup": ceiling,
+                "identical": "",
+                "target": "ceiling",
+                "verdict": f"replay at {speed / ceiling:.0%} of it",
             },
             {
                 "workers": 2,
