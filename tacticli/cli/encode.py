@@ -145,6 +145,25 @@ def run(
     )
 
 
+def frame_options(f: Callable) -> Callable:
+    """``--baseline`` and ``--length``: how a trial's frames become one vector (pca, lda,
+    standard)."""
+    f = click.option(
+        "--length",
+        default="truncate",
+        show_default=True,
+        help="Common trial length per pair: truncate (to the shortest), resample (to the "
+        "median), or N frames.",
+    )(f)
+    return click.option(
+        "--baseline",
+        type=click.Choice(["first", "none"]),
+        default="first",
+        show_default=True,
+        help="Subtract each trial's first frame (Scimeca eq. 1) or keep frames as recorded.",
+    )(f)
+
+
 def _filters(kw: dict[str, Any]) -> dict[str, Any]:
     return {k: kw.pop(k) for k in ("objects", "movements", "morphologies", "sessions")}
 
@@ -169,20 +188,7 @@ def encode_group() -> None:
 @click.option(
     "--components", default=2, show_default=True, help="Principal components kept per pair."
 )
-@click.option(
-    "--baseline",
-    type=click.Choice(["first", "none"]),
-    default="first",
-    show_default=True,
-    help="Subtract each trial's first frame (Scimeca eq. 1) or keep frames as recorded.",
-)
-@click.option(
-    "--length",
-    default="truncate",
-    show_default=True,
-    help="Common trial length per pair: truncate (to the shortest), resample (to the median), "
-    "or N frames.",
-)
+@frame_options
 def pca(
     source: str,
     output: str,
@@ -218,10 +224,7 @@ def pca(
 @click.option(
     "--components", type=int, default=None, help="Discriminant directions kept (default K-1)."
 )
-@click.option(
-    "--baseline", type=click.Choice(["first", "none"]), default="first", show_default=True
-)
-@click.option("--length", default="truncate", show_default=True)
+@frame_options
 def lda(
     source: str,
     output: str,
@@ -256,10 +259,7 @@ def lda(
 
 @encode_group.command("standard")
 @common_options
-@click.option(
-    "--baseline", type=click.Choice(["first", "none"]), default="first", show_default=True
-)
-@click.option("--length", default="truncate", show_default=True)
+@frame_options
 def standard(
     source: str,
     output: str,
