@@ -153,6 +153,11 @@ class FeatureTable:
         y = self.labels[task]
         return y if pair is None else y[self.rows(pair)]
 
+    def duration_of(self, pair: str) -> float | None:
+        """Median robot time (s) of a pair's trials, None if the table does not say."""
+        d = self.duration_s[self.rows(pair)]
+        return float(np.nanmedian(d)) if np.isfinite(d).any() else None
+
     def names_for(self, pair: str) -> list[str]:
         """Names of the columns of ``pair`` (``f0``... when the encoder gave none)."""
         d = self.n_features(pair)

@@ -417,11 +417,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
         density=ctx.param(step, "density"),
         half_life=ctx.param(step, "half_life"),
     )
-    durations = {}
-    for p in beliefs.pairs_.tolist():
-        d = table.duration_s[table.rows(p)]
-        if np.isfinite(d).any():
-            durations[p] = float(np.nanmedian(d))
+    durations = {p: d for p in beliefs.pairs_.tolist() if (d := table.duration_of(p)) is not None}
     path = _out(ctx, step)
     if path is not None:
         write_beliefs(

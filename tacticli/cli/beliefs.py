@@ -106,11 +106,7 @@ def fit(
         shrinkage=shrinkage,
         reg=reg,
     )
-    durations = {}
-    for p in beliefs.pairs_.tolist():
-        d = ft.duration_s[ft.rows(p)]
-        if np.isfinite(d).any():
-            durations[p] = float(np.nanmedian(d))
+    durations = {p: d for p in beliefs.pairs_.tolist() if (d := ft.duration_of(p)) is not None}
     write_beliefs(output, beliefs, task=task, source=str(table), durations_s=durations)
     viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
