@@ -318,11 +318,9 @@ class _Assembler:
         return replace(Trial.from_header(head, decoded), complete=complete)
 
     def channels_schema(self, stream: str) -> str:
+        # any stream that is neither CySkin nor BioTac holds displacement frames
         kind = stream.split("/", 1)[0]
-        return {
-            "cyskin": "tacticli.CySkinFrame",
-            "biotac": "tacticli.BioTacFrame",
-        }.get(kind, "tacticli.Displacement")
+        return schemas.STREAM_KINDS.get(kind, schemas.STREAM_KINDS["robot"])[1]
 
     def finish(self) -> list[Trial]:
         out = self._release()

@@ -64,6 +64,13 @@ CySkinFrame = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacti
 BioTacFrame = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacticli.BioTacFrame"))
 Displacement = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tacticli.Displacement"))
 
+# stream kind (first part of a stream key) -> (topic suffix, schema)
+STREAM_KINDS: dict[str, tuple[str, str]] = {
+    "cyskin": ("/taxels", "tacticli.CySkinFrame"),
+    "biotac": ("/frame", "tacticli.BioTacFrame"),
+    "robot": ("", "tacticli.Displacement"),
+}
+
 MESSAGE_CLASSES = {
     "tacticli.CySkinFrame": CySkinFrame,
     "tacticli.BioTacFrame": BioTacFrame,

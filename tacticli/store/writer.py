@@ -33,12 +33,9 @@ PROFILE = "tacticli"
 def topic_for(stream: str) -> tuple[str, str]:
     """MCAP topic and schema name for a trial stream key (``cyskin/0``, ``biotac/F0``, ...)."""
     kind = stream.split("/", 1)[0]
-    if kind == "cyskin":
-        return f"/{stream}/taxels", "tacticli.CySkinFrame"
-    if kind == "biotac":
-        return f"/{stream}/frame", "tacticli.BioTacFrame"
-    if kind == "robot":
-        return f"/{stream}", "tacticli.Displacement"
+    if kind in schemas.STREAM_KINDS:
+        suffix, schema = schemas.STREAM_KINDS[kind]
+        return f"/{stream}{suffix}", schema
     raise InputError(
         "expected a stream named cyskin/<module>, biotac/<finger> or robot/<name>", field=stream
     )
