@@ -9,17 +9,24 @@ Cases: Scimeca's scale (27 pairs x 8 classes, 2-D) and a large one (1,000 pairs 
 matrices with a Python double loop over class pairs per pair (numpy slogdet/solve per class
 pair, symmetric half only). For the large case the loop runs on a sample of pairs and is scaled
 to all pairs (its cost per pair is constant); its results are checked equal on that sample.
+
+Full and diagonal covariances of the large case go through the compiled kernel
+(:mod:`tacticli._kernels`, numba) on all usable cores; the second table measures the same
+ranking side by side on one thread and on numpy alone (no numba).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
 
 import numpy as np
 from _harness import print_table, timeit_median, verdict
 
+from tacticli import _kernels
 from tacticli.beliefs import PairBeliefs
 from tacticli.explore import confusion_matrix, rank
 
@@ -73,9 +80,11 @@ def run_case(
         lambda: confusion_matrix(g.means, g.covariances), repeat=repeat, warmup=1
     )
     sample = np.linspace(0, n_pairs - 1, min(loop_pairs, n_pairs)).astype(int)
-    t0 = time.perf_counter()
     ref = np.stack([bc_loop(g.means[p], g.covariances[p]) for p in sample])
-    t_loop = (time.perf_counter() - t0) * n_pairs / len(sample)
+    t_loop = timeit_median(
+        lambda: [bc_loop(g.means[p], g.covariances[p]) for p in sample],
+        repeat=5 if n_pairs <= 100 else 1,
+    ) * (n_pairs / len(sample))
     fast = confusion_matrix(g.means[sample], g.covariances[sample])
     err = float(np.max(np.abs(fast - ref)))
     assert err < 1e-9, f"{label}: vectorised and loop confusions differ by {err}"
@@ -97,10 +106,57 @@ def run_case(
     }
 
 
+@contextlib.contextmanager
+def mode(kernel: bool, threads: int | None):
+    """Rank with or without the compiled kernel, on ``threads`` threads (None: all cores)."""
+    saved_min, saved_env = _kernels.MIN_MATRICES, os.environ.get("TACTICLI_THREADS")
+    if not kernel:
+        _kernels.MIN_MATRICES = sys.maxsize
+    if threads is not None:
+        os.environ["TACTICLI_THREADS"] = str(threads)
+    try:
+        yield
+    finally:
+        _kernels.MIN_MATRICES = saved_min
+        if saved_env is None:
+            os.environ.pop("TACTICLI_THREADS", None)
+        else:
+            os.environ["TACTICLI_THREADS"] = saved_env
+
+
+def compare_modes(cov: str) -> dict:
+    """The large case ranked three ways, side by side."""
+    b = make_beliefs(1000, 60, 8, cov)
+    row: dict = {"case": "1000 pairs x 60 classes, 8-D", "cov": cov}
+    ref = None
+    for label, kernel, threads in (
+        ("numpy_ms", False, None),
+        ("kernel_1thread_ms", True, 1),
+        (f"kernel_{_kernels.threads()}threads_ms", True, None),
+    ):
+        with mode(kernel, threads):
+            row[label] = timeit_median(lambda: rank(b), repeat=3, warmup=1) * 1e3
+            out = {r.pair: r.confusion for r in rank(b)}
+        if ref is None:
+            ref = out
+        else:  # every way gives the same confusion matrices
+            assert max(float(np.max(np.abs(out[p] - ref[p]))) for p in ref) < 1e-12
+    row["1thread_vs_numpy"] = row["numpy_ms"] / row["kernel_1thread_ms"]
+    return row
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="loop over fewer pairs of the large case")
     args = ap.parse_args(argv)
+    kernel = "numba" if _kernels.available() else "not installed (numpy only)"
+    print(f"compiled kernel: {kernel}; threads: {_kernels.threads()}")
+    if _kernels.available():
+        t0 = time.perf_counter()
+        for diag in (False, True):
+            _kernels._module(8, diag)
+        took = time.perf_counter() - t0
+        print(f"loading the d = 8 kernels (compiled once per machine): {took:.2f} s")
     big_loop = 5 if args.quick else 20
     rows = [run_case("27 pairs x 8 classes, 2-D", 27, 8, 2, "full", 27, 1.0, repeat=51)]
     for cov in ("full", "shrunk", "diag", "pooled"):
@@ -110,6 +166,11 @@ def main(argv: list[str] | None = None) -> int:
     print_table(
         "explore.rank: median time per ranking vs a Python double loop over class pairs", rows
     )
+    if _kernels.available():
+        print_table(
+            "the large case: numpy alone, the compiled kernel on one thread, on all threads",
+            [compare_modes(cov) for cov in ("full", "diag")],
+        )
     return 0
 
 

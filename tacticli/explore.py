@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.special import xlogy
 
+from tacticli import _kernels
 from tacticli.errors import InputError
 
 if TYPE_CHECKING:
@@ -127,7 +128,7 @@ def _logdet(piv: np.ndarray) -> np.ndarray:
 
 
 def _check_pd(piv: np.ndarray, what: str) -> None:
-    if not np.all(piv > 0):
+    if not (piv > 0).all():
         raise InputError("covariance matrices must be symmetric positive definite", field=what)
 
 
@@ -201,11 +202,24 @@ def confusion_matrix(means: Any, covs: Any) -> np.ndarray:
     var = np.diagonal(S, axis1=-2, axis2=-1)  # (P, K, d)
     if not np.all(var > 0):
         raise InputError("covariance matrices must be symmetric positive definite", field="covs")
-    # the cheap exact paths are detected on the raw covariances (a per-pair scale keeps both)
-    off_zero = ~np.any((S != 0.0) & _offdiag(d).reshape(d, d), axis=(1, 2, 3))
-    shared = ~off_zero & np.all(S[:, :1] == S, axis=(1, 2, 3))
+    # the cheap exact paths are detected on the raw covariances (a per-pair scale keeps both);
+    # one entry rules most pairs out before the full comparison
+    off_zero = np.ones(P, dtype=bool)
+    if d > 1:
+        cand = np.flatnonzero(~np.any(S[:, :, 1, 0], axis=1))
+        off_zero[:] = False
+        if cand.size:
+            mask = _offdiag(d).reshape(d, d)
+            off_zero[cand] = ~np.any((S[cand] != 0.0) & mask, axis=(1, 2, 3))
+    shared = np.zeros(P, dtype=bool)
+    if K > 1:
+        cand = np.flatnonzero(~off_zero & np.all(S[:, 1] == S[:, 0], axis=(1, 2)))
+        if cand.size:
+            shared[cand] = np.all(S[cand, :1] == S[cand], axis=(1, 2, 3))
     # per pair and dimension scale; BC is invariant under this common map
     sc = np.sqrt(var.mean(axis=1))  # (P, d)
+    if not (off_zero.any() or shared.any()):  # the common case, in as few numpy calls as can be
+        return _confusion_full(m, S, sc).reshape(*lead, K, K)
     for kind, sel in (
         ("diag", off_zero),
         ("shared", shared),
@@ -220,13 +234,21 @@ def confusion_matrix(means: Any, covs: Any) -> np.ndarray:
                 ii = idx[s : s + step]
                 out[ii] = _confusion_shared(m[ii], S[ii, 0])
             continue
-        scale = sc[idx]
-        mi = m[idx] / scale[:, None, :]
+        every = idx.size == P  # the common case: views instead of copies
+        ix = slice(None) if every else idx
+        scale = sc[ix]
         if kind == "diag":
-            out[idx] = _confusion_pairs(mi, var[idx] / (scale * scale)[:, None, :], True)
+            res = None
+            if _kernels.wanted(len(m[ix]) * K * (K - 1) // 2, d):
+                res = _kernels.confusion(m[ix], S[ix], diag=True)
+            if res is None:
+                mi = m[ix] / scale[:, None, :]
+                res = _confusion_pairs(mi, var[ix] / (scale * scale)[:, None, :], True)
         else:
-            Si = S[idx] / (scale[:, None, :, None] * scale[:, None, None, :])
-            out[idx] = _confusion_pairs(mi, Si, False)
+            res = _confusion_full(m[ix], S[ix], scale)
+        if every:
+            return res.reshape(*lead, K, K)
+        out[idx] = res
     return out.reshape(*lead, K, K)
 
 
@@ -241,6 +263,41 @@ def _confusion_shared(m: np.ndarray, S: np.ndarray) -> np.ndarray:
     C = np.exp(-0.125 * d2)
     C[:, np.arange(K), np.arange(K)] = 1.0
     return C
+
+
+def _confusion_full(m: np.ndarray, S: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Full covariances (unscaled): the compiled kernel for large problems when numba is there
+    (it needs no rescaling unless a determinant leaves float range), else numpy's path."""
+    P, K, d = m.shape
+    if _kernels.wanted(P * K * (K - 1) // 2, d):
+        C = _kernels.confusion(m, S)
+        if C is not None:
+            return C
+    mi = m / scale[:, None, :]
+    Si = S / (scale[:, None, :, None] * scale[:, None, None, :])
+    if d == 2:
+        return _confusion_2d(mi, Si)
+    return _confusion_pairs(mi, Si, False)
+
+
+def _confusion_2d(m: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """2-D closed form (Scimeca's PCA-2D beliefs): det and inverse of 2x2 sums written out."""
+    P, K, _ = m.shape
+    iu, ju = _triu(K)
+    abc = S.reshape(P, K, 4)[:, :, [0, 1, 3]].transpose(2, 0, 1)  # a, b, c of [[a, b], [b, c]]
+    own = abc[0] * abc[2] - abc[1] * abc[1]
+    _check_pd(own, "covs")
+    A, B, Cc = abc[:, :, iu] + abc[:, :, ju]
+    v0, v1 = (m[:, iu] - m[:, ju]).transpose(2, 0, 1)
+    det = A * Cc - B * B
+    quad = (Cc * v0 * v0 - 2.0 * B * v0 * v1 + A * v1 * v1) / det
+    db = 0.25 * quad + 0.5 * np.log(0.25 * det / np.sqrt(own[:, iu] * own[:, ju]))
+    bc = np.minimum(np.exp(-np.maximum(db, 0.0)), 1.0)
+    out = np.empty((P, K, K))
+    out[:, iu, ju] = bc
+    out[:, ju, iu] = bc
+    out[:, np.arange(K), np.arange(K)] = 1.0
+    return out
 
 
 def _confusion_pairs(m: np.ndarray, S: np.ndarray, diag: bool) -> np.ndarray:
@@ -340,11 +397,18 @@ def unbiased_benefit(confusion: Any, prior: Any | None = None) -> np.ndarray:
     return _b_hat(C, _as_prior(prior, C.shape[-1]))
 
 
-def _b_hat(C: np.ndarray, p: np.ndarray) -> np.ndarray:
-    denom = np.einsum("...ks,...s->...k", C, p)
+def _b_hat(C: np.ndarray, p: np.ndarray, denom: np.ndarray | None = None) -> np.ndarray:
+    if denom is None:
+        denom = np.einsum("...ks,...s->...k", C, p)
     num = p * p + np.zeros_like(denom)
     terms = np.divide(num, denom, out=np.zeros(denom.shape), where=num > 0)
     return terms.sum(axis=-1)
+
+
+def _scores(C: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B̂, U) from one pass: eq. 9's denominator Σ_s Ψ_ks P_s is Xu's total Σ_k C_ik P_k."""
+    total = C @ p if p.ndim == 1 else np.einsum("...ks,...s->...k", C, p)
+    return _b_hat(C, p, total), _uncertainty(C, p, total)
 
 
 def biased_benefit(b_hat: Any, n_sampled: Any) -> np.ndarray:
@@ -355,9 +419,11 @@ def biased_benefit(b_hat: Any, n_sampled: Any) -> np.ndarray:
     """
     b = np.asarray(b_hat, dtype=float)
     n = np.asarray(n_sampled, dtype=float)
-    if np.any(n < 0) or not np.all(np.isfinite(n)):
+    if not (n >= 0).all() or not np.isfinite(n).all():  # (methods: cheaper than np.all here)
         raise InputError("sample counts must be finite and >= 0", field="n_sampled")
     base = np.clip(1.0 - b, 0.0, 1.0)
+    if (n == 1.0).all():  # the default: B = B̂ (x ** 1 is exact, so this is the same number)
+        return 1.0 - base
     with np.errstate(divide="ignore"):
         expo = np.where(n > 0, 1.0 / np.where(n > 0, n, 1.0), np.inf)
     return np.where(n > 0, 1.0 - base**expo, 1.0)
@@ -369,8 +435,9 @@ def predicted_uncertainty(confusion: Any, prior: Any | None = None) -> np.ndarra
     return _uncertainty(C, _as_prior(prior, C.shape[-1]))
 
 
-def _uncertainty(C: np.ndarray, p: np.ndarray) -> np.ndarray:
-    total = np.einsum("...ik,...k->...i", C, p)
+def _uncertainty(C: np.ndarray, p: np.ndarray, total: np.ndarray | None = None) -> np.ndarray:
+    if total is None:
+        total = np.einsum("...ik,...k->...i", C, p)
     own = np.diagonal(C, axis1=-2, axis2=-1) * p
     ratio = np.divide(total - own, total, out=np.zeros(total.shape), where=total > 0)
     return np.sum(p * ratio, axis=-1)
@@ -425,7 +492,7 @@ def expected_information_gain(
 
 
 # ---------------------------------------------------------------------- ranking and policies
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class RankedPair:
     """One pair's scores: ``b_hat`` (eq. 9), ``b_biased`` (eq. 10), ``u`` (Xu eq. 8) = 1 - b_hat,
     ``n`` times sampled, ``info_gain`` nats (or None), ``per_second`` (benefit above an
@@ -516,24 +583,21 @@ def rank(
             field="prior",
         )
 
-    conf: dict[str, np.ndarray] = {}
-    bh: dict[str, float] = {}
-    uu: dict[str, float] = {}
-    want = set(chosen)
+    at = {p: i for i, p in enumerate(chosen)}
+    conf: list[np.ndarray] = [np.empty(0)] * len(chosen)
+    b_hat = np.empty(len(chosen))
+    uu = np.empty(len(chosen))
     for g in beliefs.groups(copy=False):
-        rows = [r for r, p in enumerate(g.pairs) if p in want]
+        rows = [r for r, p in enumerate(g.pairs) if p in at]
         if not rows:
             continue
         sel = slice(None) if len(rows) == len(g.pairs) else rows
         C = confusion_matrix(g.means[sel], g.covariances[sel])
         gp = pr if pr.ndim == 1 else pr[g.index[rows]]
-        b = _b_hat(C, gp)
-        u = _uncertainty(C, gp)
-        for i, r in enumerate(rows):
-            conf[g.pairs[r]] = C[i]
-            bh[g.pairs[r]] = float(b[i])
-            uu[g.pairs[r]] = float(u[i])
-    b_hat = np.asarray([bh[p] for p in chosen])
+        dest = [at[g.pairs[r]] for r in rows]
+        b_hat[dest], uu[dest] = _scores(C, gp)
+        for i, k in enumerate(dest):
+            conf[k] = C[i]
     n = _per_pair(n_sampled, chosen, all_pairs, 1.0, "n_sampled")
     b_biased = biased_benefit(b_hat, n)
     dur = _per_pair(durations_s, chosen, all_pairs, None, "durations_s")
@@ -545,18 +609,24 @@ def rank(
     if rng is not None and n_info_samples > 0:
         rows_prior = pr if pr.ndim == 1 else pr[[pos[p] for p in chosen]]
         ig = expected_information_gain(beliefs, chosen, rows_prior, rng, n_info_samples)
-    order = sorted(range(len(chosen)), key=lambda i: (-b_biased[i], -b_hat[i], chosen[i]))
+    # best biased benefit first, then B̂, then the pair's name (np.lexsort: last key is primary)
+    order = np.lexsort((np.asarray(chosen), -b_hat, -b_biased)).tolist()
+    none = [None] * len(chosen)
+    bh, bb, un, nn = b_hat.tolist(), b_biased.tolist(), uu.tolist(), n.tolist()
+    igl = none if ig is None else ig.tolist()
+    psl = none if per_s is None else per_s.tolist()
+    dul = none if dur is None else dur.tolist()
     return [
         RankedPair(
             pair=chosen[i],
-            b_hat=float(b_hat[i]),
-            b_biased=float(b_biased[i]),
-            u=uu[chosen[i]],
-            n=float(n[i]),
-            confusion=conf[chosen[i]],
-            info_gain=None if ig is None else float(ig[i]),
-            per_second=None if per_s is None else float(per_s[i]),
-            duration_s=None if dur is None else float(dur[i]),
+            b_hat=bh[i],
+            b_biased=bb[i],
+            u=un[i],
+            n=nn[i],
+            confusion=conf[i],
+            info_gain=igl[i],
+            per_second=psl[i],
+            duration_s=dul[i],
         )
         for i in order
     ]

@@ -23,27 +23,13 @@ from tacticli.explore import (
     scimeca_eq8,
     unbiased_benefit,
 )
+from tests.gaussians import bc_loop, random_spd
 
 FAST = settings(max_examples=40, deadline=None)
 
 
 def _rotation(theta: float) -> np.ndarray:
     return np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-
-
-def _random_spd(rng: np.random.Generator, d: int, lead: tuple[int, ...] = ()) -> np.ndarray:
-    A = rng.normal(size=(*lead, d, d + 2))
-    return A @ np.swapaxes(A, -1, -2) / (d + 2) + 0.05 * np.eye(d)
-
-
-def _bc_loop(mi, Si, mj, Sj) -> float:
-    """Textbook formula with numpy's own slogdet and solve, one pair at a time."""
-    Sb = 0.5 * (Si + Sj)
-    dm = mi - mj
-    db = dm @ np.linalg.solve(Sb, dm) / 8 + 0.5 * (
-        np.linalg.slogdet(Sb)[1] - 0.5 * (np.linalg.slogdet(Si)[1] + np.linalg.slogdet(Sj)[1])
-    )
-    return float(np.exp(-db))
 
 
 # ---------------------------------------------------------------- BC against integration
@@ -100,22 +86,22 @@ def test_bc_2d_equals_numerical_integral(mu, sd, th):
 def test_bc_identity_symmetry_range(seed, d):
     rng = np.random.default_rng(seed)
     mi, mj = rng.normal(size=d) * 3, rng.normal(size=d) * 3
-    Si, Sj = _random_spd(rng, d), _random_spd(rng, d)
+    Si, Sj = random_spd(rng, d), random_spd(rng, d)
     assert bhattacharyya_coefficient(mi, Si, mi, Si) == pytest.approx(1.0, abs=1e-12)
     a, b = bhattacharyya_coefficient(mi, Si, mj, Sj), bhattacharyya_coefficient(mj, Sj, mi, Si)
     assert a == pytest.approx(b, rel=1e-12, abs=1e-300)
     assert 0.0 < a <= 1.0
-    assert a == pytest.approx(_bc_loop(mi, Si, mj, Sj), rel=1e-9)
+    assert a == pytest.approx(bc_loop(mi, Si, mj, Sj), rel=1e-9)
 
 
 def test_bc_broadcasts_over_leading_axes():
     rng = np.random.default_rng(1)
     m = rng.normal(size=(4, 3, 2))
-    S = _random_spd(rng, 2, (4, 3))
+    S = random_spd(rng, 2, (4, 3))
     out = bhattacharyya_coefficient(m[:, :, None], S[:, :, None], m[:, None], S[:, None])
     assert out.shape == (4, 3, 3)
     ref = [
-        [[_bc_loop(m[p, i], S[p, i], m[p, j], S[p, j]) for j in range(3)] for i in range(3)]
+        [[bc_loop(m[p, i], S[p, i], m[p, j], S[p, j]) for j in range(3)] for i in range(3)]
         for p in range(4)
     ]
     np.testing.assert_allclose(out, ref, rtol=1e-10)
@@ -171,7 +157,7 @@ def test_confusion_matrix_equals_double_loop(kind, d):
     rng = np.random.default_rng(d)
     P, K = 4, 6
     m = rng.normal(size=(P, K, d))
-    S = _random_spd(rng, d, (P, K))
+    S = random_spd(rng, d, (P, K))
     if kind == "diag":
         S = S * np.eye(d)
     elif kind == "shared":
@@ -179,7 +165,7 @@ def test_confusion_matrix_equals_double_loop(kind, d):
     C = confusion_matrix(m, S)
     ref = np.array(
         [
-            [[_bc_loop(m[p, i], S[p, i], m[p, j], S[p, j]) for j in range(K)] for i in range(K)]
+            [[bc_loop(m[p, i], S[p, i], m[p, j], S[p, j]) for j in range(K)] for i in range(K)]
             for p in range(P)
         ]
     )
@@ -193,7 +179,7 @@ def test_confusion_matrix_chunked_paths_agree(monkeypatch, kind):
     rng = np.random.default_rng(5)
     P, K, d = 7, 9, 3
     m = rng.normal(size=(2, P, K, d))  # extra leading axis too
-    S = _random_spd(rng, d, (2, P, K))
+    S = random_spd(rng, d, (2, P, K))
     if kind == "diag":
         S = S * np.eye(d)
     elif kind == "shared":
@@ -202,7 +188,7 @@ def test_confusion_matrix_chunked_paths_agree(monkeypatch, kind):
         [
             [
                 [
-                    [_bc_loop(m[a, p, i], S[a, p, i], m[a, p, j], S[a, p, j]) for j in range(K)]
+                    [bc_loop(m[a, p, i], S[a, p, i], m[a, p, j], S[a, p, j]) for j in range(K)]
                     for i in range(K)
                 ]
                 for p in range(P)
@@ -220,7 +206,7 @@ def test_confusion_matrix_chunked_paths_agree(monkeypatch, kind):
 def test_confusion_matrix_is_scale_invariant():
     rng = np.random.default_rng(6)
     m = rng.normal(size=(5, 3))
-    S = _random_spd(rng, 3, (5,))
+    S = random_spd(rng, 3, (5,))
     A = np.diag([1e-3, 1.0, 1e4]) @ np.array([[1, 0.2, 0], [0, 1, 0.5], [0, 0, 1.0]])
     C1 = confusion_matrix(m, S)
     C2 = confusion_matrix(m @ A.T + 7.0, A @ S @ A.T)
@@ -230,7 +216,7 @@ def test_confusion_matrix_is_scale_invariant():
 # ---------------------------------------------------------------- benefits
 def _random_confusion(rng, P, K, d=2):
     m = rng.normal(size=(P, K, d)) * rng.uniform(0.1, 3)
-    return confusion_matrix(m, _random_spd(rng, d, (P, K)))
+    return confusion_matrix(m, random_spd(rng, d, (P, K)))
 
 
 def _xu_uncertainty_literal(C: np.ndarray, p: np.ndarray) -> float:
