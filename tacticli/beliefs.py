@@ -873,8 +873,9 @@ def classify_table(
     """Posterior class of every trial of a features table, or of every object (``per_object``:
     the log-likelihoods of all the object's trials add up, as in Xu's sequential identification).
 
-    Returns JSON-ready ``{"classes", "rows": [{id, pairs, true, predicted, p}], "accuracy"}``;
-    ``true`` and ``accuracy`` come from the table's ``task`` column when it has one.
+    Returns JSON-ready ``{"classes", "rows": [{id, pairs, true, predicted, p, posterior}],
+    "accuracy"}`` (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
+    ``accuracy`` come from the table's ``task`` column when it has one.
     """
     beliefs._check_fitted()
     pair = np.asarray(table.pair).astype(str)
@@ -906,6 +907,7 @@ def classify_table(
         ids = np.asarray(table.trial_id).astype(str).tolist()
         pairs_of = [[p] for p in pair.tolist()]
     lp = ll - logsumexp(ll, axis=1, keepdims=True)
+    post = np.exp(lp)
     best = np.argmax(lp, axis=1)
     classes = beliefs.classes_.astype(str)
     rows = [
@@ -914,7 +916,8 @@ def classify_table(
             "pairs": pairs_of[i],
             "true": None if true is None or true[i] == "" else str(true[i]),
             "predicted": str(classes[best[i]]),
-            "p": float(np.exp(lp[i, best[i]])),
+            "p": float(post[i, best[i]]),
+            "posterior": post[i].tolist(),
         }
         for i in range(len(ids))
     ]

@@ -421,7 +421,12 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
     path = _out(ctx, step)
     if path is not None:
         write_beliefs(
-            path, beliefs, task=task, source=step.params.get("input"), durations_s=durations
+            path,
+            beliefs,
+            task=task,
+            source=step.params.get("input"),
+            durations_s=durations,
+            encoder=table.encoder,
         )
     return Beliefs(beliefs, task, durations, str(path) if path else None)
 

@@ -16,10 +16,18 @@ from tacticli.beliefs import (
     write_beliefs,
 )
 from tacticli.cli._common import echo_json, echo_table, json_option
-from tacticli.cli.encode import filter_options, is_table, load_input
+from tacticli.cli.encode import (
+    encode_with,
+    filter_options,
+    is_table,
+    load_input,
+    saved_encoder,
+)
 from tacticli.cli.viz import VizTarget, viz_options
+from tacticli.encode import encoder_from_dict
 from tacticli.errors import InputError
 from tacticli.explore import rank as rank_pairs
+from tacticli.features import FeatureTable
 
 
 def _table(path: str, filters: dict[str, Any]):
@@ -107,7 +115,9 @@ def fit(
         reg=reg,
     )
     durations = {p: d for p in beliefs.pairs_.tolist() if (d := ft.duration_of(p)) is not None}
-    write_beliefs(output, beliefs, task=task, source=str(table), durations_s=durations)
+    write_beliefs(
+        output, beliefs, task=task, source=str(table), durations_s=durations, encoder=ft.encoder
+    )
     viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
     rows = [
@@ -203,29 +213,47 @@ def rank(
 
 @click.command()
 @click.argument("beliefs_file", type=click.Path(exists=True, dir_okay=False))
-@click.argument("table", type=click.Path(exists=True, dir_okay=False))
+@click.argument("source", type=click.Path(exists=True))
 @click.option(
     "--per-object",
     is_flag=True,
     help="One posterior per object from all its trials (summed log-likelihoods).",
 )
+@click.option(
+    "--using",
+    type=click.Path(exists=True, dir_okay=False),
+    help="Encode MCAP trials with the encoder saved with this features table "
+    "(default: the one saved in the beliefs by `tacticli fit`).",
+)
 @filter_options
 @json_option
+@viz_options
 def classify(
-    beliefs_file: str, table: str, per_object: bool, as_json: bool, **filters: Any
+    beliefs_file: str,
+    source: str,
+    per_object: bool,
+    using: str | None,
+    as_json: bool,
+    viz: VizTarget,
+    **filters: Any,
 ) -> None:
-    """Posterior class of each trial (or object) of a features table under saved beliefs.
+    """Posterior class of each trial (or object) under saved beliefs.
+
+    SOURCE is a features table, or an MCAP file or folder of new trials: those are encoded first
+    with the encoder the training table carried (saved in the beliefs by `tacticli fit`).
 
     \b
-    tacticli classify texture.beliefs.json held-out.features.parquet
+    tacticli classify texture.beliefs.json new-trials.mcap
+    tacticli classify texture.beliefs.json held-out.features.parquet --rrd classify.rrd
     tacticli classify xu.beliefs.json day2.features.csv --per-object --json
     """
     beliefs, meta = read_beliefs(beliefs_file)
-    result = classify_table(
-        beliefs, _table(table, filters), meta.get("task"), per_object=per_object
-    )
+    table = _classify_input(source, filters, using, meta, beliefs_file)
+    task = meta.get("task")
+    result = classify_table(beliefs, table, task, per_object=per_object)
+    viz.log("classify", "tacticli.viz.beliefs:log_classification", result, task)
     if as_json:
-        echo_json({"beliefs": beliefs_file, "table": table, "task": meta.get("task"), **result})
+        echo_json({"beliefs": beliefs_file, "source": source, "task": task, **result})
         return
     rows = [
         {
@@ -240,3 +268,24 @@ def classify(
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
         click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
+
+
+def _classify_input(
+    source: str, filters: dict[str, Any], using: str | None, meta: dict, beliefs_file: str
+):
+    """A features table as it is, or MCAP trials encoded with the training table's encoder."""
+    data = load_input(source, filters)
+    if isinstance(data, FeatureTable) and using is None:
+        return data
+    if using is not None:
+        encoder = saved_encoder(using)
+    elif meta.get("encoder"):
+        encoder = encoder_from_dict(meta["encoder"])
+    else:
+        raise InputError(
+            "these beliefs carry no encoder (fitted on a table without one); "
+            "pass --using TABLE, or encode the trials first",
+            path=beliefs_file,
+            field="meta.encoder",
+        )
+    return encode_with(encoder, data, fit=False)

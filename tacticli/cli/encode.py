@@ -82,6 +82,26 @@ def common_options(f: Callable) -> Callable:
     return click.argument("source", type=click.Path(exists=True))(f)
 
 
+def saved_encoder(table_path: str) -> Any:
+    """The fitted encoder saved with a features table."""
+    saved = read_table(table_path).encoder
+    if not saved:
+        raise InputError(
+            "this table carries no saved encoder", path=table_path, field="tacticli.encoder"
+        )
+    return encoder_from_dict(saved)
+
+
+def encode_with(encoder: Any, data: FeatureTable | list, *, fit: bool) -> FeatureTable:
+    """Encode trials (or re-encode a table), fitting the encoder first when ``fit``."""
+    if isinstance(encoder, BioTacFeatures) and not isinstance(data, FeatureTable):
+        if fit:
+            encoder.fit(data)
+        with progress(None, length=len(data), label="encoding") as bar:
+            return encoder.transform(data, progress=bar.update)
+    return encoder.fit_transform(data) if fit else encoder.transform(data)
+
+
 def run(
     encoder: Any,
     source: str,
@@ -93,21 +113,12 @@ def run(
 ) -> None:
     data = load_input(source, filters)
     if using is not None:
-        saved = read_table(using).encoder
-        if not saved:
-            raise InputError(
-                "this table carries no saved encoder", path=using, field="tacticli.encoder"
-            )
-        encoder = encoder_from_dict(saved)
+        encoder = saved_encoder(using)
+        table = encode_with(encoder, data, fit=False)
     elif encoder is None:
         raise InputError("give an encoder or --using")
-    if isinstance(encoder, BioTacFeatures) and not isinstance(data, FeatureTable):
-        if using is None:
-            encoder.fit(data)
-        with progress(None, length=len(data), label="encoding") as bar:
-            table = encoder.transform(data, progress=bar.update)
     else:
-        table = encoder.transform(data) if using is not None else encoder.fit_transform(data)
+        table = encode_with(encoder, data, fit=True)
     write_table(table, output)
     if viz:
         task = getattr(encoder, "task", None)

@@ -41,7 +41,7 @@ DEFAULT_TIMELINE: dict[str, str | None] = {
     "encode": None,
     "fit": None,
     "rank": None,
-    "classify": None,
+    "classify": "trial",
     "evaluate": None,
     "info": "time",
     "import": "time",

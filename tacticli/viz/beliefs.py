@@ -343,3 +343,64 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
             )
         )
     sink.add_view("evaluate", rrb.Vertical(*views, name="evaluate"))
+
+
+# ---------------------------------------------------------------------- classification
+def log_classification(sink: Sink, result: dict[str, Any], task: str | None = None) -> None:
+    """``tacticli classify``: each trial's (or object's) posterior as a bar chart on the
+    ``trial`` timeline, the table of predictions and, with true labels, the confusion counts
+    (rows true, columns predicted) at ``classify/...``."""
+    import rerun.blueprint as rrb
+
+    classes = list(result["classes"])
+    rows = result["rows"]
+    for i, r in enumerate(rows):
+        sink.rec.set_time("trial", sequence=i)
+        sink.rec.log(
+            entity("classify", "posterior"),
+            rr.BarChart(np.asarray(r["posterior"], dtype=np.float64), color=[0, 114, 178]),
+        )
+        truth = f", true {r['true']}" if r["true"] is not None else ""
+        sink.rec.log(
+            entity("classify", "log"),
+            rr.TextLog(f"{r['id']}: {r['predicted']} (p = {r['p']:.3f}{truth})", level="INFO"),
+        )
+    lines = [f"| {i} | {c} |" for i, c in enumerate(classes)]
+    text = f"**{task or 'classes'}** (bar i = class i)\n\n| bar | class |\n|---|---|\n"
+    text += "\n".join(lines)
+    views = [rrb.BarChartView(origin=entity("classify", "posterior"), name="posterior")]
+    labelled = [r for r in rows if r["true"] in classes]
+    if labelled:
+        pos = {c: k for k, c in enumerate(classes)}
+        counts = np.zeros((len(classes), len(classes)), dtype=np.float64)
+        for r in labelled:
+            counts[pos[r["true"]], pos[r["predicted"]]] += 1
+        sink.rec.log(
+            entity("classify", "confusion"),
+            rr.Tensor(counts, dim_names=["true", "predicted"]),
+            static=True,
+        )
+        views.append(
+            rrb.TensorView(
+                origin=entity("classify", "confusion"),
+                name="true x predicted",
+                scalar_mapping=rrb.TensorScalarMapping(colormap="Viridis"),
+            )
+        )
+        text += f"\n\naccuracy {result['accuracy']:.4g} over {len(labelled)} labelled rows"
+    sink.rec.log(
+        entity("classify", "summary"),
+        rr.TextDocument(text, media_type="text/markdown"),
+        static=True,
+    )
+    views.append(rrb.TextDocumentView(origin=entity("classify", "summary"), name="summary"))
+    sink.add_view(
+        "classify",
+        rrb.Vertical(
+            rrb.Horizontal(*views[:-1]),
+            rrb.Horizontal(
+                views[-1], rrb.TextLogView(origin=entity("classify", "log"), name="predictions")
+            ),
+            name="classify",
+        ),
+    )

@@ -124,3 +124,55 @@ def test_errors_are_one_line(table_path, tmp_path):
         cli, ["fit", str(out), "--task", "stiffness", "-o", str(tmp_path / "y.json")]
     )
     assert res.exit_code == 2 and "features table" in res.output
+
+
+@pytest.fixture(scope="module")
+def sim_sessions(tmp_path_factory):
+    """Two simulated CySkin sessions (train, new) of 8 objects x 2 pairs, different seeds."""
+    d = tmp_path_factory.mktemp("sim")
+    for name, seed in (("train", 0), ("new", 1)):
+        args = ["acquire", "sim", "cyskin", "-o", d / f"{name}.mcap", "--repeats", "4"]
+        args += ["--seed", seed, "--morphologies", "0mm", "--Ax=-2.5,2.5", "--Ay", "0"]
+        assert _run(*args).exit_code == 0
+    return d
+
+
+def test_classify_encodes_new_mcap_trials_with_the_training_encoder(sim_sessions, tmp_path):
+    from tacticli.viz.readback import read_rrd
+
+    d = sim_sessions
+    table = tmp_path / "train.features.parquet"
+    assert _run("encode", "pca", d / "train.mcap", "-o", table, "--components", "2").exit_code == 0
+    beliefs = tmp_path / "stiffness.beliefs.json"
+    assert _run("fit", table, "--task", "stiffness", "-o", beliefs).exit_code == 0
+    assert read_beliefs(beliefs)[1]["encoder"]["kind"] == "pca"  # fit keeps the encoder
+
+    rrd = tmp_path / "classify.rrd"
+    res = _run("classify", beliefs, d / "new.mcap", "--json", "--rrd", rrd)
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)  # the progress bar and "wrote classify.rrd" go to stderr
+    assert len(doc["rows"]) == 8 * 2 * 4
+    for r in doc["rows"]:
+        assert sum(r["posterior"]) == pytest.approx(1.0)
+        assert r["p"] == max(r["posterior"])
+        assert r["predicted"] == doc["classes"][int(np.argmax(r["posterior"]))]
+    assert doc["accuracy"] > 0.85  # two stiffness classes, trials the fit never saw
+
+    # the same numbers by the long way: encode with --using, then classify the table
+    new_table = tmp_path / "new.features.parquet"
+    assert _run("encode", "pca", d / "new.mcap", "-o", new_table, "--using", table).exit_code == 0
+    via_table = json.loads(_run("classify", beliefs, new_table, "--json").stdout)
+    assert via_table["rows"] == doc["rows"]
+
+    contents = read_rrd(rrd)
+    assert {"/classify/posterior", "/classify/summary", "/classify/confusion"} <= set(
+        contents.entities
+    )
+
+
+def test_classify_mcap_needs_an_encoder(table_path, sim_sessions, tmp_path):
+    out = tmp_path / "b.json"
+    assert _run("fit", table_path, "--task", "stiffness", "-o", out).exit_code == 0
+    res = CliRunner().invoke(cli, ["classify", str(out), str(sim_sessions / "new.mcap")])
+    assert res.exit_code == 2 and "b.json" in res.output and "meta.encoder" in res.output
+    assert "--using" in res.output and "Traceback" not in res.output
