@@ -227,7 +227,7 @@ _COMMON = {"output": Option("path", help="file to write in the output folder")}
 
 
 def _run_acquire(ctx: RunContext, step: Step) -> Trials:
-    from tacticli.acquire import resolve_objects, simulate_biotac, simulate_cyskin
+    from tacticli.acquire import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
 
     rig = ctx.param(step, "rig")
     seed = ctx.param(step, "seed")
@@ -248,6 +248,7 @@ def _run_acquire(ctx: RunContext, step: Step) -> Trials:
     else:
         trials = simulate_biotac(
             objects,
+            xu_movements(ctx.param(step, "movements")),
             trials=ctx.param(step, "trials"),
             sessions=ctx.param(step, "sessions"),
             seed=seed,
@@ -290,6 +291,7 @@ step_kind(
                     "objects": Option("str", "xu2013"),
                     "trials": Option("int", 5, min=1),
                     "sessions": Option("int", 3, min=1),
+                    "movements": Option("list[str]", ["press", "slide", "static"]),
                 },
             }
         },
@@ -335,27 +337,12 @@ step_kind(
 
 
 def _run_encode(ctx: RunContext, step: Step) -> Table:
-    from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer
+    from tacticli.encode import make_encoder
 
     method = ctx.param(step, "method")
     trials = _trials_of(ctx, step)
     p = ctx.params(step)
-    if method == "pca":
-        enc = PairPCA(n_components=p["components"], baseline=p["baseline"], length=p["length"])
-    elif method == "lda":
-        enc = PairLDA(
-            task=p["task"], n_components=p["components"], baseline=p["baseline"], length=p["length"]
-        )
-    elif method == "standard":
-        enc = PairStandardizer(baseline=p["baseline"], length=p["length"])
-    else:
-        enc = BioTacFeatures(
-            features=p["features"],
-            onset=p["onset"],
-            compliance_s=p["compliance_s"],
-            thermal_s=p["thermal_s"],
-            fingers=p["fingers"],
-        )
+    enc = make_encoder(method, **{k: p[k] for k in _ENCODE_OPTIONS[method]})
     table = enc.fit_transform(trials)
     path = _out(ctx, step)
     if path is not None:
@@ -364,6 +351,28 @@ def _run_encode(ctx: RunContext, step: Step) -> Table:
 
 
 _LENGTH = Option("str", "truncate", help="truncate, resample, or a frame count")
+_BASELINE = Option("str", "first", choices=("first", "none"))
+# the options of `tacticli encode METHOD`, with the same names and defaults
+_ENCODE_OPTIONS: dict[str, dict[str, Option]] = {
+    "pca": {"components": Option("int", 2, min=1), "baseline": _BASELINE, "length": _LENGTH},
+    "lda": {
+        "task": Option("str", required=True),
+        "components": Option("int", None, min=1),
+        "baseline": _BASELINE,
+        "length": _LENGTH,
+    },
+    "standard": {"baseline": _BASELINE, "length": _LENGTH},
+    "biotac": {
+        "features": Option("str", None),
+        "electrodes": Option("str", "18", help="1-based, comma-separated, or 'all'"),
+        "onset": Option("str", None, choices=("auto", "pdc", "start")),
+        "onset_threshold": Option("float", 10.0, min=0),
+        "compliance_s": Option("float", 4.0, min=0),
+        "thermal_s": Option("float", 15.0, min=0),
+        "avg_s": Option("float", 0.5, min=0),
+        "fingers": Option("str", "mean"),
+    },
+}
 step_kind(
     StepKind(
         name="encode",
@@ -374,32 +383,7 @@ step_kind(
             "input": Option("step|path", required=True),
             **_COMMON,
         },
-        variants={
-            "method": {
-                "pca": {
-                    "components": Option("int", 2, min=1),
-                    "baseline": Option("str", "first", choices=("first", "none")),
-                    "length": _LENGTH,
-                },
-                "lda": {
-                    "task": Option("str", required=True),
-                    "components": Option("int", None, min=1),
-                    "baseline": Option("str", "first", choices=("first", "none")),
-                    "length": _LENGTH,
-                },
-                "standard": {
-                    "baseline": Option("str", "first", choices=("first", "none")),
-                    "length": _LENGTH,
-                },
-                "biotac": {
-                    "features": Option("str", None),
-                    "onset": Option("str", None, choices=("auto", "pdc", "start")),
-                    "compliance_s": Option("float", 4.0, min=0),
-                    "thermal_s": Option("float", 15.0, min=0),
-                    "fingers": Option("str", "mean"),
-                },
-            }
-        },
+        variants={"method": _ENCODE_OPTIONS},
         run=_run_encode,
     )
 )

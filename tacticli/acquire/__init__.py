@@ -21,7 +21,12 @@ from tacticli.acquire.objects import (
     parse_morphology,
     resolve_objects,
 )
-from tacticli.acquire.sim_biotac import XU2013_MOVEMENTS, session_names, simulate_biotac
+from tacticli.acquire.sim_biotac import (
+    XU2013_MOVEMENTS,
+    session_names,
+    simulate_biotac,
+    xu_movements,
+)
 from tacticli.acquire.sim_cyskin import simulate_cyskin, sinusoid_grid, sinusoid_movement
 from tacticli.errors import InputError
 from tacticli.records import BIOTAC_FRAME_HZ, CYSKIN_FRAME_HZ, Movement, Trial
@@ -41,6 +46,7 @@ __all__ = [
     "simulate_cyskin",
     "sinusoid_grid",
     "sinusoid_movement",
+    "xu_movements",
 ]
 
 

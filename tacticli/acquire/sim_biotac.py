@@ -339,6 +339,24 @@ def session_names(n: int) -> list[str]:
     return [f"day{k + 1}" for k in range(n)]
 
 
+def xu_movements(names: Iterable[str], field: str = "movements") -> list[Movement]:
+    """The named movements of :data:`XU2013_MOVEMENTS` (press, slide, static), in the order
+    named; unknown, missing or repeated names are an :class:`InputError` about ``field``."""
+    known = {m.id: m for m in XU2013_MOVEMENTS}
+    names = [str(n).strip() for n in names if str(n).strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise InputError(
+            f"unknown movement {unknown[0]!r}; expected press, slide or static"
+            if unknown
+            else "expected at least one movement",
+            field=field,
+        )
+    if len(set(names)) != len(names):
+        raise InputError("a movement is given twice", field=field)
+    return [known[n] for n in names]
+
+
 def simulate_biotac(
     objects: Iterable[BioTacObject] = XU2013_OBJECTS,
     movements: Iterable[Movement] = XU2013_MOVEMENTS,

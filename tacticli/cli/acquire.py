@@ -202,22 +202,10 @@ def sim_biotac(
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
     """
-    from tacticli.acquire import XU2013_MOVEMENTS, resolve_objects
+    from tacticli.acquire import resolve_objects, xu_movements
 
     objs = resolve_objects(objects, "biotac")
-    known = {m.id: m for m in XU2013_MOVEMENTS}
-    names = [m.strip() for m in movements.split(",") if m.strip()]
-    unknown = [m for m in names if m not in known]
-    if unknown or not names:
-        raise InputError(
-            f"unknown movement {unknown[0]!r}; expected press, slide or static"
-            if unknown
-            else "expected at least one movement",
-            field="--movements",
-        )
-    if len(set(names)) != len(names):
-        raise InputError("a movement is given twice", field="--movements")
-    movs = [known[m] for m in names]
+    movs = xu_movements(movements.split(","), field="--movements")
     total = len(objs) * len(movs) * trials * sessions
     _run(
         "biotac",

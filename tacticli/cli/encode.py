@@ -11,7 +11,7 @@ import numpy as np
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.viz import VizTarget, viz_options
-from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer, encoder_from_dict
+from tacticli.encode import BioTacFeatures, encoder_from_dict, make_encoder
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, read_table, write_table
 
@@ -179,10 +179,6 @@ def _filters(kw: dict[str, Any]) -> dict[str, Any]:
     return {k: kw.pop(k) for k in ("objects", "movements", "morphologies", "sessions")}
 
 
-def _length(value: str) -> str | int:
-    return int(value) if value.isdigit() else value
-
-
 @click.group("encode")
 def encode_group() -> None:
     """Encode trials into a features table, one encoder per (movement, morphology) pair.
@@ -217,7 +213,7 @@ def pca(
     """
     filters = _filters(kw)
     run(
-        PairPCA(n_components=components, baseline=baseline, length=_length(length)),
+        make_encoder("pca", components=components, baseline=baseline, length=length),
         source,
         output,
         using,
@@ -258,7 +254,7 @@ def lda(
     if task is None and using is None:
         raise InputError("lda is supervised: give --task", field="--task")
     run(
-        PairLDA(task=task, n_components=components, baseline=baseline, length=_length(length)),
+        make_encoder("lda", task=task, components=components, baseline=baseline, length=length),
         source,
         output,
         using,
@@ -287,7 +283,7 @@ def standard(
     """
     filters = _filters(kw)
     run(
-        PairStandardizer(baseline=baseline, length=_length(length)),
+        make_encoder("standard", baseline=baseline, length=length),
         source,
         output,
         using,
@@ -366,11 +362,10 @@ def biotac(
     tacticli encode biotac phac2-hold.mcap -o phac.parquet --features compliance,tdc_delta
     """
     filters = _filters(kw)
-    enc = BioTacFeatures(
+    enc = make_encoder(
+        "biotac",
         features=features,
-        electrodes=electrodes
-        if electrodes == "all"
-        else tuple(int(e) for e in electrodes.replace("E", "").split(",")),
+        electrodes=electrodes,
         onset=onset,
         onset_threshold=onset_threshold,
         compliance_s=compliance_s,

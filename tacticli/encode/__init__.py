@@ -19,7 +19,7 @@ from tacticli.encode.biotac import BioTacFeatures
 from tacticli.encode.lda import PairLDA
 from tacticli.encode.pca import PairPCA
 from tacticli.encode.standard import PairStandardizer
-from tacticli.errors import FormatError
+from tacticli.errors import FormatError, InputError
 
 ENCODERS: dict[str, type] = {
     "pca": PairPCA,
@@ -27,6 +27,31 @@ ENCODERS: dict[str, type] = {
     "lda": PairLDA,
     "standard": PairStandardizer,
 }
+
+
+def make_encoder(method: str, **options: Any) -> PairEncoder | BioTacFeatures:
+    """An unfitted encoder from the options of ``tacticli encode METHOD`` (and of a recipe's
+    encode step), spelled as there: ``components`` (n_components), ``length`` "truncate",
+    "resample" or a frame count, ``electrodes`` "18", "E7,E8" or "all". None keeps a default.
+    """
+    if method not in ENCODERS:
+        raise InputError(f"expected one of {', '.join(ENCODERS)}, got {method!r}", field="method")
+    kw = {("n_components" if k == "components" else k): v for k, v in options.items()}
+    kw = {k: v for k, v in kw.items() if v is not None}
+    length = kw.get("length")
+    if isinstance(length, str) and length.strip().isdigit():
+        kw["length"] = int(length)
+    electrodes = kw.get("electrodes")
+    if isinstance(electrodes, str) and electrodes != "all":
+        try:
+            kw["electrodes"] = tuple(int(e) for e in electrodes.upper().replace("E", "").split(","))
+        except ValueError:
+            raise InputError(
+                f"expected 1-based electrode numbers such as 18 or E7,E8, or 'all', got "
+                f"{electrodes!r}",
+                field="electrodes",
+            ) from None
+    return ENCODERS[method](**kw)
 
 
 def encoder_from_dict(d: Mapping[str, Any]) -> PairEncoder | BioTacFeatures:
@@ -49,5 +74,6 @@ __all__ = [
     "PairStandardizer",
     "encoder_from_dict",
     "flatten_trials",
+    "make_encoder",
     "trial_frames",
 ]
