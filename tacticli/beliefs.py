@@ -334,52 +334,68 @@ class PairBeliefs:
             if p not in self._columns:
                 self._columns[p] = cols
                 self._pairs.append(p)
-        touched: dict[int, list[int]] = {}
+        by_dim: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
         for p, rows, Z, _ in work:
             d, r = self._where[p]
-            self._add_rows(self._groups[d], r, Z, k_all[rows], w[rows], sign, p)
-            touched.setdefault(d, []).append(r)
-        for d, rs in touched.items():
-            self._refresh(d, np.asarray(sorted(set(rs))))
+            by_dim.setdefault(d, []).append((r, rows, Z))
+        for d, items in by_dim.items():  # every pair of one width in one batch
+            r_all = np.concatenate([np.full(len(rows), r) for r, rows, _ in items])
+            rows_all = np.concatenate([rows for _, rows, _ in items])
+            Z_all = np.concatenate([Z for _, _, Z in items])
+            self._add_rows(self._groups[d], r_all, Z_all, k_all[rows_all], w[rows_all], sign)
+            self._refresh(d, np.unique(r_all))
 
     @staticmethod
     def _add_rows(
-        grp: _Group, r: int, Z: np.ndarray, k: np.ndarray, w: np.ndarray, sign: float, p: str
+        grp: _Group, r: np.ndarray, Z: np.ndarray, k: np.ndarray, w: np.ndarray, sign: float
     ) -> None:
-        # sums per class over contiguous runs of class-sorted rows (no BLAS: tiny products
-        # under a threaded BLAS on a busy machine cost far more than they compute)
-        order = np.argsort(k, kind="stable")
-        k, Z, w = k[order], Z[order], w[order]
-        cls, starts, cnt = np.unique(k, return_index=True, return_counts=True)
-        new = grp.n[r, cls] == 0
+        """Add (sign +1) or remove (-1) rows ``Z`` (N, d) of classes ``k`` to group rows ``r``.
+
+        Sums per (pair, class) over contiguous runs of rows sorted by that key: one pass for
+        every pair, and no BLAS (tiny products under a threaded BLAS on a busy machine cost far
+        more than they compute). Within a run rows keep their order, so the sums are the same
+        numbers whether pairs come together or one at a time.
+        """
+        K = grp.n.shape[1]
+        key = r * K + k
+        order = np.argsort(key, kind="stable")
+        key, r, k, Z, w = key[order], r[order], k[order], Z[order], w[order]
+        ukey, starts, cnt = np.unique(key, return_index=True, return_counts=True)
+        rr, cls = np.divmod(ukey, K)
+        new = grp.n[rr, cls] == 0
         if sign < 0 and new.any():
+            p = grp.pairs[int(rr[new][0])]
             raise InputError(
                 f"pair {p!r}: cannot remove trials of a class it has none of", field="y"
             )
         if new.any():
             # the shift only has to be near the data; the first chunk's class mean is
-            grp.shift[r, cls[new]] = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
+            mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
+            grp.shift[rr[new], cls[new]] = mean
         u = Z - grp.shift[r, k]
         uu = np.einsum("ni,ni->n", u, u)
         sw = sign * w
         wu = sw[:, None] * u
         d = Z.shape[1]
-        grp.n[r, cls] += (sign * cnt).astype(np.int64)
-        grp.W[r, cls] += np.add.reduceat(sw, starts)
-        grp.W2[r, cls] += np.add.reduceat(sw * w, starts)
-        grp.S1[r, cls] += np.add.reduceat(wu, starts, axis=0)
+        grp.n[rr, cls] += (sign * cnt).astype(np.int64)
+        grp.W[rr, cls] += np.add.reduceat(sw, starts)
+        grp.W2[rr, cls] += np.add.reduceat(sw * w, starts)
+        grp.S1[rr, cls] += np.add.reduceat(wu, starts, axis=0)
         outer = (wu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
-        grp.S2[r, cls] += np.add.reduceat(outer, starts, axis=0).reshape(-1, d, d)
-        grp.T3[r, cls] += np.add.reduceat(uu[:, None] * wu, starts, axis=0)
-        grp.T4[r, cls] += np.add.reduceat(sw * uu * uu, starts)
-        if (grp.n[r] < 0).any() or (
-            grp.W[r] < -1e-9 * max(1.0, float(np.abs(grp.W[r]).max()))
-        ).any():
+        grp.S2[rr, cls] += np.add.reduceat(outer, starts, axis=0).reshape(-1, d, d)
+        grp.T3[rr, cls] += np.add.reduceat(uu[:, None] * wu, starts, axis=0)
+        grp.T4[rr, cls] += np.add.reduceat(sw * uu * uu, starts)
+        rows = np.unique(rr)
+        scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
+        bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
+        if bad.any():
+            p = grp.pairs[int(rows[bad][0])]
             raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
-        empty = grp.n[r] == 0
+        empty = grp.n[rows] == 0
         if empty.any():  # exact zeros, not rounding residue, once a class has no trials left
+            er, ec = np.nonzero(empty)
             for name in ("W", "W2", "shift", "S1", "S2", "T3", "T4"):
-                getattr(grp, name)[r, empty] = 0.0
+                getattr(grp, name)[rows[er], ec] = 0.0
 
     # ------------------------------------------------------------------ derived densities
     def _refresh(self, d: int, rows: np.ndarray) -> None:
