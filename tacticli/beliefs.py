@@ -307,42 +307,49 @@ class PairBeliefs:
         k_all = self._class_index(y)
         K = len(self.classes_)
         # validate every pair before changing anything, then grow each group once
-        work = []
+        split = _split_by(pairs)
         new: dict[int, list[str]] = {}
-        for p, rows in _split_by(pairs):
-            Xp = X[rows]
-            cols = self._columns.get(p)
-            if cols is None:
-                cols = np.flatnonzero(~np.all(np.isnan(Xp), axis=0))
+        new_cols: dict[str, np.ndarray] = {}
+        for p, rows in split:
+            if p not in self._columns:
+                cols = np.flatnonzero(~np.all(np.isnan(X[rows]), axis=0))
                 if cols.size == 0:
                     raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
                 new.setdefault(int(cols.size), []).append(p)
-            Z = Xp[:, cols]
-            if np.isnan(Z).any():
-                r = rows[np.flatnonzero(np.isnan(Z).any(axis=1))[0]]
+                new_cols[p] = cols
+        # the used columns of every row, per width: one gather and one NaN check per width
+        by_dim: dict[int, list[tuple[str, np.ndarray, np.ndarray]]] = {}
+        for p, rows in split:
+            cols = new_cols[p] if p in new_cols else self._columns[p]
+            by_dim.setdefault(int(cols.size), []).append((p, rows, cols))
+        batches = []
+        for d, items in by_dim.items():
+            rows_all = np.concatenate([rows for _, rows, _ in items])
+            lens = [len(rows) for _, rows, _ in items]
+            cols_all = np.repeat(np.stack([c for _, _, c in items]), lens, axis=0)
+            Z = X[rows_all[:, None], cols_all]
+            bad = np.isnan(Z).any(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                p, _, cols = items[int(np.searchsorted(np.cumsum(lens), i, side="right"))]
                 raise InputError(
-                    f"pair {p!r}: row {int(r)} has NaN in a used column (columns {cols.tolist()})",
+                    f"pair {p!r}: row {int(rows_all[i])} has NaN in a used column "
+                    f"(columns {cols.tolist()})",
                     field="X",
                 )
-            work.append((p, rows, Z, cols))
+            batches.append((d, items, lens, rows_all, Z))
         for d, ps in new.items():
             grp = self._groups.setdefault(d, _Group(d, K))
             first = grp.add_pairs(ps)
             for i, p in enumerate(ps):
                 self._where[p] = (d, first + i)
-        for p, _, _, cols in work:
-            if p not in self._columns:
-                self._columns[p] = cols
+        for p, _ in split:
+            if p in new_cols:
+                self._columns[p] = new_cols[p]
                 self._pairs.append(p)
-        by_dim: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
-        for p, rows, Z, _ in work:
-            d, r = self._where[p]
-            by_dim.setdefault(d, []).append((r, rows, Z))
-        for d, items in by_dim.items():  # every pair of one width in one batch
-            r_all = np.concatenate([np.full(len(rows), r) for r, rows, _ in items])
-            rows_all = np.concatenate([rows for _, rows, _ in items])
-            Z_all = np.concatenate([Z for _, _, Z in items])
-            self._add_rows(self._groups[d], r_all, Z_all, k_all[rows_all], w[rows_all], sign)
+        for d, items, lens, rows_all, Z in batches:  # every pair of one width in one pass
+            r_all = np.repeat([self._where[p][1] for p, _, _ in items], lens)
+            self._add_rows(self._groups[d], r_all, Z, k_all[rows_all], w[rows_all], sign)
             self._refresh(d, np.unique(r_all))
 
     @staticmethod
@@ -656,22 +663,6 @@ class PairBeliefs:
         full[:, self._columns[pair]] = x
         return full
 
-    def _select(self, X: np.ndarray, pair: str) -> np.ndarray:
-        d, _ = self._where[pair]
-        if X.shape[1] == self.n_features_in_:
-            Z = X[:, self._columns[pair]]
-        elif X.shape[1] == d:
-            Z = X
-        else:
-            raise InputError(
-                f"pair {pair!r}: expected {self.n_features_in_} (table) or {d} (pair) columns, "
-                f"got {X.shape[1]}",
-                field="X",
-            )
-        if not np.all(np.isfinite(Z)):
-            raise InputError(f"pair {pair!r}: features in its columns must be finite", field="X")
-        return Z
-
     def log_likelihood(self, X: Any, pair: Any) -> np.ndarray:
         """(N, K) log densities log p(x_n | class k, pair_n).
 
@@ -690,27 +681,68 @@ class PairBeliefs:
         )
         if pairs.shape != (n,):
             raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
-        out = np.empty((n, len(self.classes_)))
+        K = len(self.classes_)
+        out = np.empty((n, K))
+        by_dim: dict[int, list[tuple[str, int, np.ndarray]]] = {}
         for p, rows in _split_by(pairs):
             d, r = self._locate(p)
-            Z = self._select(X[rows], p)
+            by_dim.setdefault(d, []).append((p, r, rows))
+        for d, items in by_dim.items():  # every pair of one width at once
+            rows_all = np.concatenate([rows for _, _, rows in items])
+            lens = [len(rows) for _, _, rows in items]
+            r_all = np.repeat([r for _, r, _ in items], lens)
+            Z = self._gather(X, d, items, rows_all, lens)
             der = self._derived[d]
-            diff = Z[:, None, :] - der["means"][r][None]
-            z = np.einsum("kij,nkj->nki", der["linv"][r], diff)
-            maha = np.einsum("nki,nki->nk", z, z)
-            logdet = der["logdet"][r]
-            if self.density == "student":
-                nu = der["dof"][r]
-                out[rows] = (
-                    gammaln(0.5 * (nu + d))
-                    - gammaln(0.5 * nu)
-                    - 0.5 * d * np.log(nu * np.pi)
-                    - 0.5 * logdet
-                    - 0.5 * (nu + d) * np.log1p(maha / nu)
-                )
-            else:
-                out[rows] = -0.5 * (d * _LOG_2PI + logdet + maha)
+            step = max(
+                1, (1 << 20) // (K * d * d)
+            )  # rows per chunk: the gathered factors stay small
+            for s0 in range(0, len(rows_all), step):
+                sl = slice(s0, s0 + step)
+                rr = r_all[sl]
+                diff = Z[sl, None, :] - der["means"][rr]
+                z = np.einsum("nkij,nkj->nki", der["linv"][rr], diff)
+                maha = np.einsum("nki,nki->nk", z, z)
+                logdet = der["logdet"][rr]
+                if self.density == "student":
+                    nu = der["dof"][rr]
+                    out[rows_all[sl]] = (
+                        gammaln(0.5 * (nu + d))
+                        - gammaln(0.5 * nu)
+                        - 0.5 * d * np.log(nu * np.pi)
+                        - 0.5 * logdet
+                        - 0.5 * (nu + d) * np.log1p(maha / nu)
+                    )
+                else:
+                    out[rows_all[sl]] = -0.5 * (d * _LOG_2PI + logdet + maha)
         return out
+
+    def _gather(
+        self,
+        X: np.ndarray,
+        d: int,
+        items: list[tuple[str, int, np.ndarray]],
+        rows_all: np.ndarray,
+        lens: list[int],
+    ) -> np.ndarray:
+        """The used features (N, d) of rows of several pairs of width ``d``: ``X`` holds table
+        rows (N, D) or already-selected features (N, d)."""
+        if X.shape[1] == self.n_features_in_:
+            cols = np.repeat(np.stack([self._columns[p] for p, _, _ in items]), lens, axis=0)
+            Z = X[rows_all[:, None], cols]
+        elif X.shape[1] == d:
+            Z = X[rows_all]
+        else:
+            raise InputError(
+                f"pair {items[0][0]!r}: expected {self.n_features_in_} (table) or {d} (pair) "
+                f"columns, got {X.shape[1]}",
+                field="X",
+            )
+        bad = ~np.isfinite(Z).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            p = items[int(np.searchsorted(np.cumsum(lens), i, side="right"))][0]
+            raise InputError(f"pair {p!r}: features in its columns must be finite", field="X")
+        return Z
 
     def log_posterior(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
         """(N, K) log P(class | x, pair); ``log_prior`` (K,) or (N, K), default uniform.
@@ -819,8 +851,9 @@ def _split_by(keys: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """(key, row indices) per unique key, sorted by key, in one sort instead of one scan per key."""
     uniq, inv = np.unique(keys, return_inverse=True)
     order = np.argsort(inv, kind="stable")
-    bounds = np.cumsum(np.bincount(inv, minlength=len(uniq)))[:-1]
-    return list(zip(uniq.tolist(), np.split(order, bounds), strict=True))
+    ends = np.cumsum(np.bincount(inv, minlength=len(uniq))).tolist()
+    # slices, not np.split: this runs once per belief update and np.split costs µs per piece
+    return [(k, order[a:b]) for k, a, b in zip(uniq.tolist(), [0, *ends[:-1]], ends, strict=True)]
 
 
 def _view(a: np.ndarray, copy: bool) -> np.ndarray:

@@ -332,3 +332,39 @@ def test_session_weights():
     np.testing.assert_allclose(w, [0.5, 2**-0.5, 1.0])
     with pytest.raises(InputError):
         session_weights(["a"], half_life=0)
+
+
+def test_log_likelihood_of_many_pairs_at_once_matches_scipy_and_checks_input():
+    rng = np.random.default_rng(11)
+    # three pairs, two widths: 'a' and 'c' use columns 0-1, 'b' uses column 2 only
+    X = rng.normal(size=(90, 3))
+    pairs = np.repeat(["a@none", "b@none", "c@none"], 30)
+    X[pairs != "b@none", 2] = np.nan
+    X[pairs == "b@none", :2] = np.nan
+    y = np.tile(["u", "v", "w"], 30)
+    X[y == "v"] += 1.5
+    b = PairBeliefs().fit(X, y, pairs)
+    test = rng.normal(size=(12, 3))
+    tp = np.array(["c@none", "a@none", "b@none"] * 4)
+    ll = b.log_likelihood(test, tp)
+    for i, (x, p) in enumerate(zip(test, tp, strict=True)):
+        cols = [2] if p == "b@none" else [0, 1]
+        [g] = [g for g in b.groups() if p in g.pairs]
+        r = g.pairs.index(p)
+        for k in range(3):
+            ref = stats.multivariate_normal(g.means[r, k], g.covariances[r, k]).logpdf(x[cols])
+            assert ll[i, k] == pytest.approx(ref, rel=1e-10)
+    # the same rows one pair at a time, and with pre-selected columns
+    for p in ("a@none", "b@none", "c@none"):
+        sel = tp == p
+        np.testing.assert_allclose(b.log_likelihood(test[sel], p), ll[sel], rtol=1e-12)
+    np.testing.assert_allclose(b.log_likelihood(test[tp == "b@none"][:, 2:], "b@none"),
+                               ll[tp == "b@none"], rtol=1e-12)  # fmt: skip
+    bad = test.copy()
+    bad[5, 0] = np.nan  # row 5 is pair 'b', which does not use column 0: fine
+    assert np.isfinite(b.log_likelihood(bad, tp)).all()
+    bad[4, 1] = np.inf  # row 4 is pair 'a'
+    with pytest.raises(InputError, match=r"'a@none'.*finite"):
+        b.log_likelihood(bad, tp)
+    with pytest.raises(InputError, match=r"'b@none'.*3 \(table\) or 1 \(pair\) columns, got 2"):
+        b.log_likelihood(test[:, :2][tp == "b@none"], "b@none")
