@@ -54,7 +54,11 @@ Bhattacharyya confusion in :mod:`tacticli.explore` uses (a moment-matched Gaussi
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import secrets
+import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -981,30 +985,26 @@ def _single(values: np.ndarray) -> str:
 
 
 def write_beliefs(path: Any, beliefs: PairBeliefs, **meta: Any) -> None:
-    """Write fitted beliefs as JSON, with ``meta`` (e.g. task, source, durations_s) beside them."""
-    doc = {"format": BELIEFS_FORMAT, "meta": meta, "beliefs": beliefs.to_dict()}
-    try:
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, allow_nan=False)
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror}", path=path) from None
+    """Write fitted beliefs with ``meta`` (e.g. task, source, durations_s) beside them.
+
+    The extension chooses the format: ``.npz`` writes a numpy archive (one JSON member,
+    ``header``, plus the statistics of each feature dimension stacked in arrays; much faster
+    to read than JSON for large belief sets), anything else JSON. The file appears whole or
+    not at all: it is written to a temporary file in the same folder, then renamed.
+    """
+    if _is_npz(path):
+        members = _npz_members(beliefs, meta)
+        _write_atomic(path, lambda fh: np.savez(fh, allow_pickle=False, **members), binary=True)
+    else:
+        doc = {"format": BELIEFS_FORMAT, "meta": meta, "beliefs": beliefs.to_dict()}
+        # dumps, not dump: same text, but json.dump never uses the C encoder (2x slower)
+        text = json.dumps(doc, allow_nan=False)
+        _write_atomic(path, lambda fh: fh.write(text), binary=False)
 
 
 def read_beliefs(path: Any) -> tuple[PairBeliefs, dict[str, Any]]:
-    """(beliefs, meta) from a file written by :func:`write_beliefs`."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
-    except ValueError as exc:
-        raise FormatError(f"not JSON: {exc}", path=path) from None
-    if not isinstance(doc, dict) or doc.get("format") != BELIEFS_FORMAT:
-        raise FormatError(
-            f"expected a {BELIEFS_FORMAT} file (written by `tacticli fit`)",
-            path=path,
-            field="format",
-        )
+    """(beliefs, meta) from a file written by :func:`write_beliefs` (``.npz`` or JSON)."""
+    doc = _read_npz(path) if _is_npz(path) else _read_json(path)
     try:
         beliefs = PairBeliefs.from_dict(doc["beliefs"])
     except InputError as exc:
@@ -1012,3 +1012,175 @@ def read_beliefs(path: Any) -> tuple[PairBeliefs, dict[str, Any]]:
     except KeyError:
         raise FormatError("missing", path=path, field="beliefs") from None
     return beliefs, dict(doc.get("meta") or {})
+
+
+_NPZ_HEADER = "header"
+
+
+def _is_npz(path: Any) -> bool:
+    return str(path).lower().endswith(".npz")
+
+
+def _write_atomic(path: Any, write: Any, binary: bool) -> None:
+    """``write(fh)`` into a temporary file beside ``path``, then rename it to ``path``.
+
+    Any error, Ctrl-C included, removes the temporary file and leaves ``path`` as it was.
+    """
+    target = os.path.abspath(os.fspath(path))
+    folder, name = os.path.split(target)
+    tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.tmp")
+    try:
+        # os.open rather than mkstemp: the file gets the umask's permissions, not 0600
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
+    try:
+        with open(fd, "wb") if binary else open(fd, "w", encoding="utf-8") as fh:
+            write(fh)
+        os.replace(tmp, target)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
+        raise
+
+
+def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Arrays for :func:`write_beliefs`: ``header`` (0-d str, JSON: format, meta and
+    :meth:`PairBeliefs.to_dict` without the statistics) and ``<stat>_<d>`` (P_d, K, ...) per
+    feature dimension d, rows in the order the d-dimensional pairs appear in ``pairs``."""
+    beliefs._check_fitted()
+    order = beliefs._pairs
+    header = {
+        "format": BELIEFS_FORMAT,
+        "meta": meta,
+        "beliefs": {
+            "type": "PairBeliefs",
+            "version": 1,
+            "params": beliefs.get_params(),
+            "classes": beliefs.classes_.tolist(),
+            "n_features_in": int(beliefs.n_features_in_),
+            "pairs": [{"pair": p, "columns": beliefs._columns[p].tolist()} for p in order],
+        },
+    }
+    members = {_NPZ_HEADER: np.asarray(json.dumps(header, allow_nan=False))}
+    rows: dict[int, list[int]] = {}
+    for p in order:
+        d, r = beliefs._where[p]
+        rows.setdefault(d, []).append(r)
+    for d, rs in rows.items():
+        grp = beliefs._groups[d]
+        same = rs == list(range(len(grp.pairs)))  # fit keeps rows in pair order: no copy
+        for name in _STATS:
+            a = getattr(grp, name)
+            members[f"{name}_{d}"] = a if same else a[rs]
+    return members
+
+
+def _read_json(path: Any) -> dict[str, Any]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    except ValueError as exc:
+        raise FormatError(f"not JSON: {exc}", path=path) from None
+    _check_marker(doc, path)
+    return doc
+
+
+def _check_marker(doc: Any, path: Any) -> None:
+    if not isinstance(doc, dict) or doc.get("format") != BELIEFS_FORMAT:
+        raise FormatError(
+            f"expected a {BELIEFS_FORMAT} file (written by `tacticli fit`)",
+            path=path,
+            field="format",
+        )
+
+
+def _read_npz(path: Any) -> dict[str, Any]:
+    """The document :func:`_read_json` would return, its per-pair statistics array rows."""
+    try:
+        with open(path, "rb") as fh:
+            return _parse_npz(fh, path)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", path=path) from None
+
+
+def _parse_npz(fh: Any, path: Any) -> dict[str, Any]:
+    # a damaged archive raises any of these, depending on where it is cut
+    damaged = (OSError, ValueError, EOFError, zipfile.BadZipFile)
+    try:
+        z = np.load(fh, allow_pickle=False)
+    except damaged as exc:
+        z = exc
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        fh.seek(0)
+        head = fh.read(4)
+        if head == b"PK\x03\x04":
+            msg = f"damaged .npz archive ({z}); expected a whole one"
+        else:
+            msg = "expected an .npz archive (numpy.savez)"
+            msg += "; it looks like JSON: name it .json" if head[:1] == b"{" else ""
+        raise FormatError(msg, path=path, field="format")
+    with z:
+        header = _npz_member(z, _NPZ_HEADER, (), "U", path, damaged)
+        try:
+            doc = json.loads(str(header[()]))
+        except ValueError as exc:
+            raise FormatError(f"not JSON: {exc}", path=path, field=_NPZ_HEADER) from None
+        _check_marker(doc, path)
+        try:
+            data = doc["beliefs"]
+            k = len(data["classes"])
+            dims = [len(e["columns"]) for e in data["pairs"] if "pair" in e]
+        except (KeyError, TypeError):
+            dims = None
+        if dims is None or len(dims) != len(data["pairs"]):
+            raise FormatError(
+                "expected {classes, pairs: [{pair, columns}, ...], ...}",
+                path=path,
+                field="beliefs",
+            )
+        by_d: dict[int, list[int]] = {}  # rows of each d-dimensional member: pairs in order
+        for i, d in enumerate(dims):
+            by_d.setdefault(d, []).append(i)
+        for d, idx in by_d.items():
+            empty = _Group(d, k)  # shapes and dtypes of the statistics
+            for name in _STATS:
+                want = getattr(empty, name)
+                a = _npz_member(
+                    z,
+                    f"{name}_{d}",
+                    (len(idx), *want.shape[1:]),
+                    want.dtype,
+                    path,
+                    damaged,
+                )
+                for row, i in enumerate(idx):
+                    data["pairs"][i][name] = a[row]
+    return doc
+
+
+def _npz_member(
+    z: Any, name: str, shape: tuple[int, ...], dtype: Any, path: Any, damaged: tuple
+) -> np.ndarray:
+    """Member ``name`` of an open archive, checked for shape and dtype (kind "U": any str)."""
+    try:
+        a = z[name]
+    except KeyError:
+        raise FormatError("missing member", path=path, field=name) from None
+    except damaged as exc:
+        raise FormatError(f"unreadable member: {exc}", path=path, field=name) from None
+    ok_dtype = a.dtype.kind == "U" if dtype == "U" else a.dtype == dtype
+    if a.shape != shape or not ok_dtype:
+        want = "str" if dtype == "U" else np.dtype(dtype).name
+        raise FormatError(
+            f"expected shape {shape} of {want}, got {a.shape} of {a.dtype}",
+            path=path,
+            field=name,
+        )
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise FormatError("expected finite values, got NaN or inf", path=path, field=name)
+    return a

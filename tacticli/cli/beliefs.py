@@ -59,7 +59,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "--output",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Beliefs file to write (.json).",
+    help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option("--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True)
 @click.option("--density", type=click.Choice(DENSITIES), default="gaussian", show_default=True)

@@ -1,0 +1,329 @@
+"""Beliefs files: write_beliefs/read_beliefs as JSON and as .npz (chosen by the extension)."""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tacticli.beliefs import BELIEFS_FORMAT, PairBeliefs, read_beliefs, write_beliefs
+from tacticli.cli.main import cli
+from tacticli.errors import FormatError, InputError
+from tacticli.features import FeatureTable, write_table
+
+DIMS = (("a1@0mm", 2), ("t@none", 4), ("a2@3mm", 2), ("p@none", 1))
+PARAMS = [
+    {"covariance": "full"},
+    {"covariance": "diag"},
+    {"covariance": "pooled"},
+    {"covariance": "shrunk"},
+    {"covariance": "shrunk", "shrinkage": 0.3},
+    {"density": "student", "covariance": "full"},
+    {"density": "student", "covariance": "diag", "prior_kappa": 0.5},
+]
+
+
+def _table(seed: int, labels, n: int = 9, dims=DIMS):
+    """Padded table: pairs of dimensions 1, 2 and 4, NaN outside their columns."""
+    rng = np.random.default_rng(seed)
+    D = max(d for _, d in dims)
+    X, y, pairs = [], [], []
+    for pair, d in dims:
+        for k, cls in enumerate(labels):
+            block = np.full((n, D), np.nan)
+            A = rng.normal(size=(d, d)) * 0.5 + np.eye(d)
+            block[:, :d] = rng.normal(size=(n, d)) @ A.T + 2.0 * k + 7.0
+            X.append(block)
+            y += [cls] * n
+            pairs += [pair] * n
+    return np.vstack(X), np.asarray(y), np.asarray(pairs)
+
+
+def _fit(params, labels=("hard", "soft", "spongy"), seed=3) -> tuple[PairBeliefs, tuple]:
+    X, y, pairs = _table(seed, labels)
+    w = np.random.default_rng(seed).uniform(0.3, 1.0, len(y))
+    # two calls, the second adding new pairs, so the pair order interleaves the dimensions
+    first = np.isin(pairs, ["t@none", "a1@0mm"])
+    b = PairBeliefs(**params).fit(X[first], y[first], pairs[first], sample_weight=w[first])
+    b.partial_fit(X[~first], y[~first], pairs[~first], sample_weight=w[~first])
+    return b, (X, y, pairs)
+
+
+def _assert_identical(a: PairBeliefs, b: PairBeliefs, X, pairs) -> None:
+    np.testing.assert_array_equal(a.log_likelihood(X, pairs), b.log_likelihood(X, pairs))
+    assert a.pairs_.tolist() == b.pairs_.tolist()
+    assert a.classes_.dtype == b.classes_.dtype and a.classes_.tolist() == b.classes_.tolist()
+    assert a.get_params() == b.get_params() and a.n_features_in_ == b.n_features_in_
+    ga, gb = a.groups(), b.groups()
+    assert [g.n_features for g in ga] == [g.n_features for g in gb]
+    for g, h in zip(ga, gb, strict=True):
+        assert g.pairs == h.pairs
+        np.testing.assert_array_equal(g.index, h.index)
+        np.testing.assert_array_equal(g.means, h.means)
+        np.testing.assert_array_equal(g.covariances, h.covariances)
+        np.testing.assert_array_equal(g.counts, h.counts)
+    for p in a.pairs_:
+        np.testing.assert_array_equal(a.columns(p), b.columns(p))
+
+
+# ---------------------------------------------------------------- round trips
+@pytest.mark.parametrize("params", PARAMS, ids=lambda p: "-".join(map(str, p.values())))
+def test_npz_round_trip_is_exact_and_equals_json(params, tmp_path):
+    b, (X, y, pairs) = _fit(params)
+    assert sorted({int(d) for d in b.n_features_}) == [1, 2, 4]
+    meta = {"task": "stiffness", "durations_s": {"t@none": 2.5}, "source": "sim.csv"}
+    write_beliefs(tmp_path / "b.beliefs.npz", b, **meta)
+    write_beliefs(tmp_path / "b.beliefs.json", b, **meta)
+    bn, meta_n = read_beliefs(tmp_path / "b.beliefs.npz")
+    bj, meta_j = read_beliefs(tmp_path / "b.beliefs.json")
+    assert meta_n == meta_j == meta
+    _assert_identical(b, bn, X, pairs)
+    _assert_identical(bj, bn, X, pairs)
+    assert bn.to_dict() == b.to_dict()  # every sufficient statistic, float for float
+    # keeps learning identically after the round trip
+    for m in (b, bn):
+        m.update(X[0], y[0], pairs[0]).decay(0.7)
+    np.testing.assert_array_equal(bn.log_likelihood(X, pairs), b.log_likelihood(X, pairs))
+
+
+def test_npz_layout_stacks_pairs_of_one_dimension(tmp_path):
+    b, _ = _fit({"covariance": "full"})
+    write_beliefs(tmp_path / "b.npz", b)
+    with np.load(tmp_path / "b.npz", allow_pickle=False) as z:
+        header = json.loads(str(z["header"][()]))
+        assert header["format"] == BELIEFS_FORMAT
+        # pairs in first-seen order; a dimension's rows follow that order
+        assert [e["pair"] for e in header["beliefs"]["pairs"]] == b.pairs_.tolist()
+        two = [p for p in b.pairs_.tolist() if b.columns(p).size == 2]
+        assert two == ["a1@0mm", "a2@3mm"]
+        assert z["S2_2"].shape == (2, 3, 2, 2) and z["S1_4"].shape == (1, 3, 4)
+        assert z["n_1"].dtype == np.int64
+        np.testing.assert_array_equal(z["n_2"], np.stack([b.counts(p) for p in two]))
+        assert not any(z[name].dtype == object for name in z.files)
+
+
+def test_integer_labels_come_back_as_the_json_path_keeps_them(tmp_path):
+    b, (X, _, pairs) = _fit({"covariance": "shrunk"}, labels=(3, 10, 7))
+    for ext in ("json", "npz"):
+        write_beliefs(tmp_path / f"b.{ext}", b)
+    bn, _ = read_beliefs(tmp_path / "b.npz")
+    bj, _ = read_beliefs(tmp_path / "b.json")
+    assert bn.classes_.tolist() == bj.classes_.tolist() == [3, 7, 10]
+    assert bn.classes_.dtype.kind == bj.classes_.dtype.kind == "i"
+    np.testing.assert_array_equal(bn.predict(X, pairs), b.predict(X, pairs))
+    _assert_identical(bj, bn, X, pairs)
+
+
+def test_extension_is_case_insensitive_and_other_extensions_write_json(tmp_path):
+    b, _ = _fit({"covariance": "diag"})
+    write_beliefs(tmp_path / "B.NPZ", b)
+    assert zipfile.is_zipfile(tmp_path / "B.NPZ")
+    write_beliefs(tmp_path / "b.beliefs", b, task="té")
+    doc = {"format": BELIEFS_FORMAT, "meta": {"task": "té"}, "beliefs": b.to_dict()}
+    # byte for byte what json.dump wrote before .npz existed
+    with open(tmp_path / "ref.json", "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, allow_nan=False)
+    assert (tmp_path / "b.beliefs").read_bytes() == (tmp_path / "ref.json").read_bytes()
+
+
+# ---------------------------------------------------------------- writing safely
+def test_write_replaces_atomically_and_keeps_the_usual_permissions(tmp_path):
+    b, _ = _fit({"covariance": "full"})
+    path = tmp_path / "b.npz"
+    path.write_bytes(b"old")
+    write_beliefs(path, b)
+    assert zipfile.is_zipfile(path)
+    assert sorted(os.listdir(tmp_path)) == ["b.npz"]
+    ref = tmp_path / "ref"
+    ref.write_text("x")
+    assert (path.stat().st_mode & 0o777) == (ref.stat().st_mode & 0o777)
+
+
+@pytest.mark.parametrize("name", ["b.json", "b.npz"])
+def test_failed_write_leaves_the_old_file_and_no_temporary(name, tmp_path, monkeypatch):
+    b, _ = _fit({"covariance": "full"})
+    path = tmp_path / name
+    path.write_bytes(b"old")
+    with pytest.raises(TypeError):  # meta that JSON cannot encode
+        write_beliefs(path, b, task=object())
+    assert path.read_bytes() == b"old" and os.listdir(tmp_path) == [name]
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:  # Ctrl-C once the file is written, before the rename
+        m.setattr(os, "replace", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            write_beliefs(path, b)
+    assert path.read_bytes() == b"old" and os.listdir(tmp_path) == [name]
+
+
+def test_interrupted_npz_write_leaves_no_half_archive(tmp_path, monkeypatch):
+    b, _ = _fit({"covariance": "full"})
+
+    def savez(fh, *args, **kwargs):  # Ctrl-C half-way through the archive
+        fh.write(b"PK\x03\x04 half an archive")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez", savez)
+    with pytest.raises(KeyboardInterrupt):
+        write_beliefs(tmp_path / "b.npz", b)
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("ext", ["json", "npz"])
+def test_write_errors(ext, tmp_path):
+    b, _ = _fit({"covariance": "full"})
+    with pytest.raises(InputError, match="cannot write") as info:
+        write_beliefs(tmp_path / "nowhere" / f"b.{ext}", b)
+    assert info.value.path == str(tmp_path / "nowhere" / f"b.{ext}")
+    (tmp_path / f"dir.{ext}").mkdir()
+    with pytest.raises(InputError, match="cannot write"):
+        write_beliefs(tmp_path / f"dir.{ext}", b)
+    assert sorted(os.listdir(tmp_path)) == [f"dir.{ext}"]
+
+
+# ---------------------------------------------------------------- reading bad files
+@pytest.fixture()
+def good_npz(tmp_path):
+    b, _ = _fit({"covariance": "full"})
+    path = tmp_path / "good.npz"
+    write_beliefs(path, b, task="stiffness")
+    with np.load(path, allow_pickle=False) as z:
+        members = {k: z[k] for k in z.files}
+    return path, members
+
+
+def _rewrite(path, members, **changes):
+    out = path.with_name("bad.npz")
+    new = {k: v for k, v in {**members, **changes}.items() if v is not None}
+    with open(out, "wb") as fh:
+        np.savez(fh, **new)
+    return out
+
+
+def _raises(path, field, match, cls=FormatError):
+    with pytest.raises(cls, match=match) as info:
+        read_beliefs(path)
+    assert info.value.path == str(path) and info.value.field == field
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+    return info.value
+
+
+def _member_at(path, offset: int) -> str:
+    """Name of the archive member whose stored bytes contain ``offset``."""
+    raw = path.read_bytes()
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            h = info.header_offset  # local header: 30 bytes, then name and extra field
+            start = h + 30 + int.from_bytes(raw[h + 26 : h + 28], "little")
+            start += int.from_bytes(raw[h + 28 : h + 30], "little")
+            if start <= offset < start + info.compress_size:
+                return info.filename.removesuffix(".npy")
+    raise AssertionError(f"no member at byte {offset}")
+
+
+def test_missing_file(tmp_path):
+    e = _raises(tmp_path / "none.npz", None, "cannot read", InputError)
+    assert not isinstance(e, FormatError)
+
+
+def test_files_that_are_not_npz_archives(tmp_path, good_npz):
+    path, _ = good_npz
+    js = tmp_path / "json.npz"
+    js.write_text('{"format": "tacticli.beliefs"}')
+    _raises(js, "format", r"expected an \.npz archive.*looks like JSON")
+    for name, data in (("empty.npz", b""), ("text.npz", b"hello")):
+        (tmp_path / name).write_bytes(data)
+        _raises(tmp_path / name, "format", r"expected an \.npz archive \(numpy\.savez\)$")
+    raw = path.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(raw[: len(raw) // 2])
+    _raises(tmp_path / "cut.npz", "format", "damaged .npz archive")
+    flipped = bytearray(raw)
+    flipped[len(raw) // 2] ^= 0xFF  # inside one member's data: its CRC no longer matches
+    (tmp_path / "flipped.npz").write_bytes(bytes(flipped))
+    _raises(tmp_path / "flipped.npz", _member_at(path, len(raw) // 2), "unreadable member.*CRC")
+    npy = tmp_path / "array.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.zeros(3))
+    _raises(npy, "format", r"expected an \.npz archive")
+
+
+def test_npz_without_the_marker_or_header(good_npz):
+    path, members = good_npz
+    _raises(_rewrite(path, members, header=None), "header", "missing member")
+    other = np.asarray(json.dumps({"format": "something.else"}))
+    _raises(_rewrite(path, members, header=other), "format", BELIEFS_FORMAT)
+    _raises(_rewrite(path, members, header=np.asarray("{nope")), "header", "not JSON")
+    _raises(_rewrite(path, members, header=np.zeros(3)), "header", r"expected shape \(\) of str")
+    doc = json.loads(str(members["header"][()]))
+    del doc["beliefs"]["pairs"]
+    _raises(_rewrite(path, members, header=np.asarray(json.dumps(doc))), "beliefs", "pairs")
+
+
+def test_npz_with_missing_or_misshaped_members(good_npz):
+    path, members = good_npz
+    _raises(_rewrite(path, members, S2_4=None), "S2_4", "missing member")
+    _raises(
+        _rewrite(path, members, S2_2=members["S2_2"][:, :, :1]),
+        "S2_2",
+        r"expected shape \(2, 3, 2, 2\) of float64, got \(2, 3, 1, 2\)",
+    )
+    _raises(_rewrite(path, members, W_2=members["W_2"][:1]), "W_2", r"expected shape \(2, 3\)")
+    _raises(_rewrite(path, members, n_1=members["n_1"].astype(float)), "n_1", "int64")
+    nan = members["T4_4"].copy()
+    nan[0, 1] = np.nan
+    _raises(_rewrite(path, members, T4_4=nan), "T4_4", "finite")
+    objects = path.with_name("objects.npz")
+    np.savez(objects, **{**members, "shift_1": np.array([None], dtype=object)})
+    _raises(objects, "shift_1", "unreadable member")
+
+
+def test_npz_with_bad_params_names_the_beliefs(good_npz):
+    path, members = good_npz
+    doc = json.loads(str(members["header"][()]))
+    doc["beliefs"]["params"]["covariance"] = "spherical"
+    _raises(_rewrite(path, members, header=np.asarray(json.dumps(doc))), "beliefs", "spherical")
+
+
+# ---------------------------------------------------------------- the CLI
+def test_cli_fit_to_npz_ranks_like_json(tmp_path):
+    X, y, pairs = _table(5, ("hard", "soft"), n=6)
+    objects = np.char.add(y.astype(str), (np.arange(len(y)) % 2).astype(str))
+    movement = [p.split("@")[0] for p in pairs]
+    morphology = [p.split("@")[1] for p in pairs]
+    ft = FeatureTable(
+        trial_id=[f"t{i}" for i in range(len(y))],
+        object=objects.tolist(),
+        movement=movement,
+        morphology=morphology,
+        X=X,
+        labels={"stiffness": y},
+        session=["0"] * len(y),
+        duration_s=[1.0 + len(m) for m in movement],
+    )
+    table = tmp_path / "sim.features.csv"
+    write_table(ft, table)
+    runner = CliRunner()
+    ranks = {}
+    for ext in ("json", "npz"):
+        out = tmp_path / f"x.beliefs.{ext}"
+        res = runner.invoke(cli, ["fit", str(table), "--task", "stiffness", "-o", str(out)])
+        assert res.exit_code == 0, res.output
+        res = runner.invoke(cli, ["rank", str(out), "--json", "--info-samples", "50"])
+        assert res.exit_code == 0, res.output
+        doc = json.loads(res.output)
+        assert doc.pop("beliefs") == str(out)
+        ranks[ext] = doc
+    assert ranks["npz"] == ranks["json"]
+    assert len(ranks["npz"]["ranking"]) == len(DIMS)
+    assert all(r["duration_s"] is not None for r in ranks["npz"]["ranking"])
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not an archive")
+    res = runner.invoke(cli, ["rank", str(bad)])
+    assert res.exit_code == 2 and "bad.npz" in res.output and "npz archive" in res.output
+    assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
