@@ -24,7 +24,15 @@ def _default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+PRETTY_JSON_LIMIT = 1 << 20  # characters; beyond this indenting takes seconds and helps no reader
+
+
 def to_json(obj: Any) -> str:
+    """Indented JSON, or compact JSON when it would be large (Python's fast encoder only runs
+    without indentation: ``rank --json`` on 1,000 pairs x 60 classes is 119 MB)."""
+    text = json.dumps(obj, default=_default, allow_nan=False)
+    if len(text) > PRETTY_JSON_LIMIT:
+        return text
     return json.dumps(obj, indent=2, default=_default, allow_nan=False)
 
 
