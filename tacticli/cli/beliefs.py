@@ -24,7 +24,6 @@ from tacticli.cli.encode import (
     saved_encoder,
 )
 from tacticli.cli.viz import VizTarget, viz_options
-from tacticli.encode import encoder_from_dict
 from tacticli.errors import InputError
 from tacticli.explore import rank as rank_pairs
 from tacticli.features import FeatureTable
@@ -280,6 +279,8 @@ def _classify_input(
     if using is not None:
         encoder = saved_encoder(using)
     elif meta.get("encoder"):
+        from tacticli.encode import encoder_from_dict
+
         encoder = encoder_from_dict(meta["encoder"])
     else:
         raise InputError(

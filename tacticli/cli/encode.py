@@ -11,7 +11,6 @@ import numpy as np
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.viz import VizTarget, viz_options
-from tacticli.encode import BioTacFeatures, encoder_from_dict, make_encoder
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, read_table, write_table
 
@@ -82,6 +81,14 @@ def common_options(f: Callable) -> Callable:
     return click.argument("source", type=click.Path(exists=True))(f)
 
 
+def make_encoder(method: str, **options: Any) -> Any:
+    """:func:`tacticli.encode.make_encoder`, imported on use: scikit-learn takes a second to
+    import and `fit`, `rank` and `--help` never need it."""
+    from tacticli.encode import make_encoder as make
+
+    return make(method, **options)
+
+
 def saved_encoder(table_path: str) -> Any:
     """The fitted encoder saved with a features table."""
     saved = read_table(table_path).encoder
@@ -89,12 +96,14 @@ def saved_encoder(table_path: str) -> Any:
         raise InputError(
             "this table carries no saved encoder", path=table_path, field="tacticli.encoder"
         )
+    from tacticli.encode import encoder_from_dict
+
     return encoder_from_dict(saved)
 
 
 def encode_with(encoder: Any, data: FeatureTable | list, *, fit: bool) -> FeatureTable:
     """Encode trials (or re-encode a table), fitting the encoder first when ``fit``."""
-    if isinstance(encoder, BioTacFeatures) and not isinstance(data, FeatureTable):
+    if encoder.kind == "biotac" and not isinstance(data, FeatureTable):
         if fit:
             encoder.fit(data)
         with progress(None, length=len(data), label="encoding") as bar:

@@ -6,27 +6,89 @@ import importlib
 import sys
 
 import click
+from click.utils import make_default_short_help
 
 from tacticli import __version__
 from tacticli.errors import TacticliError
 
-# (module, attribute) of every command or group; imported lazily so `tacticli --help` stays fast.
-COMMANDS: dict[str, tuple[str, str]] = {
-    "info": ("tacticli.cli.store", "info"),
-    "acquire": ("tacticli.cli.acquire", "acquire"),
-    "validate": ("tacticli.cli.store", "validate"),
-    "recover": ("tacticli.cli.store", "recover"),
-    "view": ("tacticli.cli.viz", "view"),
-    "import": ("tacticli.cli.importers", "import_group"),
-    "datasets": ("tacticli.cli.datasets", "datasets"),
-    "emulate": ("tacticli.cli.serial", "emulate"),
-    "encode": ("tacticli.cli.encode", "encode_group"),
-    "evaluate": ("tacticli.cli.evaluate", "evaluate"),
-    "replay": ("tacticli.cli.replay", "replay"),
-    "fit": ("tacticli.cli.beliefs", "fit"),
-    "rank": ("tacticli.cli.beliefs", "rank"),
-    "classify": ("tacticli.cli.beliefs", "classify"),
-    "run": ("tacticli.cli.run", "run"),
+# (module, attribute, one-line help) of every command or group; imported lazily so that
+# `tacticli --help` stays fast (tests/cli/test_main.py checks the help lines are current).
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "info": (
+        "tacticli.cli.store",
+        "info",
+        "Summarise a session file or a folder of them (--rrd: its raw signals in Rerun).",
+    ),
+    "acquire": (
+        "tacticli.cli.acquire",
+        "acquire",
+        "Record trials into MCAP sessions, from a simulated rig or a serial port.",
+    ),
+    "validate": (
+        "tacticli.cli.store",
+        "validate",
+        "Say what is intact and what is not; exit 0 only if every file is intact.",
+    ),
+    "recover": (
+        "tacticli.cli.store",
+        "recover",
+        "Rewrite every intact trial of an unfinished or damaged file into a finished one.",
+    ),
+    "view": (
+        "tacticli.cli.viz",
+        "view",
+        "Open saved Rerun files in the viewer (native, or the web viewer with --web).",
+    ),
+    "import": (
+        "tacticli.cli.importers",
+        "import_group",
+        "Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV) into MCAP sessions.",
+    ),
+    "datasets": (
+        "tacticli.cli.datasets",
+        "datasets",
+        "List the known datasets (source, license status, trials, how to import), or show one.",
+    ),
+    "emulate": (
+        "tacticli.cli.serial",
+        "emulate",
+        "Stream a simulated or recorded session as TSF frames into a pty or serial port.",
+    ),
+    "encode": (
+        "tacticli.cli.encode",
+        "encode_group",
+        "Encode trials into a features table, one encoder per (movement, morphology) pair.",
+    ),
+    "evaluate": (
+        "tacticli.cli.evaluate",
+        "evaluate",
+        "Best-pair accuracy: train on all but one object per class, test on the held-out objects.",
+    ),
+    "replay": (
+        "tacticli.cli.replay",
+        "replay",
+        "Replay explorations offline on recorded trials and compare policies over seeds.",
+    ),
+    "fit": (
+        "tacticli.cli.beliefs",
+        "fit",
+        "Fit one class-conditional belief per (movement, morphology) pair and save it.",
+    ),
+    "rank": (
+        "tacticli.cli.beliefs",
+        "rank",
+        "Rank pairs by how well they separate the classes (Bhattacharyya confusion, best first).",
+    ),
+    "classify": (
+        "tacticli.cli.beliefs",
+        "classify",
+        "Posterior class of each trial (or object) under saved beliefs.",
+    ),
+    "run": (
+        "tacticli.cli.run",
+        "run",
+        "Validate a recipe, then run its steps; results go to one output folder.",
+    ),
 }
 
 
@@ -37,8 +99,18 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in COMMANDS:
             return None
-        module, attr = COMMANDS[cmd_name]
+        module, attr, _ = COMMANDS[cmd_name]
         return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The command list from :data:`COMMANDS`, importing none of them."""
+        limit = formatter.width - 6 - max(len(name) for name in COMMANDS)
+        rows = [
+            (name, make_default_short_help(COMMANDS[name][2], limit))
+            for name in self.list_commands(ctx)
+        ]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
     def invoke(self, ctx: click.Context):  # type: ignore[override]
         try:

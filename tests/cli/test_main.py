@@ -1,0 +1,38 @@
+"""The entry point: lazy command list, errors as exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import click
+from click.testing import CliRunner
+
+from tacticli.cli.main import COMMANDS, cli
+
+
+def test_listed_help_lines_are_the_commands_own():
+    ctx = click.Context(cli)
+    for name, (_, _, summary) in COMMANDS.items():
+        assert cli.get_command(ctx, name).get_short_help_str(limit=1000) == summary, name
+
+
+def test_top_level_help_lists_every_command_without_importing_them():
+    code = (
+        "import sys; from click.testing import CliRunner; from tacticli.cli.main import cli;"
+        "r = CliRunner().invoke(cli, ['--help']); assert r.exit_code == 0, r.output;"
+        "print(r.output); print('LOADED', *sorted(m for m in sys.modules"
+        " if m.startswith('tacticli.cli.') or m in ('sklearn', 'rerun', 'mcap')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    listed = {line.split()[0] for line in out.split("Commands:")[1].splitlines() if line.strip()}
+    assert listed - {"LOADED"} == set(COMMANDS)
+    loaded = out.rsplit("LOADED", 1)[1].split()
+    assert loaded == ["tacticli.cli.main"]
+
+
+def test_unknown_command_is_a_usage_error():
+    res = CliRunner().invoke(cli, ["frobnicate"])
+    assert res.exit_code == 2 and "No such command" in res.output
