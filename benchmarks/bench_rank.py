@@ -152,11 +152,13 @@ def main(argv: list[str] | None = None) -> int:
     kernel = "numba" if _kernels.available() else "not installed (numpy only)"
     print(f"compiled kernel: {kernel}; threads: {_kernels.threads()}")
     if _kernels.available():
+        # what a process pays once: numba's import plus the disk cache (or the first compile)
         t0 = time.perf_counter()
+        m, S = np.zeros((1, 3, 8)), np.broadcast_to(np.eye(8), (1, 3, 8, 8)).copy()
         for diag in (False, True):
-            _kernels._module(8, diag)
+            _kernels.confusion(m, S, diag=diag)
         took = time.perf_counter() - t0
-        print(f"loading the d = 8 kernels (compiled once per machine): {took:.2f} s")
+        print(f"first use of the d = 8 kernels in this process: {took:.2f} s (not in the timings)")
     big_loop = 5 if args.quick else 20
     rows = [run_case("27 pairs x 8 classes, 2-D", 27, 8, 2, "full", 27, 1.0, repeat=51)]
     for cov in ("full", "shrunk", "diag", "pooled"):

@@ -24,6 +24,7 @@ import itertools
 import os
 import sys
 import tempfile
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import ModuleType
@@ -36,6 +37,16 @@ from tacticli.paths import cache_dir
 LANES = 16  # pairs per SIMD block (fastest of 16/32/64/256 for d = 8 on AVX2 and AVX-512)
 MAX_DIM = 12  # larger d: compile time grows as d³ and numpy's per-op cost is amortised anyway
 MIN_MATRICES = 8192  # below this many class-pair matrices numpy is as fast and compiles nothing
+# Loading numba and the cached kernel costs ~0.5 s per process (compiling, once per machine,
+# 3-10 s): worth it only once numpy would spend about that long. The estimates are numpy's
+# seconds per class-pair matrix on a 2023 x86 core; only their order of magnitude matters.
+COLD_BUDGET_S = 1.0
+NUMPY_S_FULL = 0.86e-9  # x d³
+NUMPY_S_DIAG = 12.8e-9  # x d
+
+_loaded: set[tuple[int, bool]] = set()  # kernels imported into this process
+_spent = {"s": 0.0}  # estimated numpy seconds of confusion work, while no kernel was loaded
+_broken: dict[str, str | None] = {"why": None}  # set when a kernel failed to build
 
 
 def threads() -> int:
@@ -51,12 +62,28 @@ def available() -> bool:
     """True when numba imports and ``TACTICLI_NUMBA`` is not ``0``."""
     if os.environ.get("TACTICLI_NUMBA", "1").strip() in ("0", "false", "no", "off"):
         return False
-    return importlib.util.find_spec("numba") is not None
+    try:
+        import numba  # noqa: F401
+    except Exception as exc:  # a numba built for another numpy raises ImportError or worse
+        warnings.warn(f"tacticli: numba unusable ({exc}); using numpy", RuntimeWarning, 2)
+        return False
+    return True
 
 
-def wanted(n_matrices: int, d: int) -> bool:
-    """Whether :func:`confusion` should serve a problem of ``n_matrices`` class pairs in d-D."""
-    return 3 <= d <= MAX_DIM and n_matrices >= MIN_MATRICES and available()
+def wanted(n_matrices: int, d: int, diag: bool = False) -> bool:
+    """Whether :func:`confusion` should serve a problem of ``n_matrices`` class pairs in d-D.
+
+    A kernel not yet loaded in this process is loaded only once the numpy work it replaces
+    (this problem's and the earlier ones') reaches :data:`COLD_BUDGET_S`: a one-off ranking
+    of a few thousand pairs never waits for numba, a long replay or a huge ranking does.
+    """
+    if not (3 <= d <= MAX_DIM) or n_matrices < MIN_MATRICES or _broken["why"]:
+        return False
+    if (d, diag) not in _loaded:
+        _spent["s"] += n_matrices * (d * NUMPY_S_DIAG if diag else d**3 * NUMPY_S_FULL)
+        if _spent["s"] < COLD_BUDGET_S:
+            return False
+    return available()
 
 
 def _packed_index(d: int, diag: bool = False) -> dict[tuple[int, int], int]:
@@ -239,17 +266,22 @@ def _module(d: int, diag: bool) -> ModuleType:
     text = source(d, diag)
     digest = hashlib.sha1(text.encode()).hexdigest()[:10]
     name = f"bc_{'diag' if diag else 'full'}{d}_{digest}"
-    try:
-        path = cache_dir() / "kernels" / f"{name}.py"
-        _write_once(path, text)
-    except OSError:  # read-only home: compile from a temporary copy, without the disk cache
-        path = Path(tempfile.mkdtemp(prefix="tacticli-kernels-")) / f"{name}.py"
-        _write_once(path, text)
+    user = getattr(os, "getuid", lambda: "user")()
+    for folder in (cache_dir() / "kernels", Path(tempfile.gettempdir()) / f"tacticli-{user}"):
+        try:  # a read-only home falls back to one fixed folder, so the disk cache still works
+            path = folder / f"{name}.py"
+            _write_once(path, text)
+            break
+        except OSError:
+            continue
+    else:
+        raise OSError("no writable folder for the compiled kernels")
     spec = importlib.util.spec_from_file_location(f"tacticli_kernels.{name}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
+    _loaded.add((d, diag))
     return module
 
 
@@ -262,7 +294,12 @@ def confusion(means: np.ndarray, covs: np.ndarray, diag: bool = False) -> np.nda
     covariance is not definite; when every Σ_k is, so is every Σ_i + Σ_j.
     """
     P, K, d = means.shape
-    mod = _module(d, diag)
+    try:
+        mod = _module(d, diag)
+    except Exception as exc:  # no writable folder, a compiler error: numpy still answers
+        warnings.warn(f"tacticli: compiled kernel unusable ({exc}); using numpy", RuntimeWarning, 2)
+        _broken["why"] = str(exc)  # for the rest of this process
+        return None
     nblk = -(-P // LANES)
     rows, cols = np.asarray(list(_packed_index(d, diag))).T  # dicts keep insertion order
     S = np.empty((nblk, K, len(rows), LANES))

@@ -70,6 +70,7 @@ from tacticli.errors import FormatError, InputError, NotFittedError
 
 COVARIANCES = ("full", "diag", "pooled", "shrunk")
 DENSITIES = ("gaussian", "student")
+_LL_CHUNK = 1 << 20  # gathered factor entries per log_likelihood chunk (8 MB)
 _LOG_2PI = float(np.log(2.0 * np.pi))
 _STATS = ("n", "W", "W2", "shift", "S1", "S2", "T3", "T4")
 
@@ -697,9 +698,7 @@ class PairBeliefs:
             r_all = np.repeat([r for _, r, _ in items], lens)
             Z = self._gather(X, d, items, rows_all, lens)
             der = self._derived[d]
-            step = max(
-                1, (1 << 20) // (K * d * d)
-            )  # rows per chunk: the gathered factors stay small
+            step = max(1, _LL_CHUNK // (K * d * d))  # rows per chunk of gathered factors
             for s0 in range(0, len(rows_all), step):
                 sl = slice(s0, s0 + step)
                 rr = r_all[sl]
@@ -1037,6 +1036,8 @@ def _write_atomic(path: Any, write: Any, binary: bool) -> None:
     try:
         with open(fd, "wb") if binary else open(fd, "w", encoding="utf-8") as fh:
             write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())  # the rename must not overtake the data after a power cut
         os.replace(tmp, target)
     except BaseException as exc:
         with contextlib.suppress(OSError):
@@ -1064,7 +1065,9 @@ def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.nda
             "pairs": [{"pair": p, "columns": beliefs._columns[p].tolist()} for p in order],
         },
     }
-    members = {_NPZ_HEADER: np.asarray(json.dumps(header, allow_nan=False))}
+    # UTF-8 bytes: a numpy str array would take 4 bytes per character
+    text = json.dumps(header, allow_nan=False).encode("utf-8")
+    members = {_NPZ_HEADER: np.frombuffer(text, dtype=np.uint8)}
     rows: dict[int, list[int]] = {}
     for p in order:
         d, r = beliefs._where[p]
@@ -1110,7 +1113,7 @@ def _read_npz(path: Any) -> dict[str, Any]:
 
 def _parse_npz(fh: Any, path: Any) -> dict[str, Any]:
     # a damaged archive raises any of these, depending on where it is cut
-    damaged = (OSError, ValueError, EOFError, zipfile.BadZipFile)
+    damaged = (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError, RuntimeError)
     try:
         z = np.load(fh, allow_pickle=False)
     except damaged as exc:
@@ -1125,10 +1128,10 @@ def _parse_npz(fh: Any, path: Any) -> dict[str, Any]:
             msg += "; it looks like JSON: name it .json" if head[:1] == b"{" else ""
         raise FormatError(msg, path=path, field="format")
     with z:
-        header = _npz_member(z, _NPZ_HEADER, (), "U", path, damaged)
+        header = _npz_member(z, _NPZ_HEADER, None, np.uint8, path, damaged)
         try:
-            doc = json.loads(str(header[()]))
-        except ValueError as exc:
+            doc = json.loads(header.tobytes().decode("utf-8"))
+        except ValueError as exc:  # UnicodeDecodeError is a ValueError too
             raise FormatError(f"not JSON: {exc}", path=path, field=_NPZ_HEADER) from None
         _check_marker(doc, path)
         try:
@@ -1164,20 +1167,20 @@ def _parse_npz(fh: Any, path: Any) -> dict[str, Any]:
 
 
 def _npz_member(
-    z: Any, name: str, shape: tuple[int, ...], dtype: Any, path: Any, damaged: tuple
+    z: Any, name: str, shape: tuple[int, ...] | None, dtype: Any, path: Any, damaged: tuple
 ) -> np.ndarray:
-    """Member ``name`` of an open archive, checked for shape and dtype (kind "U": any str)."""
+    """Member ``name`` of an open archive, checked for shape (None: any 1-D) and dtype."""
     try:
         a = z[name]
     except KeyError:
         raise FormatError("missing member", path=path, field=name) from None
     except damaged as exc:
         raise FormatError(f"unreadable member: {exc}", path=path, field=name) from None
-    ok_dtype = a.dtype.kind == "U" if dtype == "U" else a.dtype == dtype
-    if a.shape != shape or not ok_dtype:
-        want = "str" if dtype == "U" else np.dtype(dtype).name
+    ok_shape = a.ndim == 1 if shape is None else a.shape == shape
+    if not ok_shape or a.dtype != dtype:
+        want = "(n,)" if shape is None else str(shape)
         raise FormatError(
-            f"expected shape {shape} of {want}, got {a.shape} of {a.dtype}",
+            f"expected shape {want} of {np.dtype(dtype).name}, got {a.shape} of {a.dtype}",
             path=path,
             field=name,
         )

@@ -239,7 +239,7 @@ def confusion_matrix(means: Any, covs: Any) -> np.ndarray:
         scale = sc[ix]
         if kind == "diag":
             res = None
-            if _kernels.wanted(len(m[ix]) * K * (K - 1) // 2, d):
+            if _kernels.wanted(len(m[ix]) * K * (K - 1) // 2, d, diag=True):
                 res = _kernels.confusion(m[ix], S[ix], diag=True)
             if res is None:
                 mi = m[ix] / scale[:, None, :]
@@ -284,7 +284,8 @@ def _confusion_2d(m: np.ndarray, S: np.ndarray) -> np.ndarray:
     """2-D closed form (Scimeca's PCA-2D beliefs): det and inverse of 2x2 sums written out."""
     P, K, _ = m.shape
     iu, ju = _triu(K)
-    abc = S.reshape(P, K, 4)[:, :, [0, 1, 3]].transpose(2, 0, 1)  # a, b, c of [[a, b], [b, c]]
+    # a, b, c of [[a, b], [b, c]], b from the lower triangle like every other path
+    abc = S.reshape(P, K, 4)[:, :, [0, 2, 3]].transpose(2, 0, 1)
     own = abc[0] * abc[2] - abc[1] * abc[1]
     _check_pd(own, "covs")
     A, B, Cc = abc[:, :, iu] + abc[:, :, ju]
@@ -423,7 +424,7 @@ def biased_benefit(b_hat: Any, n_sampled: Any) -> np.ndarray:
         raise InputError("sample counts must be finite and >= 0", field="n_sampled")
     base = np.clip(1.0 - b, 0.0, 1.0)
     if (n == 1.0).all():  # the default: B = B̂ (x ** 1 is exact, so this is the same number)
-        return 1.0 - base
+        return np.broadcast_to(1.0 - base, np.broadcast_shapes(b.shape, n.shape)).copy()
     with np.errstate(divide="ignore"):
         expo = np.where(n > 0, 1.0 / np.where(n > 0, n, 1.0), np.inf)
     return np.where(n > 0, 1.0 - base**expo, 1.0)
@@ -570,6 +571,9 @@ def rank(
     unknown = sorted(set(chosen) - set(all_pairs))
     if unknown:
         raise InputError(f"unknown pair(s) {unknown}", field="pairs")
+    if len(set(chosen)) != len(chosen):
+        twice = sorted({p for p in chosen if chosen.count(p) > 1})
+        raise InputError(f"pair(s) {twice} given more than once", field="pairs")
     if isinstance(prior, Mapping):
         extra = sorted(set(map(str, prior)) - set(map(str, classes)))
         if extra:

@@ -291,7 +291,11 @@ step_kind(
                     "objects": Option("str", "xu2013"),
                     "trials": Option("int", 5, min=1),
                     "sessions": Option("int", 3, min=1),
-                    "movements": Option("list[str]", ["press", "slide", "static"]),
+                    "movements": Option(
+                        "list[str]",
+                        ["press", "slide", "static"],
+                        choices=("press", "slide", "static"),
+                    ),
                 },
             }
         },

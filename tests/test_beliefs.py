@@ -366,5 +366,23 @@ def test_log_likelihood_of_many_pairs_at_once_matches_scipy_and_checks_input():
     bad[4, 1] = np.inf  # row 4 is pair 'a'
     with pytest.raises(InputError, match=r"'a@none'.*finite"):
         b.log_likelihood(bad, tp)
+    first_of_later = test.copy()
+    first_of_later[0, 0] = np.nan  # row 0 is the first row of 'c', batched after all of 'a'
+    with pytest.raises(InputError, match=r"'c@none'.*finite"):
+        b.log_likelihood(first_of_later, tp)
     with pytest.raises(InputError, match=r"'b@none'.*3 \(table\) or 1 \(pair\) columns, got 2"):
         b.log_likelihood(test[:, :2][tp == "b@none"], "b@none")
+
+
+def test_log_likelihood_in_small_chunks_equals_one_chunk(monkeypatch):
+    import tacticli.beliefs as tb
+
+    rng = np.random.default_rng(12)
+    X = rng.normal(size=(200, 3))
+    pairs = np.repeat(["a@none", "b@none"], 100)
+    y = np.tile(["u", "v", "w", "x"], 50)
+    b = PairBeliefs(density="student").fit(X, y, pairs)
+    test, tp = rng.normal(size=(57, 3)), rng.choice(["a@none", "b@none"], 57)
+    whole = b.log_likelihood(test, tp)
+    monkeypatch.setattr(tb, "_LL_CHUNK", 4 * 3 * 3 * 5)  # 5 rows per chunk
+    np.testing.assert_array_equal(b.log_likelihood(test, tp), whole)

@@ -94,7 +94,8 @@ def test_npz_layout_stacks_pairs_of_one_dimension(tmp_path):
     b, _ = _fit({"covariance": "full"})
     write_beliefs(tmp_path / "b.npz", b)
     with np.load(tmp_path / "b.npz", allow_pickle=False) as z:
-        header = json.loads(str(z["header"][()]))
+        assert z["header"].dtype == np.uint8  # UTF-8 JSON bytes, 1 byte per character
+        header = json.loads(z["header"].tobytes())
         assert header["format"] == BELIEFS_FORMAT
         # pairs in first-seen order; a dimension's rows follow that order
         assert [e["pair"] for e in header["beliefs"]["pairs"]] == b.pairs_.tolist()
@@ -227,9 +228,25 @@ def _member_at(path, offset: int) -> str:
     raise AssertionError(f"no member at byte {offset}")
 
 
+def _inside_largest_member(path) -> int:
+    """A byte offset in the middle of the stored data of the archive's largest member."""
+    with zipfile.ZipFile(path) as zf:
+        info = max(zf.infolist(), key=lambda i: i.compress_size)
+    raw = path.read_bytes()
+    h = info.header_offset
+    start = h + 30 + int.from_bytes(raw[h + 26 : h + 28], "little")
+    start += int.from_bytes(raw[h + 28 : h + 30], "little")
+    return start + info.compress_size // 2
+
+
 def test_missing_file(tmp_path):
     e = _raises(tmp_path / "none.npz", None, "cannot read", InputError)
     assert not isinstance(e, FormatError)
+
+
+def _hdr(text: str) -> np.ndarray:
+    """A header member as the writer stores it: UTF-8 bytes (lone surrogates kept, to break)."""
+    return np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
 
 
 def test_files_that_are_not_npz_archives(tmp_path, good_npz):
@@ -244,9 +261,10 @@ def test_files_that_are_not_npz_archives(tmp_path, good_npz):
     (tmp_path / "cut.npz").write_bytes(raw[: len(raw) // 2])
     _raises(tmp_path / "cut.npz", "format", "damaged .npz archive")
     flipped = bytearray(raw)
-    flipped[len(raw) // 2] ^= 0xFF  # inside one member's data: its CRC no longer matches
+    at = _inside_largest_member(path)
+    flipped[at] ^= 0xFF  # inside one member's data: its CRC no longer matches
     (tmp_path / "flipped.npz").write_bytes(bytes(flipped))
-    _raises(tmp_path / "flipped.npz", _member_at(path, len(raw) // 2), "unreadable member.*CRC")
+    _raises(tmp_path / "flipped.npz", _member_at(path, at), "unreadable member.*CRC")
     npy = tmp_path / "array.npz"
     with open(npy, "wb") as fh:
         np.save(fh, np.zeros(3))
@@ -256,13 +274,16 @@ def test_files_that_are_not_npz_archives(tmp_path, good_npz):
 def test_npz_without_the_marker_or_header(good_npz):
     path, members = good_npz
     _raises(_rewrite(path, members, header=None), "header", "missing member")
-    other = np.asarray(json.dumps({"format": "something.else"}))
+    other = _hdr(json.dumps({"format": "something.else"}))
     _raises(_rewrite(path, members, header=other), "format", BELIEFS_FORMAT)
-    _raises(_rewrite(path, members, header=np.asarray("{nope")), "header", "not JSON")
-    _raises(_rewrite(path, members, header=np.zeros(3)), "header", r"expected shape \(\) of str")
-    doc = json.loads(str(members["header"][()]))
+    _raises(_rewrite(path, members, header=_hdr("{nope")), "header", "not JSON")
+    _raises(
+        _rewrite(path, members, header=np.zeros(3)), "header", r"expected shape \(n,\) of uint8"
+    )
+    _raises(_rewrite(path, members, header=_hdr("\udcff")), "header", "not JSON")
+    doc = json.loads(members["header"].tobytes())
     del doc["beliefs"]["pairs"]
-    _raises(_rewrite(path, members, header=np.asarray(json.dumps(doc))), "beliefs", "pairs")
+    _raises(_rewrite(path, members, header=_hdr(json.dumps(doc))), "beliefs", "pairs")
 
 
 def test_npz_with_missing_or_misshaped_members(good_npz):
@@ -285,9 +306,9 @@ def test_npz_with_missing_or_misshaped_members(good_npz):
 
 def test_npz_with_bad_params_names_the_beliefs(good_npz):
     path, members = good_npz
-    doc = json.loads(str(members["header"][()]))
+    doc = json.loads(members["header"].tobytes())
     doc["beliefs"]["params"]["covariance"] = "spherical"
-    _raises(_rewrite(path, members, header=np.asarray(json.dumps(doc))), "beliefs", "spherical")
+    _raises(_rewrite(path, members, header=_hdr(json.dumps(doc))), "beliefs", "spherical")
 
 
 # ---------------------------------------------------------------- the CLI
@@ -327,3 +348,26 @@ def test_cli_fit_to_npz_ranks_like_json(tmp_path):
     res = runner.invoke(cli, ["rank", str(bad)])
     assert res.exit_code == 2 and "bad.npz" in res.output and "npz archive" in res.output
     assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+
+
+def test_damaged_archives_never_escape_as_other_errors(good_npz, tmp_path):
+    path, _ = good_npz
+    raw = path.read_bytes()
+    rng = np.random.default_rng(7)
+    bad = tmp_path / "bad.npz"
+    outcomes = set()
+    for _ in range(300):
+        data = bytearray(raw)
+        if rng.random() < 0.5:
+            data = data[: int(rng.integers(0, len(data)))]
+        else:
+            for i in rng.integers(0, len(data), size=int(rng.integers(1, 4))):
+                data[i] ^= int(rng.integers(1, 256))
+        bad.write_bytes(bytes(data))
+        try:
+            read_beliefs(bad)
+            outcomes.add("read")
+        except InputError as exc:  # FormatError is an InputError
+            assert exc.path == str(bad) and "\n" not in str(exc)
+            outcomes.add(type(exc).__name__)
+    assert "FormatError" in outcomes

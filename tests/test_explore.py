@@ -264,6 +264,9 @@ def test_biased_benefit():
     np.testing.assert_array_equal(biased_benefit(b, 0), 1.0)  # never-sampled pairs first
     vals = biased_benefit(0.5, np.arange(1, 10))
     assert np.all(np.diff(vals) < 0)  # repeated sampling discounts a pair
+    # broadcasting: one B̂ against several counts, every count 1 included
+    np.testing.assert_array_equal(biased_benefit(0.5, [1, 1, 1]), [0.5, 0.5, 0.5])
+    assert biased_benefit(b[:, None], np.ones((1, 2))).shape == (3, 2)
     with pytest.raises(InputError):
         biased_benefit(b, -1)
 
@@ -338,6 +341,12 @@ def test_rank_orders_by_biased_benefit():
     assert rank(b, n_sampled=[1, 1, 0])[0].pair == "near@none"
     d = r[0].to_dict()
     assert d["pair"] == "far@none" and np.asarray(d["confusion"]).shape == (3, 3)
+    # a subset ranks exactly as in the full ranking; a pair named twice is an error
+    sub = rank(b, pairs=["near@none", "far@none"])
+    assert [x.pair for x in sub] == ["far@none", "near@none"]
+    assert sub[0].b_hat == r[0].b_hat and np.array_equal(sub[1].confusion, r[2].confusion)
+    with pytest.raises(InputError, match="near@none"):
+        rank(b, pairs=["near@none", "far@none", "near@none"])
 
 
 def test_rank_prior_durations_and_info_gain():

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,8 +16,6 @@ from tacticli.errors import InputError
 from tacticli.explore import confusion_matrix
 from tests.gaussians import bc_loop, random_spd
 
-pytest.importorskip("numba", reason="the compiled kernel is the optional [fast] extra")
-
 
 def _problem(seed: int, P: int, K: int, d: int, diag: bool = False):
     rng = np.random.default_rng(seed)
@@ -24,10 +25,21 @@ def _problem(seed: int, P: int, K: int, d: int, diag: bool = False):
     return m, (S * np.eye(d) if diag else S)
 
 
+@pytest.fixture(autouse=True)
+def numba_on(monkeypatch):
+    """numba allowed whatever the caller's TACTICLI_NUMBA, and no state left behind."""
+    monkeypatch.delenv("TACTICLI_NUMBA", raising=False)
+    monkeypatch.setitem(_kernels._broken, "why", None)
+    _kernels.available.cache_clear()
+    yield
+    _kernels.available.cache_clear()
+
+
 @pytest.fixture
 def always_compiled(monkeypatch):
     """Route every confusion through the kernel, however small."""
     monkeypatch.setattr(_kernels, "MIN_MATRICES", 0)
+    monkeypatch.setattr(_kernels, "COLD_BUDGET_S", 0.0)
 
 
 @pytest.mark.parametrize("diag", [False, True])
@@ -73,13 +85,60 @@ def test_confusion_matrix_dispatches_large_problems_to_the_kernel(monkeypatch):
     small = confusion_matrix(m, S)
     assert calls == []  # 18 class pairs: numpy's path, nothing to compile
     monkeypatch.setattr(_kernels, "MIN_MATRICES", 0)
+    monkeypatch.setattr(_kernels, "COLD_BUDGET_S", 0.0)
     np.testing.assert_allclose(confusion_matrix(m, S), small, rtol=1e-11)
-    np.testing.assert_allclose(
-        confusion_matrix(m, S * np.eye(3)),
-        ex._confusion_pairs(m, np.diagonal(S, axis1=-2, axis2=-1), True),
-        rtol=1e-11,
-    )
+    diag = S * np.eye(3)
+    ref = ex._confusion_pairs(m, np.diagonal(S, axis1=-2, axis2=-1), True)
+    np.testing.assert_allclose(confusion_matrix(m, diag), ref, rtol=1e-11)
     assert calls == [False, True]
+
+
+def test_a_kernel_is_loaded_only_once_numpy_would_take_long(monkeypatch):
+    monkeypatch.setattr(_kernels, "_loaded", set())
+    monkeypatch.setitem(_kernels._spent, "s", 0.0)
+    # 1,000 x 60 classes in 8-D: numpy takes ~0.8 s, under the 1 s a first load is worth
+    n = 1000 * 60 * 59 // 2
+    assert not _kernels.wanted(n, 8)
+    assert _kernels.wanted(n, 8)  # the second such ranking in this process: load it
+    _kernels._spent["s"] = 0.0
+    assert not _kernels.wanted(n, 8, diag=True)  # diagonal: ~0.18 s of numpy, not worth it
+    assert _kernels.wanted(10**7, 8, diag=True)  # ~1 s: worth it
+    _kernels._loaded.add((3, False))
+    assert _kernels.wanted(_kernels.MIN_MATRICES, 3)  # already loaded: no budget needed
+    assert not _kernels.wanted(_kernels.MIN_MATRICES - 1, 3)
+
+
+def test_unwritable_cache_falls_back_to_one_temporary_folder(tmp_path, monkeypatch):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    monkeypatch.setenv("TACTICLI_CACHE", str(blocker))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    _kernels._module.cache_clear()
+    try:
+        mod = _kernels._module(3, True)
+        assert Path(mod.__file__).parent.parent == tmp_path / "tmp"
+        m, S = _problem(5, 20, 3, 3, diag=True)
+        ref = ex._confusion_pairs(m, np.diagonal(S, axis1=-2, axis2=-1), True)
+        np.testing.assert_allclose(_kernels.confusion(m, S, diag=True), ref, rtol=1e-11)
+    finally:
+        _kernels._module.cache_clear()
+
+
+def test_a_kernel_that_cannot_be_built_falls_back_to_numpy(monkeypatch, always_compiled):
+    def broken(d, diag):
+        raise OSError("no writable folder for the compiled kernels")
+
+    monkeypatch.setattr(_kernels, "_module", broken)
+    m, S = _problem(6, 30, 4, 3)
+    with pytest.warns(RuntimeWarning, match="no writable folder"):
+        C = confusion_matrix(m, S)
+    scale = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1).mean(axis=1))
+    ref = ex._confusion_pairs(
+        m / scale[:, None, :], S / (scale[:, None, :, None] * scale[:, None, None, :]), False
+    )
+    np.testing.assert_allclose(C, ref, rtol=1e-12)
+    assert not _kernels.wanted(10**9, 8)  # not tried again in this process
 
 
 def test_threads_give_identical_results(monkeypatch):
@@ -112,14 +171,12 @@ def test_determinants_out_of_float_range_fall_back_to_numpy(always_compiled):
 
 
 def test_disabled_by_environment(monkeypatch):
-    _kernels.available.cache_clear()
     monkeypatch.setenv("TACTICLI_NUMBA", "0")
-    try:
-        assert not _kernels.available()
-        assert not _kernels.wanted(10**9, 8)
-    finally:
-        _kernels.available.cache_clear()
+    _kernels.available.cache_clear()
+    assert not _kernels.available()
+    assert not _kernels.wanted(10**9, 8)
     monkeypatch.delenv("TACTICLI_NUMBA")
+    _kernels.available.cache_clear()
     assert _kernels.available() and _kernels.wanted(10**9, 8)
     assert not _kernels.wanted(10, 8) and not _kernels.wanted(10**9, 2)
 

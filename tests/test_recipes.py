@@ -190,3 +190,10 @@ def test_recipe_recording_holds_each_steps_results(tmp_path: Path) -> None:
     again = CliRunner().invoke(cli, ["run", str(p)])
     assert again.exit_code == 0, again.output
     assert set(read_rrd(out / "small.rrd").entities) == paths
+
+
+def test_unknown_simulated_movement_is_caught_before_running(tmp_path: Path) -> None:
+    text = "name: m\noutput: out\nsteps:\n  - acquire:\n      rig: biotac\n"
+    text += "      movements: [press, rub]\n"
+    msg = problems(tmp_path, text)
+    assert "R:6:" in msg and "steps[0].acquire.movements" in msg and "'rub'" in msg

@@ -24,7 +24,7 @@ from tacticli.cli.encode import (
     saved_encoder,
 )
 from tacticli.cli.viz import VizTarget, viz_options
-from tacticli.errors import InputError
+from tacticli.errors import FormatError, InputError
 from tacticli.explore import rank as rank_pairs
 from tacticli.features import FeatureTable
 
@@ -252,7 +252,7 @@ def classify(
     result = classify_table(beliefs, table, task, per_object=per_object)
     viz.log("classify", "tacticli.viz.beliefs:log_classification", result, task)
     if as_json:
-        echo_json({"beliefs": beliefs_file, "source": source, "task": task, **result})
+        echo_json({"beliefs": beliefs_file, "table": source, "task": task, **result})
         return
     rows = [
         {
@@ -281,7 +281,14 @@ def _classify_input(
     elif meta.get("encoder"):
         from tacticli.encode import encoder_from_dict
 
-        encoder = encoder_from_dict(meta["encoder"])
+        try:
+            encoder = encoder_from_dict(meta["encoder"])
+        except Exception as exc:  # a hand-edited or foreign file: say where, not a traceback
+            raise FormatError(
+                f"not a saved encoder ({exc}); pass --using TABLE instead",
+                path=beliefs_file,
+                field="meta.encoder",
+            ) from None
     else:
         raise InputError(
             "these beliefs carry no encoder (fitted on a table without one); "

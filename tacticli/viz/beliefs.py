@@ -387,7 +387,8 @@ def log_classification(sink: Sink, result: dict[str, Any], task: str | None = No
                 scalar_mapping=rrb.TensorScalarMapping(colormap="Viridis"),
             )
         )
-        text += f"\n\naccuracy {result['accuracy']:.4g} over {len(labelled)} labelled rows"
+        scored = sum(r["true"] is not None for r in rows)  # as classify_table's accuracy
+        text += f"\n\naccuracy {result['accuracy']:.4g} over {scored} labelled rows"
     sink.rec.log(
         entity("classify", "summary"),
         rr.TextDocument(text, media_type="text/markdown"),

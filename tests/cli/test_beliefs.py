@@ -176,3 +176,10 @@ def test_classify_mcap_needs_an_encoder(table_path, sim_sessions, tmp_path):
     res = CliRunner().invoke(cli, ["classify", str(out), str(sim_sessions / "new.mcap")])
     assert res.exit_code == 2 and "b.json" in res.output and "meta.encoder" in res.output
     assert "--using" in res.output and "Traceback" not in res.output
+    # a beliefs file whose saved encoder was damaged by hand
+    doc = json.loads(out.read_text())
+    doc["meta"]["encoder"] = {"kind": "pca", "pairs": "x"}
+    out.write_text(json.dumps(doc))
+    res = CliRunner().invoke(cli, ["classify", str(out), str(sim_sessions / "new.mcap")])
+    assert res.exit_code == 2 and "b.json: meta.encoder: not a saved encoder" in res.output
+    assert "Traceback" not in res.output
