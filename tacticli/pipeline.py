@@ -8,6 +8,7 @@ to write (``output:``) into the recipe's output folder.
 from __future__ import annotations
 
 import importlib
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +60,7 @@ class Beliefs:
     task: str
     durations_s: dict[str, float]
     path: str | None = None
+    encoder: dict[str, Any] | None = None  # the training table's, for classifying new trials
 
     def summary(self) -> dict[str, Any]:
         b = self.beliefs
@@ -91,6 +93,28 @@ class Ranking:
             "best_pair": rows[0]["pair"] if rows else None,
             "best_b_hat": rows[0]["b_hat"] if rows else None,
             "tables": {f"ranking ({self.task})": rows[:10]},
+        }
+
+
+@dataclass(frozen=True)
+class Classification:
+    """Posteriors of a classify step: :func:`tacticli.beliefs.classify_table`'s result."""
+
+    result: dict[str, Any]
+    task: str | None
+    path: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        rows = [
+            {"id": r["id"], "true": r["true"] or "", "predicted": r["predicted"], "p": r["p"]}
+            for r in self.result["rows"]
+        ]
+        return {
+            "task": self.task,
+            "rows": len(rows),
+            "accuracy": self.result["accuracy"],
+            "file": self.path,
+            "tables": {f"classify ({self.task or 'classes'})": rows[:20]},
         }
 
 
@@ -416,7 +440,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
             durations_s=durations,
             encoder=table.encoder,
         )
-    return Beliefs(beliefs, task, durations, str(path) if path else None)
+    return Beliefs(beliefs, task, durations, str(path) if path else None, table.encoder)
 
 
 step_kind(
@@ -437,17 +461,23 @@ step_kind(
 )
 
 
-def _run_rank(ctx: RunContext, step: Step) -> Ranking:
-    from tacticli.explore import rank
-
-    value = ctx.input(step)
+def _beliefs_of(ctx: RunContext, step: Step, name: str) -> Beliefs:
+    value = ctx.input(step, name)
     if isinstance(value, Path):
         from tacticli.beliefs import read_beliefs
 
         beliefs, meta = read_beliefs(value)
-        value = Beliefs(beliefs, str(meta.get("task")), dict(meta.get("durations_s") or {}))
+        durations = dict(meta.get("durations_s") or {})
+        return Beliefs(beliefs, str(meta.get("task")), durations, str(value), meta.get("encoder"))
     if not isinstance(value, Beliefs):
-        raise RecipeError(f"{step.mark}: {step.id}.input: expected a fit step or beliefs file")
+        raise RecipeError(f"{step.mark}: {step.id}.{name}: expected a fit step or beliefs file")
+    return value
+
+
+def _run_rank(ctx: RunContext, step: Step) -> Ranking:
+    from tacticli.explore import rank
+
+    value = _beliefs_of(ctx, step, "input")
     ranked = rank(
         value.beliefs,
         durations_s=value.durations_s or None,
@@ -468,6 +498,49 @@ step_kind(
             "seed": Option("int", 0),
         },
         run=_run_rank,
+    )
+)
+
+
+def _run_classify(ctx: RunContext, step: Step) -> Classification:
+    from tacticli.beliefs import classify_table
+
+    b = _beliefs_of(ctx, step, "beliefs")
+    value = ctx.input(step)
+    if isinstance(value, Path) and value.suffix.lower() in (".parquet", ".csv"):
+        value = Table(read_table(value))
+    if isinstance(value, Table):
+        table = value.table
+    else:  # new trials: encode them as the training table was
+        trials = _trials_of(ctx, step)
+        if not b.encoder:
+            raise RecipeError(
+                f"{step.mark}: {step.id}.beliefs: these beliefs carry no encoder (fitted on a "
+                "table without one), so trials cannot be encoded; give an encode step as input"
+            )
+        from tacticli.encode import encoder_from_dict
+
+        table = encoder_from_dict(b.encoder).transform(trials)
+    result = classify_table(b.beliefs, table, b.task, per_object=ctx.param(step, "per_object"))
+    path = _out(ctx, step)
+    if path is not None:
+        path.write_text(json.dumps({"task": b.task, **result}, indent=1), encoding="utf-8")
+    return Classification(result, b.task, str(path) if path else None)
+
+
+step_kind(
+    StepKind(
+        name="classify",
+        log=_logger("tacticli.viz.beliefs:log_classification", lambda r: ((r.result, r.task), {})),
+        help="Posterior class of new trials or table rows under fitted beliefs "
+        "(tacticli classify).",
+        options={
+            "beliefs": Option("step|path", required=True, help="a fit step or beliefs file"),
+            "input": Option("step|path", required=True, help="trials or a features table"),
+            "per_object": Option("bool", False),
+            **_COMMON,
+        },
+        run=_run_classify,
     )
 )
 

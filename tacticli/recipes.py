@@ -457,7 +457,9 @@ def step_key(ctx: RunContext, step: Step) -> str:
     for name, value in sorted(step.params.items()):
         if isinstance(value, str) and value in ctx.keys:
             ins[name] = ctx.keys[value]
-        elif name in ("input", "inputs", "path", "using", "objects") and isinstance(value, str):
+        elif name in ("input", "inputs", "path", "using", "objects", "beliefs") and isinstance(
+            value, str
+        ):
             ins[name] = _fingerprint_input(value, base)
     blob = json.dumps(
         {"v": __version__, "kind": step.kind, "params": step.params, "inputs": ins},

@@ -197,3 +197,52 @@ def test_unknown_simulated_movement_is_caught_before_running(tmp_path: Path) -> 
     text += "      movements: [press, rub]\n"
     msg = problems(tmp_path, text)
     assert "R:6:" in msg and "steps[0].acquire.movements" in msg and "'rub'" in msg
+
+
+CLASSIFY = """\
+name: classify
+output: {out}
+steps:
+  - acquire:
+      rig: cyskin
+      repeats: 3
+      seed: 0
+      morphologies: [0mm]
+      Ax: [-2.5, 2.5]
+      Ay: [0]
+      output: train.mcap
+  - encode:
+      method: pca
+      input: acquire
+  - fit:
+      input: encode
+      task: stiffness
+      output: stiffness.beliefs.json
+  - acquire:
+      id: day2
+      rig: cyskin
+      repeats: 3
+      seed: 1
+      morphologies: [0mm]
+      Ax: [-2.5, 2.5]
+      Ay: [0]
+      output: day2.mcap
+  - classify:
+      beliefs: fit
+      input: day2
+      output: day2.posteriors.json
+"""
+
+
+def test_classify_step_encodes_new_trials_like_the_cli(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    report = run_recipe(load_recipe(write(tmp_path, CLASSIFY.format(out=out))), echo=print)
+    summary = report["steps"][-1]["summary"]
+    assert summary["rows"] == 8 * 2 * 3 and summary["accuracy"] > 0.85
+    saved = json.loads((out / "day2.posteriors.json").read_text())
+    res = CliRunner().invoke(
+        cli, ["classify", str(out / "stiffness.beliefs.json"), str(out / "day2.mcap"), "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["rows"] == saved["rows"]
+    assert "## classify: classify (stiffness)" in (out / "report.md").read_text()
