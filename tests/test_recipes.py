@@ -88,8 +88,8 @@ def test_unknown_step_and_choice(tmp_path: Path) -> None:
     msg = problems(tmp_path, "steps:\n  - train: {}\n  - acquire: {rig: glove}\n")
     assert msg.splitlines() == [
         "2 problems in recipe:",
-        "  R:2:5: steps[0]: unknown step 'train'; expected one of acquire, encode, evaluate, "
-        "fit, import, rank, replay, view",
+        "  R:2:5: steps[0]: unknown step 'train'; expected one of acquire, classify, encode, "
+        "evaluate, fit, import, rank, replay, view",
         "  R:3:20: steps[1].acquire.rig: expected one of cyskin, biotac, got 'glove'",
     ]
 
