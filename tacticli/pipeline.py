@@ -392,7 +392,12 @@ _ENCODE_OPTIONS: dict[str, dict[str, Option]] = {
     "standard": {"baseline": _BASELINE, "length": _LENGTH},
     "biotac": {
         "features": Option("str", None),
-        "electrodes": Option("str", "18", help="1-based, comma-separated, or 'all'"),
+        "electrodes": Option(
+            "str",
+            "18",
+            help="1-based electrode numbers such as 18 or E7,E8, or 'all'",
+            pattern=r"(?i)all|E?\d+(,\s*E?\d+)*",
+        ),
         "onset": Option("str", None, choices=("auto", "pdc", "start")),
         "onset_threshold": Option("float", 10.0, min=0),
         "compliance_s": Option("float", 4.0, min=0),

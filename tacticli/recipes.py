@@ -24,6 +24,7 @@ import hashlib
 import json
 import os
 import pickle
+import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -51,6 +52,7 @@ class Option:
     min: float | None = None
     max: float | None = None
     help: str = ""
+    pattern: str | None = None  # a str (or int) option's whole value must match this regex
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,15 @@ def _mark(node: yaml.Node, file: str) -> Mark:
 
 
 def _plain(node: yaml.Node) -> Any:
-    return yaml.safe_load(yaml.serialize(node)) if node is not None else None
+    """The Python value of a composed node (built directly: re-serialising a lone empty
+    scalar, as in ``{a: b,c}``, gives text that does not parse back)."""
+    if node is None:
+        return None
+    loader = yaml.SafeLoader("")
+    try:
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 class _Errors:
@@ -158,6 +168,8 @@ def _check_type(value: Any, opt: Option) -> str | None:
         want = "true or false"
     elif t in ("str", "path", "step", "step|path"):
         ok = isinstance(value, str) and bool(value)
+        if opt.pattern is not None and isinstance(value, int) and not isinstance(value, bool):
+            ok = True  # e.g. `electrodes: 18`, which YAML reads as a number
         want = "a non-empty string"
     elif t == "list[str]":
         ok = isinstance(value, list) and all(isinstance(v, str | int | float) for v in value)
@@ -174,6 +186,8 @@ def _check_type(value: Any, opt: Option) -> str | None:
         raise AssertionError(f"unknown option type {t}")
     if not ok:
         return f"expected {want}, got {value!r}"
+    if opt.pattern is not None and not re.fullmatch(opt.pattern, str(value)):
+        return f"expected {opt.help or opt.pattern}, got {value!r}"
     if opt.choices is not None:
         vals = value if isinstance(value, list) else [value]
         bad = [v for v in vals if v not in opt.choices]

@@ -246,3 +246,16 @@ def test_classify_step_encodes_new_trials_like_the_cli(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["rows"] == saved["rows"]
     assert "## classify: classify (stiffness)" in (out / "report.md").read_text()
+
+
+def test_electrodes_are_checked_when_the_recipe_loads(tmp_path: Path) -> None:
+    head = "name: e\noutput: out\nsteps:\n  - acquire: {rig: biotac}\n"
+    step = "  - encode: {{method: biotac, input: acquire, electrodes: {}}}\n"
+    msg = problems(tmp_path, head + step.format("left"))
+    assert "R:5:" in msg and "steps[1].encode.electrodes" in msg and "E7,E8" in msg
+    for ok in ("18", "'E7,E8'", "'E7, e8'", "all"):
+        p = write(tmp_path, head + step.format(ok), name=f"ok{len(ok)}.yaml")
+        assert load_recipe(p).steps[1].params["electrodes"] is not None
+    # unquoted in a flow mapping the comma splits it: a clean error, not a YAML traceback
+    msg = problems(tmp_path, head + step.format("E7,E8"))
+    assert "steps[1].encode.E8: unknown option" in msg

@@ -42,9 +42,15 @@ def make_encoder(method: str, **options: Any) -> PairEncoder | BioTacFeatures:
     if isinstance(length, str) and length.strip().isdigit():
         kw["length"] = int(length)
     electrodes = kw.get("electrodes")
-    if isinstance(electrodes, str) and electrodes != "all":
+    if isinstance(electrodes, int):
+        kw["electrodes"] = (electrodes,)
+    elif isinstance(electrodes, str) and electrodes.strip().lower() == "all":
+        kw["electrodes"] = "all"
+    elif isinstance(electrodes, str):
         try:
-            kw["electrodes"] = tuple(int(e) for e in electrodes.upper().replace("E", "").split(","))
+            kw["electrodes"] = tuple(
+                int(e.strip()) for e in electrodes.upper().replace("E", "").split(",")
+            )
         except ValueError:
             raise InputError(
                 f"expected 1-based electrode numbers such as 18 or E7,E8, or 'all', got "
