@@ -1013,6 +1013,71 @@ def read_beliefs(path: Any) -> tuple[PairBeliefs, dict[str, Any]]:
     return beliefs, dict(doc.get("meta") or {})
 
 
+def read_prior(path: Any, classes: Sequence[Any]) -> dict[str, float]:
+    """A prior over ``classes`` from a JSON file, as class -> probability (unnormalised).
+
+    Accepted: ``{"copper": 0.5, ...}``; a list aligned with ``classes``; ``{"classes": [...],
+    "posterior": [...]}`` (or ``"prior"``); or ``tacticli classify --json`` output holding one
+    row (``--per-object`` on one object gives that).
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    except ValueError as exc:
+        raise FormatError(f"not JSON: {exc}", path=path) from None
+    names = [str(c) for c in classes]
+    field = "prior"
+    if isinstance(doc, dict) and isinstance(doc.get("rows"), list):
+        if len(doc["rows"]) != 1:
+            raise FormatError(
+                f"holds {len(doc['rows'])} rows; expected one (classify --per-object on one "
+                "object, or a file with one posterior)",
+                path=path,
+                field="rows",
+            )
+        doc = {"classes": doc.get("classes"), "posterior": doc["rows"][0].get("posterior")}
+    if isinstance(doc, dict) and "classes" in doc:
+        field = "posterior" if "posterior" in doc else "prior"
+        values, keys = doc.get(field), doc["classes"]
+        if not isinstance(keys, list) or not isinstance(values, list) or len(keys) != len(values):
+            raise FormatError(
+                "expected equally long lists 'classes' and 'posterior' (or 'prior')",
+                path=path,
+                field=field,
+            )
+        doc = dict(zip(map(str, keys), values, strict=True))
+    elif isinstance(doc, list):
+        if len(doc) != len(names):
+            raise FormatError(
+                f"expected {len(names)} probabilities, one per class ({', '.join(names)}), "
+                f"got {len(doc)}",
+                path=path,
+                field=field,
+            )
+        doc = dict(zip(names, doc, strict=True))
+    if not isinstance(doc, dict):
+        raise FormatError("expected a mapping class -> probability", path=path, field=field)
+    unknown = sorted(set(map(str, doc)) - set(names))
+    if unknown:
+        raise FormatError(
+            f"unknown classes {unknown}; the beliefs have {', '.join(names)}",
+            path=path,
+            field=field,
+        )
+    out = {}
+    for k, v in doc.items():
+        if not isinstance(v, int | float) or isinstance(v, bool) or not np.isfinite(v) or v < 0:
+            raise FormatError(
+                f"expected a probability >= 0 for {k!r}, got {v!r}", path=path, field=field
+            )
+        out[str(k)] = float(v)
+    if not any(out.values()):
+        raise FormatError("every probability is 0", path=path, field=field)
+    return out
+
+
 _NPZ_HEADER = "header"
 
 

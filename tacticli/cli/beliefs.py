@@ -13,6 +13,7 @@ from tacticli.beliefs import (
     classify_table,
     fit_table,
     read_beliefs,
+    read_prior,
     write_beliefs,
 )
 from tacticli.cli._common import echo_json, echo_table, json_option
@@ -142,6 +143,13 @@ def fit(
 @click.argument("beliefs_file", type=click.Path(exists=True, dir_okay=False))
 @click.option("--prior", multiple=True, help="CLASS=P (repeatable; default uniform; normalised).")
 @click.option(
+    "--priors",
+    "priors_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="JSON prior: {class: p}, a list in class order, {classes, posterior}, or one-row "
+    "`classify --json` output (e.g. the current posterior).",
+)
+@click.option(
     "--sampled",
     multiple=True,
     help="PAIR=N: times the pair was already sampled (biased benefit; default 1).",
@@ -160,6 +168,7 @@ def fit(
 def rank(
     beliefs_file: str,
     prior: tuple[str, ...],
+    priors_file: str | None,
     sampled: tuple[str, ...],
     info_samples: int,
     seed: int,
@@ -175,9 +184,14 @@ def rank(
     \b
     tacticli rank texture.beliefs.json --top 5
     tacticli rank xu.beliefs.json --prior copper=0.5 --prior wood=0.5 --info-samples 500 --json
+    tacticli rank xu.beliefs.json --priors posterior.json --json
     """
     beliefs, meta = read_beliefs(beliefs_file)
+    if prior and priors_file:
+        raise InputError("give --prior or --priors, not both", field="--priors")
     pr = _assignments(prior, "--prior") or None
+    if priors_file:
+        pr = read_prior(priors_file, beliefs.classes_)
     n = None
     if sampled:
         n = {p: 1.0 for p in beliefs.pairs_.tolist()} | _assignments(sampled, "--sampled")

@@ -183,3 +183,40 @@ def test_classify_mcap_needs_an_encoder(table_path, sim_sessions, tmp_path):
     res = CliRunner().invoke(cli, ["classify", str(out), str(sim_sessions / "new.mcap")])
     assert res.exit_code == 2 and "b.json: meta.encoder: not a saved encoder" in res.output
     assert "Traceback" not in res.output
+
+
+def test_rank_takes_a_prior_file_in_every_documented_form(table_path, tmp_path):
+    out = tmp_path / "b.json"
+    assert _run("fit", table_path, "--task", "stiffness", "-o", out).exit_code == 0
+    beliefs, _ = read_beliefs(out)
+    ref = {r.pair: r.b_hat for r in rank(beliefs, prior={"hard": 0.9, "soft": 0.1})}
+    one_object = json.loads(_run("classify", out, table_path, "--per-object", "--json").stdout)
+    one_object["rows"] = one_object["rows"][:1]
+    p_steel = dict(zip(one_object["classes"], one_object["rows"][0]["posterior"], strict=True))
+    ref_steel = {r.pair: r.b_hat for r in rank(beliefs, prior=p_steel)}
+    for name, doc, want in (
+        ("map.json", {"hard": 9, "soft": 1}, ref),  # normalised
+        ("list.json", [0.9, 0.1], ref),  # in class order: hard, soft
+        ("post.json", {"classes": ["soft", "hard"], "posterior": [0.1, 0.9]}, ref),
+        ("classify.json", one_object, ref_steel),
+    ):
+        f = tmp_path / name
+        f.write_text(json.dumps(doc))
+        res = _run("rank", out, "--priors", f, "--json")
+        assert res.exit_code == 0, res.output
+        got = {r["pair"]: r["b_hat"] for r in json.loads(res.stdout)["ranking"]}
+        assert got == pytest.approx(want, rel=1e-12), name
+    runner = CliRunner()
+    for doc, field, what in (
+        ({"hard": 0.5, "metal": 0.5}, "prior", "unknown classes ['metal']"),
+        ([0.5], "prior", "expected 2 probabilities"),
+        ({"hard": -1, "soft": 1}, "prior", "probability >= 0"),
+        ({"classes": ["hard"], "rows": [{}, {}]}, "rows", "holds 2 rows"),
+    ):
+        f = tmp_path / "bad.json"
+        f.write_text(json.dumps(doc))
+        res = runner.invoke(cli, ["rank", str(out), "--priors", str(f)])
+        assert res.exit_code == 2 and f"bad.json: {field}: " in res.output, res.output
+        assert what in res.output and "Traceback" not in res.output
+    res = runner.invoke(cli, ["rank", str(out), "--priors", str(f), "--prior", "hard=1"])
+    assert res.exit_code == 2 and "not both" in res.output
