@@ -16,6 +16,7 @@ over its own frames to the median training length. An int fixes the length.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -189,6 +190,8 @@ class Rows:
     duration_s: list[float]
     sensor: list[str]
     labels: dict[str, list[str]]
+    # each trial's movement as canonical JSON (kind and parameters); None for a table's rows
+    movement_specs: list[str] | None = None
 
     @property
     def pair(self) -> np.ndarray:
@@ -242,6 +245,7 @@ class Prepared:
                 pick(r.duration_s),
                 pick(r.sensor),
                 {k: pick(v) for k, v in r.labels.items()},
+                None if r.movement_specs is None else pick(r.movement_specs),
             ),
             tuple(self.frames[i] for i in idx),
         )
@@ -272,7 +276,22 @@ def rows_of(data: Data | Prepared) -> Rows:
         duration_s=[float(t.movement.duration_s) for t in data],
         sensor=[t.sensor for t in data],
         labels={k: [t.labels.get(k, "") for t in data] for k in tasks},
+        movement_specs=[movement_spec(t) for t in data],
     )
+
+
+def movement_spec(trial: Trial) -> str:
+    """A trial's movement as canonical JSON: two trials with one movement id but different
+    specs are different actions (Scimeca's two sessions reuse a0..a8 for other frequencies)."""
+    m = trial.movement
+    return json.dumps({"kind": m.kind, "params": dict(m.params)}, sort_keys=True)
+
+
+def _specs_by_pair(pair: np.ndarray, specs: list[str]) -> dict[str, list[str]]:
+    out: dict[str, set[str]] = {}
+    for p, spec in zip(pair.tolist(), specs, strict=True):
+        out.setdefault(p, set()).add(spec)
+    return {p: sorted(v) for p, v in out.items()}
 
 
 def check_data(data: Any) -> Data:
@@ -310,7 +329,8 @@ class PairEncoder(BaseEstimator, TransformerMixin):
 
     ``fit(data, y=None)`` with ``data`` trials or a FeatureTable returns self;
     ``transform(data)`` returns a FeatureTable with this encoder attached (``to_dict()``).
-    Learned: ``maps_`` (pair -> PairMap), ``input_`` ("trials" | "table"), ``fit_trial_ids_``.
+    Learned: ``maps_`` (pair -> PairMap), ``input_`` ("trials" | "table"), ``fit_trial_ids_``,
+    ``movements_`` (pair -> the movement specs it was fit on; new trials must match one).
     """
 
     kind: ClassVar[str] = ""
@@ -377,6 +397,8 @@ class PairEncoder(BaseEstimator, TransformerMixin):
         with threadpool_limits(limits=1, user_api="blas"):
             self._fit_pairs(data, labels, pair, maps)
         self.maps_ = maps
+        specs = rows_of(data).movement_specs
+        self.movements_ = {} if specs is None else _specs_by_pair(pair, specs)
         self.input_ = "table" if isinstance(data, FeatureTable) else "trials"  # Prepared = trials
         self.fit_trial_ids_ = rows_of(data).trial_id
         self.source_names_ = dict(data.feature_names) if isinstance(data, FeatureTable) else {}
@@ -433,6 +455,7 @@ class PairEncoder(BaseEstimator, TransformerMixin):
                     field="pair",
                 )
             m = self.maps_[p]
+            self._check_movement(p, rows, pair)
             X, _, n_channels = self._pair_matrix(data, np.flatnonzero(pair == p), p, m.n_frames)
             if m.n_channels is not None and n_channels != m.n_channels:
                 raise InputError(
@@ -442,6 +465,20 @@ class PairEncoder(BaseEstimator, TransformerMixin):
             blocks[p] = m.apply(X)
             names[p] = self._names(p, blocks[p].shape[1], data if is_table else None)
         return rows.table(concat_features(blocks, pair), names, self.to_dict())
+
+    def _check_movement(self, p: str, rows: Rows, pair: np.ndarray) -> None:
+        known = self.movements_.get(p)
+        if not known or rows.movement_specs is None:
+            return  # fitted on a table, or saved before movements were recorded
+        new = sorted({s for s, q in zip(rows.movement_specs, pair, strict=True) if q == p})
+        other = [s for s in new if s not in known]
+        if other:
+            raise InputError(
+                f"pair {p}: these trials move as {other[0]}, but the encoder was fit on "
+                f"{known[0]}: one movement id for two different actions (another session's "
+                "action set?); encode and fit these trials on their own",
+                field="movement",
+            )
 
     def fit_transform(self, data: Data, y: Any | None = None, **_: Any) -> FeatureTable:
         data = check_data(data)
@@ -456,6 +493,7 @@ class PairEncoder(BaseEstimator, TransformerMixin):
             "input": self.input_,
             "fit_trial_ids": list(self.fit_trial_ids_),
             "source_names": {k: list(v) for k, v in self.source_names_.items()},
+            "movements": {p: list(v) for p, v in self.movements_.items()},
             "pairs": {p: m.to_dict() for p, m in self.maps_.items()},
         }
 
@@ -466,4 +504,5 @@ class PairEncoder(BaseEstimator, TransformerMixin):
         enc.input_ = str(d.get("input", "trials"))
         enc.fit_trial_ids_ = list(d.get("fit_trial_ids", []))
         enc.source_names_ = {k: list(v) for k, v in dict(d.get("source_names", {})).items()}
+        enc.movements_ = {k: list(v) for k, v in dict(d.get("movements", {})).items()}
         return enc
