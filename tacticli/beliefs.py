@@ -59,7 +59,7 @@ import json
 import os
 import secrets
 import zipfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -323,26 +323,20 @@ class PairBeliefs:
                 new.setdefault(int(cols.size), []).append(p)
                 new_cols[p] = cols
         # the used columns of every row, per width: one gather and one NaN check per width
-        by_dim: dict[int, list[tuple[str, np.ndarray, np.ndarray]]] = {}
-        for p, rows in split:
-            cols = new_cols[p] if p in new_cols else self._columns[p]
-            by_dim.setdefault(int(cols.size), []).append((p, rows, cols))
+        cols_of = {p: new_cols[p] if p in new_cols else self._columns[p] for p, _ in split}
         batches = []
-        for d, items in by_dim.items():
-            rows_all = np.concatenate([rows for _, rows, _ in items])
-            lens = [len(rows) for _, rows, _ in items]
-            cols_all = np.repeat(np.stack([c for _, _, c in items]), lens, axis=0)
-            Z = X[rows_all[:, None], cols_all]
+        for d, b in _batches(split, lambda p: int(cols_of[p].size)).items():
+            Z = X[b.rows[:, None], b.repeat(np.stack([cols_of[p] for p in b.pairs]))]
             bad = np.isnan(Z).any(axis=1)
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                p, _, cols = items[int(np.searchsorted(np.cumsum(lens), i, side="right"))]
+                p = b.pair_of(i)
                 raise InputError(
-                    f"pair {p!r}: row {int(rows_all[i])} has NaN in a used column "
-                    f"(columns {cols.tolist()})",
+                    f"pair {p!r}: row {int(b.rows[i])} has NaN in a used column "
+                    f"(columns {cols_of[p].tolist()})",
                     field="X",
                 )
-            batches.append((d, items, lens, rows_all, Z))
+            batches.append((d, b, Z))
         for d, ps in new.items():
             grp = self._groups.setdefault(d, _Group(d, K))
             first = grp.add_pairs(ps)
@@ -352,9 +346,9 @@ class PairBeliefs:
             if p in new_cols:
                 self._columns[p] = new_cols[p]
                 self._pairs.append(p)
-        for d, items, lens, rows_all, Z in batches:  # every pair of one width in one pass
-            r_all = np.repeat([self._where[p][1] for p, _, _ in items], lens)
-            self._add_rows(self._groups[d], r_all, Z, k_all[rows_all], w[rows_all], sign)
+        for d, b, Z in batches:  # every pair of one width in one pass
+            r_all = b.repeat([self._where[p][1] for p in b.pairs])
+            self._add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
             self._refresh(d, np.unique(r_all))
 
     @staticmethod
@@ -688,18 +682,14 @@ class PairBeliefs:
             raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
         K = len(self.classes_)
         out = np.empty((n, K))
-        by_dim: dict[int, list[tuple[str, int, np.ndarray]]] = {}
-        for p, rows in _split_by(pairs):
-            d, r = self._locate(p)
-            by_dim.setdefault(d, []).append((p, r, rows))
-        for d, items in by_dim.items():  # every pair of one width at once
-            rows_all = np.concatenate([rows for _, _, rows in items])
-            lens = [len(rows) for _, _, rows in items]
-            r_all = np.repeat([r for _, r, _ in items], lens)
-            Z = self._gather(X, d, items, rows_all, lens)
+        split = _split_by(pairs)
+        where = {p: self._locate(p) for p, _ in split}
+        for d, b in _batches(split, lambda p: where[p][0]).items():  # one width at once
+            r_all = b.repeat([where[p][1] for p in b.pairs])
+            Z = self._gather(X, d, b)
             der = self._derived[d]
             step = max(1, _LL_CHUNK // (K * d * d))  # rows per chunk of gathered factors
-            for s0 in range(0, len(rows_all), step):
+            for s0 in range(0, len(b.rows), step):
                 sl = slice(s0, s0 + step)
                 rr = r_all[sl]
                 diff = Z[sl, None, :] - der["means"][rr]
@@ -708,7 +698,7 @@ class PairBeliefs:
                 logdet = der["logdet"][rr]
                 if self.density == "student":
                     nu = der["dof"][rr]
-                    out[rows_all[sl]] = (
+                    out[b.rows[sl]] = (
                         gammaln(0.5 * (nu + d))
                         - gammaln(0.5 * nu)
                         - 0.5 * d * np.log(nu * np.pi)
@@ -716,34 +706,25 @@ class PairBeliefs:
                         - 0.5 * (nu + d) * np.log1p(maha / nu)
                     )
                 else:
-                    out[rows_all[sl]] = -0.5 * (d * _LOG_2PI + logdet + maha)
+                    out[b.rows[sl]] = -0.5 * (d * _LOG_2PI + logdet + maha)
         return out
 
-    def _gather(
-        self,
-        X: np.ndarray,
-        d: int,
-        items: list[tuple[str, int, np.ndarray]],
-        rows_all: np.ndarray,
-        lens: list[int],
-    ) -> np.ndarray:
-        """The used features (N, d) of rows of several pairs of width ``d``: ``X`` holds table
-        rows (N, D) or already-selected features (N, d)."""
+    def _gather(self, X: np.ndarray, d: int, b: _Batch) -> np.ndarray:
+        """The used features (N, d) of a batch of pairs of width ``d``: ``X`` holds table rows
+        (N, D) or already-selected features (N, d)."""
         if X.shape[1] == self.n_features_in_:
-            cols = np.repeat(np.stack([self._columns[p] for p, _, _ in items]), lens, axis=0)
-            Z = X[rows_all[:, None], cols]
+            Z = X[b.rows[:, None], b.repeat(np.stack([self._columns[p] for p in b.pairs]))]
         elif X.shape[1] == d:
-            Z = X[rows_all]
+            Z = X[b.rows]
         else:
             raise InputError(
-                f"pair {items[0][0]!r}: expected {self.n_features_in_} (table) or {d} (pair) "
+                f"pair {b.pairs[0]!r}: expected {self.n_features_in_} (table) or {d} (pair) "
                 f"columns, got {X.shape[1]}",
                 field="X",
             )
         bad = ~np.isfinite(Z).all(axis=1)
         if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            p = items[int(np.searchsorted(np.cumsum(lens), i, side="right"))][0]
+            p = b.pair_of(int(np.flatnonzero(bad)[0]))
             raise InputError(f"pair {p!r}: features in its columns must be finite", field="X")
         return Z
 
@@ -857,6 +838,38 @@ def _split_by(keys: np.ndarray) -> list[tuple[str, np.ndarray]]:
     ends = np.cumsum(np.bincount(inv, minlength=len(uniq))).tolist()
     # slices, not np.split: this runs once per belief update and np.split costs µs per piece
     return [(k, order[a:b]) for k, a, b in zip(uniq.tolist(), [0, *ends[:-1]], ends, strict=True)]
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """Rows of several pairs of one feature width, concatenated pair after pair."""
+
+    pairs: list[str]
+    rows: np.ndarray  # (N,) indices into the caller's rows
+    lens: list[int]  # rows per pair
+
+    def repeat(self, per_pair: Any) -> np.ndarray:
+        """One value (or row) per pair -> one per batch row."""
+        return np.repeat(np.asarray(per_pair), self.lens, axis=0)
+
+    def pair_of(self, i: int) -> str:
+        """The pair that batch row ``i`` belongs to."""
+        return self.pairs[int(np.searchsorted(np.cumsum(self.lens), i, side="right"))]
+
+
+def _batches(split: list[tuple[str, np.ndarray]], width: Callable[[str], int]) -> dict[int, _Batch]:
+    """:func:`_split_by`'s groups batched by feature width, pairs in the order given."""
+    by_d: dict[int, list[tuple[str, np.ndarray]]] = {}
+    for p, rows in split:
+        by_d.setdefault(width(p), []).append((p, rows))
+    return {
+        d: _Batch(
+            [p for p, _ in items],
+            np.concatenate([rows for _, rows in items]),
+            [len(rows) for _, rows in items],
+        )
+        for d, items in by_d.items()
+    }
 
 
 def _view(a: np.ndarray, copy: bool) -> np.ndarray:
