@@ -32,6 +32,7 @@ from types import ModuleType
 import numpy as np
 
 from tacticli.errors import InputError
+from tacticli.fileio import write_atomic
 from tacticli.paths import cache_dir
 
 LANES = 16  # pairs per SIMD block (fastest of 16/32/64/256 for d = 8 on AVX2 and AVX-512)
@@ -255,10 +256,8 @@ def _write_once(path: Path, text: str) -> None:
     if path.exists() and path.read_text() == text:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)  # atomic: parallel workers never import a half-written file
+    # atomic: parallel workers never import a half-written file
+    write_atomic(path, lambda fh: fh.write(text), binary=False)
 
 
 @functools.cache

@@ -54,10 +54,7 @@ Bhattacharyya confusion in :mod:`tacticli.explore` uses (a moment-matched Gaussi
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import secrets
 import zipfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -67,6 +64,7 @@ import numpy as np
 from scipy.special import gammaln, logsumexp
 
 from tacticli.errors import FormatError, InputError, NotFittedError
+from tacticli.fileio import write_atomic
 
 COVARIANCES = ("full", "diag", "pooled", "shrunk")
 DENSITIES = ("gaussian", "student")
@@ -1099,34 +1097,14 @@ def _is_npz(path: Any) -> bool:
 
 
 def _write_atomic(path: Any, write: Any, binary: bool) -> None:
-    """``write(fh)`` into a temporary file beside ``path``, then rename it to ``path``.
-
-    Any error, Ctrl-C included, removes the temporary file and leaves ``path`` as it was.
-    """
-    target = os.path.abspath(os.fspath(path))
-    folder, name = os.path.split(target)
-    tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.tmp")
     try:
-        # os.open rather than mkstemp: the file gets the umask's permissions, not 0600
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+        write_atomic(path, write, binary=binary)
     except OSError as exc:
         raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
-    try:
-        with open(fd, "wb") if binary else open(fd, "w", encoding="utf-8") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())  # the rename must not overtake the data after a power cut
-        os.replace(tmp, target)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
-        raise
 
 
 def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Arrays for :func:`write_beliefs`: ``header`` (0-d str, JSON: format, meta and
+    """Arrays for :func:`write_beliefs`: ``header`` (UTF-8 JSON bytes: format, meta and
     :meth:`PairBeliefs.to_dict` without the statistics) and ``<stat>_<d>`` (P_d, K, ...) per
     feature dimension d, rows in the order the d-dimensional pairs appear in ``pairs``."""
     beliefs._check_fitted()

@@ -35,6 +35,7 @@ import yaml
 
 from tacticli import __version__
 from tacticli.errors import RecipeError
+from tacticli.fileio import write_atomic
 from tacticli.tables import format_table
 
 # ---------------------------------------------------------------------------------------- specs
@@ -533,10 +534,12 @@ def run_recipe(
             result = STEP_KINDS[s.kind].run(ctx, s)
             summary = summarize_result(result)
             files = list(ctx.files)
-            tmp = cfile.with_suffix(f".{os.getpid()}.tmp")
-            with open(tmp, "wb") as fh:
-                pickle.dump((result, summary, files), fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, cfile)
+            entry = (result, summary, files)
+            write_atomic(
+                cfile,
+                lambda fh, e=entry: pickle.dump(e, fh, protocol=pickle.HIGHEST_PROTOCOL),
+                binary=True,
+            )
         ctx.results[s.id] = result
         kind = STEP_KINDS[s.kind]
         if sink is not None and kind.log is not None:

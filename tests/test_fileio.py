@@ -1,0 +1,25 @@
+"""write_atomic: the old file or the whole new one, never a part, and no temporary left."""
+
+from __future__ import annotations
+
+import pytest
+
+from tacticli.fileio import write_atomic
+
+
+def test_replaces_whole_or_not_at_all(tmp_path):
+    path = tmp_path / "f.txt"
+    write_atomic(path, lambda fh: fh.write("first"), binary=False)
+    assert path.read_text() == "first"
+
+    def half(fh):
+        fh.write("sec")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_atomic(path, half, binary=False)
+    assert path.read_text() == "first" and [p.name for p in tmp_path.iterdir()] == ["f.txt"]
+    write_atomic(path, lambda fh: fh.write(b"\x00\x01"), binary=True)
+    assert path.read_bytes() == b"\x00\x01"
+    with pytest.raises(OSError):
+        write_atomic(tmp_path / "missing" / "f.txt", lambda fh: None, binary=False)
