@@ -1031,13 +1031,7 @@ def read_prior(path: Any, classes: Sequence[Any]) -> dict[str, float]:
     "posterior": [...]}`` (or ``"prior"``); or ``tacticli classify --json`` output holding one
     row (``--per-object`` on one object gives that).
     """
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
-    except ValueError as exc:
-        raise FormatError(f"not JSON: {exc}", path=path) from None
+    doc = _load_json(path)
     names = [str(c) for c in classes]
     field = "prior"
     if isinstance(doc, dict) and isinstance(doc.get("rows"), list):
@@ -1137,7 +1131,7 @@ def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.nda
     return members
 
 
-def _read_json(path: Any) -> dict[str, Any]:
+def _load_json(path: Any) -> Any:
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
@@ -1145,6 +1139,11 @@ def _read_json(path: Any) -> dict[str, Any]:
         raise InputError(f"cannot read: {exc.strerror}", path=path) from None
     except ValueError as exc:
         raise FormatError(f"not JSON: {exc}", path=path) from None
+    return doc
+
+
+def _read_json(path: Any) -> dict[str, Any]:
+    doc = _load_json(path)
     _check_marker(doc, path)
     return doc
 
