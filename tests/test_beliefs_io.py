@@ -220,9 +220,7 @@ def _member_at(path, offset: int) -> str:
     raw = path.read_bytes()
     with zipfile.ZipFile(path) as zf:
         for info in zf.infolist():
-            h = info.header_offset  # local header: 30 bytes, then name and extra field
-            start = h + 30 + int.from_bytes(raw[h + 26 : h + 28], "little")
-            start += int.from_bytes(raw[h + 28 : h + 30], "little")
+            start = _data_start(raw, info)
             if start <= offset < start + info.compress_size:
                 return info.filename.removesuffix(".npy")
     raise AssertionError(f"no member at byte {offset}")
@@ -232,11 +230,16 @@ def _inside_largest_member(path) -> int:
     """A byte offset in the middle of the stored data of the archive's largest member."""
     with zipfile.ZipFile(path) as zf:
         info = max(zf.infolist(), key=lambda i: i.compress_size)
-    raw = path.read_bytes()
+    return _data_start(path.read_bytes(), info) + info.compress_size // 2
+
+
+def _data_start(raw: bytes, info: zipfile.ZipInfo) -> int:
+    """Where a member's stored bytes begin: its local header is 30 bytes, then name and extra
+    field, whose lengths sit at bytes 26-29 of it."""
     h = info.header_offset
-    start = h + 30 + int.from_bytes(raw[h + 26 : h + 28], "little")
-    start += int.from_bytes(raw[h + 28 : h + 30], "little")
-    return start + info.compress_size // 2
+    name_len = int.from_bytes(raw[h + 26 : h + 28], "little")
+    extra_len = int.from_bytes(raw[h + 28 : h + 30], "little")
+    return h + 30 + name_len + extra_len
 
 
 def test_missing_file(tmp_path):

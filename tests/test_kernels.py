@@ -25,6 +25,14 @@ def _problem(seed: int, P: int, K: int, d: int, diag: bool = False):
     return m, (S * np.eye(d) if diag else S)
 
 
+def _numpy_path(m: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """numpy's elimination on the same problem, rescaled as confusion_matrix does."""
+    scale = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1).mean(axis=1))
+    return ex._confusion_pairs(
+        m / scale[:, None, :], S / (scale[:, None, :, None] * scale[:, None, None, :]), False
+    )
+
+
 @pytest.fixture(autouse=True)
 def numba_on(monkeypatch):
     """numba allowed whatever the caller's TACTICLI_NUMBA, and no state left behind."""
@@ -65,10 +73,7 @@ def test_kernel_equals_plain_loop(d, diag):
 def test_kernel_equals_numpy_path(seed, P, K):
     m, S = _problem(seed, P, K, 3)
     C = _kernels.confusion(m, S)
-    scale = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1).mean(axis=1))
-    ref = ex._confusion_pairs(
-        m / scale[:, None, :], S / (scale[:, None, :, None] * scale[:, None, None, :]), False
-    )
+    ref = _numpy_path(m, S)
     np.testing.assert_allclose(C, ref, rtol=1e-11, atol=1e-300)
 
 
@@ -133,10 +138,7 @@ def test_a_kernel_that_cannot_be_built_falls_back_to_numpy(monkeypatch, always_c
     m, S = _problem(6, 30, 4, 3)
     with pytest.warns(RuntimeWarning, match="no writable folder"):
         C = confusion_matrix(m, S)
-    scale = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1).mean(axis=1))
-    ref = ex._confusion_pairs(
-        m / scale[:, None, :], S / (scale[:, None, :, None] * scale[:, None, None, :]), False
-    )
+    ref = _numpy_path(m, S)
     np.testing.assert_allclose(C, ref, rtol=1e-12)
     assert not _kernels.wanted(10**9, 8)  # not tried again in this process
 
