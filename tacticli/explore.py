@@ -239,7 +239,7 @@ def confusion_matrix(means: Any, covs: Any) -> np.ndarray:
         scale = sc[ix]
         if kind == "diag":
             res = None
-            if _kernels.wanted(len(m[ix]) * K * (K - 1) // 2, d, diag=True):
+            if _kernels.wanted(idx.size * K * (K - 1) // 2, d, diag=True):
                 res = _kernels.confusion(m[ix], S[ix], diag=True)
             if res is None:
                 mi = m[ix] / scale[:, None, :]
