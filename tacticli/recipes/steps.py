@@ -1,0 +1,709 @@
+"""Recipe step kinds, named after CLI commands and calling the same library functions.
+
+Each step returns an in-memory result (trials, a features table, beliefs, a ranking, an
+evaluation, replay results) that later steps take by step id, and writes the files it is asked
+to write (``output:``) into the recipe's output folder.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacticli.errors import RecipeError
+from tacticli.features import FeatureTable, read_table, write_table
+from tacticli.recipes.spec import STEP_KINDS, Option, RunContext, Step, StepKind, step_kind
+from tacticli.records import Trial
+
+# ------------------------------------------------------------------------------ result types
+
+
+@dataclass(frozen=True)
+class Trials:
+    """Trials in memory (an acquire or import step), and the MCAP file if one was written."""
+
+    trials: tuple[Trial, ...]
+    path: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        objects = sorted({t.object for t in self.trials})
+        pairs = sorted({t.pair for t in self.trials})
+        sessions = sorted({t.session for t in self.trials})
+        return {
+            "trials": len(self.trials),
+            "objects": len(objects),
+            "pairs": len(pairs),
+            "sessions": sessions,
+            "file": self.path,
+        }
+
+
+@dataclass(frozen=True)
+class Table:
+    table: FeatureTable
+    path: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        t = self.table
+        return {"trials": len(t), "pairs": len(t.pairs), "tasks": t.tasks, "file": self.path}
+
+
+@dataclass(frozen=True)
+class Beliefs:
+    beliefs: Any
+    task: str
+    durations_s: dict[str, float]
+    path: str | None = None
+    encoder: dict[str, Any] | None = None  # the training table's, for classifying new trials
+
+    def summary(self) -> dict[str, Any]:
+        b = self.beliefs
+        return {
+            "task": self.task,
+            "pairs": len(b.pairs_),
+            "classes": [str(c) for c in b.classes_],
+            "file": self.path,
+        }
+
+
+@dataclass(frozen=True)
+class Ranking:
+    ranking: tuple[Any, ...]
+    task: str
+
+    def summary(self) -> dict[str, Any]:
+        rows = [
+            {
+                "rank": i + 1,
+                "pair": r.pair,
+                "b_hat": round(float(r.b_hat), 4),
+                "b_biased": round(float(r.b_biased), 4),
+                "u": round(float(r.u), 4),
+            }
+            for i, r in enumerate(self.ranking)
+        ]
+        return {
+            "task": self.task,
+            "best_pair": rows[0]["pair"] if rows else None,
+            "best_b_hat": rows[0]["b_hat"] if rows else None,
+            "tables": {f"ranking ({self.task})": rows[:10]},
+        }
+
+
+@dataclass(frozen=True)
+class Classification:
+    """Posteriors of a classify step: :func:`tacticli.beliefs.classify_table`'s result."""
+
+    result: dict[str, Any]
+    task: str | None
+    path: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        rows = [
+            {"id": r["id"], "true": r["true"] or "", "predicted": r["predicted"], "p": r["p"]}
+            for r in self.result["rows"]
+        ]
+        return {
+            "task": self.task,
+            "rows": len(rows),
+            "accuracy": self.result["accuracy"],
+            "file": self.path,
+            "tables": {f"classify ({self.task or 'classes'})": rows[:20]},
+        }
+
+
+@dataclass(frozen=True)
+class Evaluations:
+    evaluations: tuple[Any, ...]
+
+    def summary(self) -> dict[str, Any]:
+        rows = [
+            {
+                "task": e.task,
+                "best_pair": e.best.pair,
+                "best_accuracy": round(e.best.accuracy, 4),
+                "mean_accuracy": round(e.mean_accuracy, 4),
+                "chance": round(e.chance, 4),
+                "combinations": len(e.combinations),
+            }
+            for e in self.evaluations
+        ]
+        return {
+            "results": rows,
+            "tables": {"best-pair accuracy (Table I protocol)": rows},
+            "details": [e.as_dict() for e in self.evaluations],
+        }
+
+
+@dataclass(frozen=True)
+class Replays:
+    protocol: str
+    results: tuple[Any, ...]
+    path: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        tables: dict[str, list[dict[str, Any]]] = {}
+        out: dict[str, Any] = {"protocol": self.protocol, "file": self.path, "results": []}
+        for r in self.results:
+            d = r.as_dict(runs=False)
+            name = d.get("task") or "identify"
+            tables[f"{self.protocol}: {name}"] = [_round_row(x) for x in d.get("summary", [])]
+            if d.get("ratios"):
+                tables[f"{self.protocol}: {name}, ratios"] = [_round_row(x) for x in d["ratios"]]
+            out["results"].append(d)
+        out["tables"] = tables
+        return out
+
+
+def _round_row(row: dict[str, Any]) -> dict[str, Any]:
+    return {
+        k: (round(v, 4) if isinstance(v, float) else v)
+        for k, v in row.items()
+        if not isinstance(v, list | dict)
+    }
+
+
+# ---------------------------------------------------------------------------------- helpers
+
+
+def _trials_of(ctx: RunContext, step: Step) -> list[Trial]:
+    value = ctx.input(step)
+    if isinstance(value, Trials):
+        return list(value.trials)
+    if isinstance(value, Path):
+        from tacticli.store import read_trials
+
+        return read_trials(value)
+    raise RecipeError(
+        f"{step.mark}: {step.id}.input: expected trials (an acquire/import step "
+        f"or an MCAP file), got a {type(value).__name__} step"
+    )
+
+
+def _table_of(ctx: RunContext, step: Step) -> FeatureTable:
+    value = ctx.input(step)
+    if isinstance(value, Table):
+        return value.table
+    if isinstance(value, Path):
+        return read_table(value)
+    raise RecipeError(
+        f"{step.mark}: {step.id}.input: expected a features table (an encode "
+        f"step or a .parquet/.csv file), got a {type(value).__name__} step"
+    )
+
+
+def _out(ctx: RunContext, step: Step) -> Path | None:
+    name = step.params.get("output")
+    return ctx.out(str(name)) if name else None
+
+
+def _tasks(ctx: RunContext, step: Step, table: FeatureTable) -> list[str]:
+    task = ctx.param(step, "task")
+    tasks = task if isinstance(task, list) else [task]
+    bad = [t for t in tasks if t not in table.tasks and t != "object"]
+    if bad:
+        raise RecipeError(
+            f"{step.mark}: {step.id}.task: no label column {bad[0]!r}; the table has "
+            f"{', '.join(table.tasks) or 'none'}"
+        )
+    return tasks
+
+
+def _logger(target: str, arg: Callable[[Any], tuple[tuple[Any, ...], dict[str, Any]]]):
+    """A step's ``log``: import ``module:function`` of tacticli.viz only when a recording is
+    open, and call it with the sink and what ``arg(result)`` picks from the step's result."""
+
+    def log(ctx: RunContext, step: Step, result: Any) -> None:
+        module, _, attr = target.partition(":")
+        fn = getattr(importlib.import_module(module), attr)
+        args, kwargs = arg(result)
+        fn(ctx.sink, *args, **kwargs)
+
+    return log
+
+
+# ------------------------------------------------------------------------------------ steps
+
+
+def _log_fit(ctx: RunContext, step: Step, result: Beliefs) -> None:
+    from tacticli.viz.beliefs import log_beliefs
+
+    log_beliefs(ctx.sink, result.beliefs)
+
+
+def _log_replay(ctx: RunContext, step: Step, result: Replays) -> None:
+    import tacticli.viz.replay as vr
+
+    if result.protocol == "coopt":
+        vr.log_coopt_results(ctx.sink, list(result.results))
+    else:
+        for r in result.results:
+            vr.log_identify(ctx.sink, r)
+
+
+_COMMON = {"output": Option("path", help="file to write in the output folder")}
+
+
+def _run_acquire(ctx: RunContext, step: Step) -> Trials:
+    from tacticli.acquire import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
+
+    rig = ctx.param(step, "rig")
+    seed = ctx.param(step, "seed")
+    objects = resolve_objects(ctx.param(step, "objects"), rig)
+    if rig == "cyskin":
+        from tacticli.acquire import sinusoid_grid
+
+        grid = {k: ctx.param(step, k) for k in ("Ax", "Ay", "Az", "wx", "wy", "wz")}
+        morph = ctx.param(step, "morphologies")
+        trials = simulate_cyskin(
+            objects,
+            sinusoid_grid(**grid),
+            morph,
+            repeats=ctx.param(step, "repeats"),
+            seed=seed,
+            session=ctx.param(step, "session"),
+        )
+    else:
+        trials = simulate_biotac(
+            objects,
+            xu_movements(ctx.param(step, "movements")),
+            trials=ctx.param(step, "trials"),
+            sessions=ctx.param(step, "sessions"),
+            seed=seed,
+        )
+    got = tuple(trials)
+    path = _out(ctx, step)
+    if path is not None:
+        from tacticli.store import write_session
+
+        write_session(path, got, metadata={"sensor": rig, "source": f"sim {rig}", "seed": seed})
+    return Trials(got, str(path) if path else None)
+
+
+step_kind(
+    StepKind(
+        name="acquire",
+        log=_logger("tacticli.viz.raw:log_trials", lambda r: ((r.trials,), {})),
+        help="Simulated rigs (tacticli acquire sim).",
+        options={
+            "rig": Option("str", required=True, choices=("cyskin", "biotac")),
+            "seed": Option("int", 0, min=0),
+            "objects": Option("str", None),
+            **_COMMON,
+        },
+        variants={
+            "rig": {
+                "cyskin": {
+                    "objects": Option("str", "scimeca2020"),
+                    "repeats": Option("int", 10, min=1),
+                    "morphologies": Option("list[str]", ["0mm", "3mm", "5mm"]),
+                    "session": Option("str", "day1"),
+                    "Ax": Option("list[float]", [-2.5, 0.0, 2.5]),
+                    "Ay": Option("list[float]", [-2.5, 0.0, 2.5]),
+                    "Az": Option("list[float]", [1.0]),
+                    "wx": Option("list[float]", [3.0]),
+                    "wy": Option("list[float]", [3.0]),
+                    "wz": Option("list[float]", [1.0]),
+                },
+                "biotac": {
+                    "objects": Option("str", "xu2013"),
+                    "trials": Option("int", 5, min=1),
+                    "sessions": Option("int", 3, min=1),
+                    "movements": Option(
+                        "list[str]",
+                        ["press", "slide", "static"],
+                        choices=("press", "slide", "static"),
+                    ),
+                },
+            }
+        },
+        run=_run_acquire,
+    )
+)
+
+
+def _run_import(ctx: RunContext, step: Step) -> Trials:
+    fmt = ctx.param(step, "format")
+    src = ctx.input(step)
+    if not isinstance(src, Path):
+        raise RecipeError(f"{step.mark}: {step.id}.input: expected a path to import from")
+    if fmt == "scimeca":
+        from tacticli.importers.scimeca import read_scimeca
+
+        trials = tuple(read_scimeca(src))
+    else:
+        from tacticli.importers.phac import read_phac
+
+        trials = tuple(read_phac(src))
+    path = _out(ctx, step)
+    if path is not None:
+        from tacticli.store import write_session
+
+        write_session(path, trials, metadata={"source": str(src), "importer": fmt})
+    return Trials(trials, str(path) if path else None)
+
+
+step_kind(
+    StepKind(
+        name="import",
+        log=_logger("tacticli.viz.raw:log_trials", lambda r: ((r.trials,), {})),
+        help="Real recordings (tacticli import scimeca|phac).",
+        options={
+            "format": Option("str", required=True, choices=("scimeca", "phac")),
+            "input": Option("step|path", required=True),
+            **_COMMON,
+        },
+        run=_run_import,
+    )
+)
+
+
+def _run_encode(ctx: RunContext, step: Step) -> Table:
+    from tacticli.encode import make_encoder
+
+    method = ctx.param(step, "method")
+    trials = _trials_of(ctx, step)
+    p = ctx.params(step)
+    enc = make_encoder(method, **{k: p[k] for k in _ENCODE_OPTIONS[method]})
+    table = enc.fit_transform(trials)
+    path = _out(ctx, step)
+    if path is not None:
+        write_table(table, path)
+    return Table(table, str(path) if path else None)
+
+
+_LENGTH = Option("str", "truncate", help="truncate, resample, or a frame count")
+_BASELINE = Option("str", "first", choices=("first", "none"))
+# the options of `tacticli encode METHOD`, with the same names and defaults
+_ENCODE_OPTIONS: dict[str, dict[str, Option]] = {
+    "pca": {"components": Option("int", 2, min=1), "baseline": _BASELINE, "length": _LENGTH},
+    "lda": {
+        "task": Option("str", required=True),
+        "components": Option("int", None, min=1),
+        "baseline": _BASELINE,
+        "length": _LENGTH,
+    },
+    "standard": {"baseline": _BASELINE, "length": _LENGTH},
+    "biotac": {
+        "features": Option("str", None),
+        "electrodes": Option(
+            "str",
+            "18",
+            help="1-based electrode numbers such as 18 or E7,E8, or 'all'",
+            pattern=r"(?i)all|E?\d+(,\s*E?\d+)*",
+        ),
+        "onset": Option("str", None, choices=("auto", "pdc", "start")),
+        "onset_threshold": Option("float", 10.0, min=0),
+        "compliance_s": Option("float", 4.0, min=0),
+        "thermal_s": Option("float", 15.0, min=0),
+        "avg_s": Option("float", 0.5, min=0),
+        "fingers": Option("str", "mean"),
+    },
+}
+step_kind(
+    StepKind(
+        name="encode",
+        log=_logger("tacticli.viz.beliefs:log_encoding", lambda r: ((r.table,), {})),
+        help="Encoders (tacticli encode pca|biotac|lda|standard).",
+        options={
+            "method": Option("str", required=True, choices=("pca", "biotac", "lda", "standard")),
+            "input": Option("step|path", required=True),
+            **_COMMON,
+        },
+        variants={"method": _ENCODE_OPTIONS},
+        run=_run_encode,
+    )
+)
+
+
+def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
+    from tacticli.beliefs import fit_table, write_beliefs
+
+    table = _table_of(ctx, step)
+    [task] = _tasks(ctx, step, table)
+    beliefs = fit_table(
+        table,
+        task,
+        covariance=ctx.param(step, "covariance"),
+        density=ctx.param(step, "density"),
+        half_life=ctx.param(step, "half_life"),
+    )
+    durations = {p: d for p in beliefs.pairs_.tolist() if (d := table.duration_of(p)) is not None}
+    path = _out(ctx, step)
+    if path is not None:
+        write_beliefs(
+            path,
+            beliefs,
+            task=task,
+            source=step.params.get("input"),
+            durations_s=durations,
+            encoder=table.encoder,
+        )
+    return Beliefs(beliefs, task, durations, str(path) if path else None, table.encoder)
+
+
+step_kind(
+    StepKind(
+        name="fit",
+        log=_log_fit,
+        help="Beliefs per pair (tacticli fit).",
+        options={
+            "input": Option("step|path", required=True),
+            "task": Option("str", required=True),
+            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "density": Option("str", "gaussian", choices=("gaussian", "student")),
+            "half_life": Option("float", None, min=0),
+            **_COMMON,
+        },
+        run=_run_fit,
+    )
+)
+
+
+def _beliefs_of(ctx: RunContext, step: Step, name: str) -> Beliefs:
+    value = ctx.input(step, name)
+    if isinstance(value, Path):
+        from tacticli.beliefs import read_beliefs
+
+        beliefs, meta = read_beliefs(value)
+        durations = dict(meta.get("durations_s") or {})
+        return Beliefs(beliefs, str(meta.get("task")), durations, str(value), meta.get("encoder"))
+    if not isinstance(value, Beliefs):
+        raise RecipeError(f"{step.mark}: {step.id}.{name}: expected a fit step or beliefs file")
+    return value
+
+
+def _run_rank(ctx: RunContext, step: Step) -> Ranking:
+    from tacticli.explore import rank
+
+    value = _beliefs_of(ctx, step, "input")
+    ranked = rank(
+        value.beliefs,
+        durations_s=value.durations_s or None,
+        rng=np.random.default_rng(ctx.param(step, "seed")),
+        n_info_samples=ctx.param(step, "info_samples"),
+    )
+    return Ranking(tuple(ranked), value.task)
+
+
+step_kind(
+    StepKind(
+        name="rank",
+        log=_logger("tacticli.viz.beliefs:log_ranking", lambda r: ((r.ranking,), {})),
+        help="Rank pairs by benefit (tacticli rank).",
+        options={
+            "input": Option("step|path", required=True),
+            "info_samples": Option("int", 0, min=0),
+            "seed": Option("int", 0),
+        },
+        run=_run_rank,
+    )
+)
+
+
+def _run_classify(ctx: RunContext, step: Step) -> Classification:
+    from tacticli.beliefs import classify_table
+
+    b = _beliefs_of(ctx, step, "beliefs")
+    value = ctx.input(step)
+    if isinstance(value, Path) and value.suffix.lower() in (".parquet", ".csv"):
+        value = Table(read_table(value))
+    if isinstance(value, Table):
+        table = value.table
+    else:  # new trials: encode them as the training table was
+        trials = _trials_of(ctx, step)
+        if not b.encoder:
+            raise RecipeError(
+                f"{step.mark}: {step.id}.beliefs: these beliefs carry no encoder (fitted on a "
+                "table without one), so trials cannot be encoded; give an encode step as input"
+            )
+        from tacticli.encode import encoder_from_dict
+
+        table = encoder_from_dict(b.encoder).transform(trials)
+    result = classify_table(b.beliefs, table, b.task, per_object=ctx.param(step, "per_object"))
+    path = _out(ctx, step)
+    if path is not None:
+        path.write_text(json.dumps({"task": b.task, **result}, indent=1), encoding="utf-8")
+    return Classification(result, b.task, str(path) if path else None)
+
+
+step_kind(
+    StepKind(
+        name="classify",
+        log=_logger("tacticli.viz.beliefs:log_classification", lambda r: ((r.result, r.task), {})),
+        help="Posterior class of new trials or table rows under fitted beliefs "
+        "(tacticli classify).",
+        options={
+            "beliefs": Option("step|path", required=True, help="a fit step or beliefs file"),
+            "input": Option("step|path", required=True, help="trials or a features table"),
+            "per_object": Option("bool", False),
+            **_COMMON,
+        },
+        run=_run_classify,
+    )
+)
+
+
+def _run_evaluate(ctx: RunContext, step: Step) -> Evaluations:
+    from tacticli.evaluate import best_pair_accuracy
+
+    table = _table_of(ctx, step)
+    evals = tuple(
+        best_pair_accuracy(table, task, covariance=ctx.param(step, "covariance"))
+        for task in _tasks(ctx, step, table)
+    )
+    return Evaluations(evals)
+
+
+step_kind(
+    StepKind(
+        name="evaluate",
+        log=_logger("tacticli.viz.beliefs:log_evaluations", lambda r: ((r.evaluations,), {})),
+        help="Best-pair accuracy, Scimeca Table I protocol (tacticli evaluate).",
+        options={
+            "input": Option("step|path", required=True),
+            "task": Option("list[str]", required=True),
+            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+        },
+        run=_run_evaluate,
+    )
+)
+
+
+def _run_replay(ctx: RunContext, step: Step) -> Replays:
+    import json
+
+    from tacticli.parallel import runner
+    from tacticli.replay import replay_coopt, replay_identify
+
+    table = _table_of(ctx, step)
+    protocol = ctx.param(step, "protocol")
+    policies = ctx.param(step, "policy")
+    seeds = ctx.param(step, "seeds")
+    run = runner(ctx.param(step, "jobs"))
+    results: list[Any] = []
+    if protocol == "coopt":
+        for task in _tasks(ctx, step, table):
+            results.append(
+                replay_coopt(
+                    table,
+                    task,
+                    policies=policies,
+                    n_seeds=seeds,
+                    seed=ctx.param(step, "seed"),
+                    iterations=ctx.param(step, "iterations"),
+                    max_combinations=ctx.param(step, "max_combinations"),
+                    covariance=ctx.param(step, "covariance"),
+                    density=ctx.param(step, "density"),
+                    runner=run,
+                )
+            )
+    else:
+        kw = {
+            k: ctx.param(step, k)
+            for k in (
+                "threshold",
+                "n_train",
+                "budget",
+                "correct_presentations",
+                "test_presentations",
+                "half_life",
+            )
+            if ctx.param(step, k) is not None
+        }
+        results.append(
+            replay_identify(
+                table,
+                policies=policies,
+                n_seeds=seeds,
+                train_session=str(ctx.param(step, "train_session")),
+                correct_session=_opt_str(ctx.param(step, "correct_session")),
+                test_session=str(ctx.param(step, "test_session")),
+                task=ctx.param(step, "task"),
+                seed=ctx.param(step, "seed"),
+                covariance=ctx.param(step, "covariance"),
+                density=ctx.param(step, "density"),
+                runner=run,
+                **kw,
+            )
+        )
+    path = _out(ctx, step)
+    if path is not None:
+        path.write_text(json.dumps([r.as_dict(runs=False) for r in results], indent=1))
+    return Replays(protocol, tuple(results), str(path) if path else None)
+
+
+def _opt_str(v: Any) -> str | None:
+    return None if v is None else str(v)
+
+
+_POLICIES = ("bayes", "systematic", "random", "infogain", "fixed", "per_second")
+step_kind(
+    StepKind(
+        name="replay",
+        log=_log_replay,
+        help="Offline exploration replays (tacticli replay coopt|identify).",
+        options={
+            "protocol": Option("str", required=True, choices=("coopt", "identify")),
+            "input": Option("step|path", required=True),
+            "policy": Option("list[str]", ["bayes", "random"], choices=_POLICIES),
+            "seeds": Option("int", 10, min=1),
+            "seed": Option("int", 0, min=0),
+            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "density": Option("str", "gaussian", choices=("gaussian", "student")),
+            "jobs": Option("int", 1, min=1),
+            **_COMMON,
+        },
+        variants={
+            "protocol": {
+                "coopt": {
+                    "task": Option("list[str]", required=True),
+                    "iterations": Option("int", None, min=1),
+                    "max_combinations": Option("int", None, min=1),
+                },
+                "identify": {
+                    "threshold": Option("float", 0.98, min=0, max=1),
+                    "train_session": Option("str", required=True),
+                    "correct_session": Option("str", None),
+                    "test_session": Option("str", required=True),
+                    "task": Option("str", None, help="a task's classes instead of the objects"),
+                    "n_train": Option("int", None, min=1),
+                    "budget": Option("int", None, min=1),
+                    "correct_presentations": Option("int", None, min=0),
+                    "test_presentations": Option("int", None, min=1),
+                    "half_life": Option("float", None, min=0),
+                },
+            }
+        },
+        run=_run_replay,
+    )
+)
+
+
+def _run_view(ctx: RunContext, step: Step) -> dict[str, Any]:
+    rrd = ctx.recipe.output / ctx.recipe.rrd if ctx.recipe.rrd else None
+    if ctx.param(step, "spawn") and rrd is not None:
+        from tacticli.viz import spawn_viewer
+
+        spawn_viewer()
+    return {"rrd": str(rrd) if rrd else None, "open_with": f"tacticli view {rrd}" if rrd else None}
+
+
+step_kind(
+    StepKind(
+        name="view",
+        help="Say (or, with spawn: true, open) where the recipe's recording is.",
+        options={"spawn": Option("bool", False)},
+        run=_run_view,
+    )
+)
+
+
+def step_names() -> Sequence[str]:
+    return sorted(STEP_KINDS)
