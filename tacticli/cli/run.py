@@ -6,7 +6,7 @@ import contextlib
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.recipes import load_recipe, plan, run_recipe
 
 
@@ -16,7 +16,8 @@ from tacticli.recipes import load_recipe, plan, run_recipe
               help="Override a step option (repeatable), e.g. --set replay.seeds=100.")  # fmt: skip
 @click.option("-o", "--output", type=click.Path(file_okay=False), default=None,
               help="Output folder (default: the recipe's `output`, else out/<name>).")  # fmt: skip
-@click.option("--dry-run", is_flag=True, help="Validate and show the plan; run nothing.")
+@click.option("--dry-run", is_flag=True,
+              help="Show the plan and which steps the cache serves; run nothing.")  # fmt: skip
 @click.option("--no-cache", is_flag=True, help="Recompute every step.")
 @json_option
 def run(
@@ -35,7 +36,7 @@ def run(
     """
     r = load_recipe(recipe, overrides, output)
     if dry_run:
-        rows = plan(r)
+        rows = plan(r, use_cache=not no_cache)
         if as_json:
             echo_json({"recipe": r.path, "hash": r.hash, "output": str(r.output), "plan": rows})
             return
@@ -50,10 +51,21 @@ def run(
 
             r.output.mkdir(parents=True, exist_ok=True)
             sink = stack.enter_context(Sink(r.output / r.rrd, command="run"))
-        report = run_recipe(r, use_cache=not no_cache, sink=sink, echo=echo)
+        report = run_recipe(
+            r,
+            use_cache=not no_cache,
+            sink=sink,
+            echo=echo,
+            progress=None if as_json else _bar,
+        )
     if as_json:
         echo_json(report)
         return
     click.echo(f"\nresults: {r.output / 'report.md'} (and report.json)")
     if report.get("rrd"):
         click.echo(f"rerun:   {report['rrd']}  (tacticli view {report['rrd']})")
+
+
+def _bar(length: int | None, label: str):
+    """A step's own progress bar: click's, on stderr, indented under the step's line."""
+    return progress(None, length=length or 0, label=f"  {label}")

@@ -11,27 +11,25 @@ from typing import Any
 
 import yaml
 
-from tacticli.errors import RecipeError
+from tacticli.errors import InputError, RecipeError
 from tacticli.recipes import steps as _steps  # noqa: F401 - registers the step kinds
-from tacticli.recipes.spec import STEP_KINDS, Mark, Option, Recipe, Step, resolve_path
+from tacticli.recipes.spec import (
+    STEP_KINDS,
+    Mark,
+    Option,
+    Recipe,
+    Step,
+    id_problem,
+    output_problem,
+    resolve_path,
+)
+from tacticli.yamlfile import YamlError, compose, construct, loads, read_text
 
 _TOP_KEYS = {"name": "str", "output": "path", "rrd": "path", "steps": "list", "description": "str"}
 
 
 def _mark(node: yaml.Node, file: str) -> Mark:
     return Mark(file, node.start_mark.line + 1, node.start_mark.column + 1)
-
-
-def _plain(node: yaml.Node) -> Any:
-    """The Python value of a composed node (built directly: re-serialising a lone empty
-    scalar, as in ``{a: b,c}``, gives text that does not parse back)."""
-    if node is None:
-        return None
-    loader = yaml.SafeLoader("")
-    try:
-        return loader.construct_document(node)
-    finally:
-        loader.dispose()
 
 
 class _Errors:
@@ -106,8 +104,8 @@ def _check_type(value: Any, opt: Option) -> str | None:
 def _coerce_set(raw: str) -> Any:
     """``--set`` values are YAML scalars: ``3`` is an int, ``[a, b]`` a list, ``x`` a string."""
     try:
-        return yaml.safe_load(raw)
-    except yaml.YAMLError:
+        return loads(raw, "--set")
+    except YamlError:
         return raw
 
 
@@ -120,15 +118,12 @@ def load_recipe(
     p = Path(path)
     file = str(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise RecipeError(f"cannot read recipe: {exc.strerror}", path=p) from exc
-    try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as exc:
-        m = getattr(exc, "problem_mark", None)
-        where = f"{file}:{m.line + 1}:{m.column + 1}" if m else file
-        raise RecipeError(f"{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        text = read_text(p, "recipe")
+        root = compose(text, file)
+    except YamlError as exc:
+        raise RecipeError(str(exc)) from None
+    except InputError as exc:
+        raise RecipeError(str(exc)) from None
     errors = _Errors()
     top = Mark(file, 1, 1)
     if not isinstance(root, yaml.MappingNode):
@@ -177,9 +172,11 @@ def load_recipe(
             errors.add(_mark(vnode, file), f"{where}.{kind}", "expected a mapping of options")
             continue
         else:
-            params = {str(k.value): _plain(v) for k, v in vnode.value}
+            params = {str(k.value): construct(v) for k, v in vnode.value}
             marks = {str(k.value): _mark(v, file) for k, v in vnode.value}
         sid = str(params.pop("id", kind))
+        if "id" in marks and (bad := id_problem(sid)):
+            errors.add(marks["id"], f"{where}.{kind}.id", bad)
         if sid in seen:
             errors.add(
                 _mark(knode, file),
@@ -218,6 +215,15 @@ def load_recipe(
     for i, s0 in enumerate(steps):
         kind = STEP_KINDS[s0.kind]
         opts = kind.options_for(s0.params)
+        # a misspelt variant (rig: cyskn) is its own error; it must not make the options of
+        # the meant variant look unknown too
+        lenient = {
+            o
+            for key, table in kind.variants.items()
+            if str(s0.params.get(key, kind.options[key].default)) not in table
+            for variant in table.values()
+            for o in variant
+        }
         # like a repeatable CLI option, a list option takes a single value too
         params = {
             k: [v]
@@ -233,6 +239,8 @@ def load_recipe(
         for name, value in s.params.items():
             mark = s.marks.get(name, s.mark)
             if name not in opts:
+                if name in lenient:
+                    continue
                 errors.add(
                     mark,
                     f"{where}.{name}",
@@ -244,6 +252,9 @@ def load_recipe(
                 errors.add(mark, f"{where}.{name}", problem)
                 continue
             o = opts[name]
+            if o.writes and (bad := output_problem(str(value))):
+                errors.add(mark, f"{where}.{name}", bad)
+                continue
             if o.type in ("step", "step|path") and isinstance(value, str):
                 if value in earlier:
                     continue
@@ -261,10 +272,20 @@ def load_recipe(
             if o.required and s.params.get(name) is None:
                 errors.add(s.mark, f"{where}.{name}", "missing required option")
         earlier.add(s.id)
-    errors.raise_if_any()
 
     def top_value(key: str) -> Any:
-        return _plain(fields[key][1]) if key in fields else None
+        return construct(fields[key][1]) if key in fields else None
+
+    for key in ("name", "output", "rrd", "description"):
+        value = top_value(key)
+        if key not in fields or value is None:
+            continue
+        mark = _mark(fields[key][1], file)
+        if not isinstance(value, str) or not value:
+            errors.add(mark, key, f"expected a non-empty string, got {value!r}")
+        elif key == "rrd" and (bad := output_problem(value)):
+            errors.add(mark, key, bad)
+    errors.raise_if_any()
 
     name = str(top_value("name") or p.stem)
     out = Path(output) if output is not None else Path(top_value("output") or f"out/{name}")

@@ -3,11 +3,14 @@ recipes, and the context a running step sees. Imports nothing else of tacticli.r
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable, Mapping
+import re
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from pathlib import Path, PurePosixPath, PureWindowsPath
+from typing import Any, Protocol
 
 from tacticli.errors import RecipeError
 
@@ -27,6 +30,7 @@ class Option:
     max: float | None = None
     help: str = ""
     pattern: str | None = None  # a str (or int) option's whole value must match this regex
+    writes: bool = False  # a file the step writes: must stay inside the output folder
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,7 @@ class StepKind:
     log: Callable[[RunContext, Step, Any], None] | None = None
     # a choice option whose value selects extra options, e.g. encode.method -> pca/biotac
     variants: Mapping[str, Mapping[str, Mapping[str, Option]]] = field(default_factory=dict)
+    cache: bool = True  # False: always run (cheap steps whose result names this very folder)
 
     def options_for(self, params: Mapping[str, Any]) -> dict[str, Option]:
         opts = dict(self.options)
@@ -102,6 +107,70 @@ def resolve_path(value: str, base: Path) -> Path:
     return base / cand
 
 
+_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+# files of the output folder that tacticli itself writes; a step may not overwrite them
+CACHE_DIR = ".cache"
+LOCK_FILE = ".lock"
+RESERVED = ("recipe.yaml", "report.json", "report.md", CACHE_DIR, LOCK_FILE)
+
+
+def id_problem(sid: str) -> str | None:
+    if _ID.fullmatch(sid) and sid not in (".", ".."):
+        return None
+    return f"expected a name (letters, digits, '_', '-', '.'; at most 64; not a path), got {sid!r}"
+
+
+def _climbs(value: str) -> str | None:
+    pure = PurePosixPath(value.replace("\\", "/"))
+    if pure.is_absolute() or PureWindowsPath(value).drive or value.startswith("~"):
+        return "an absolute path"
+    if ".." in pure.parts:
+        return "a path that climbs out with '..'"
+    return None
+
+
+def output_problem(value: str) -> str | None:
+    """Why ``value`` is not a file name inside the output folder (None if it is)."""
+    how = _climbs(value)
+    if how:
+        return f"expected a file inside the output folder, got {how}: {value!r}"
+    parts = PurePosixPath(value.replace("\\", "/")).parts
+    if not parts:
+        return f"expected a file name, got {value!r}"
+    if parts[0] in RESERVED:
+        return f"{parts[0]!r} is written by tacticli itself; choose another name"
+    return None
+
+
+def inside(folder: Path, name: str) -> Path:
+    """``folder / name``, or a RecipeError if that resolves (links followed) outside ``folder``."""
+    root = folder.resolve()
+    p = folder / name
+    real = p.resolve()
+    if real != root and not real.is_relative_to(root):
+        raise RecipeError(f"{p}: resolves to {real}, outside the output folder {root}")
+    return p
+
+
+class Bar(Protocol):
+    def update(self, n: int) -> Any: ...
+
+
+# ``progress(length, label)``: a context manager whose value has ``update(n)``; the CLI passes
+# click's bar, the library never imports click
+Progress = Callable[[int | None, str], AbstractContextManager[Bar]]
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+
+@contextlib.contextmanager
+def no_progress(length: int | None, label: str) -> Iterator[Bar]:
+    yield _NoBar()
+
+
 @dataclass
 class RunContext:
     """What a step sees: the recipe, earlier results, the output folder and the shared sink."""
@@ -112,6 +181,7 @@ class RunContext:
     sink: Any = None
     files: list[str] = field(default_factory=list)
     echo: Callable[[str], None] = print
+    progress: Progress = no_progress
 
     def input(self, step: Step, name: str = "input") -> Any:
         """An earlier step's result, or a path resolved against the recipe's folder."""
@@ -123,10 +193,15 @@ class RunContext:
         return resolve_path(str(value), Path(self.recipe.path).parent)
 
     def out(self, name: str) -> Path:
-        """A file in the output folder (recorded in the report)."""
-        p = self.recipe.output / name
+        """A file in the output folder (recorded, relative to it, in the cache and report).
+
+        The loader already refused absolute names and ``..``; this also refuses a name that a
+        symbolic link inside the folder would carry outside it.
+        """
+        p = inside(self.recipe.output, name)
         p.parent.mkdir(parents=True, exist_ok=True)
-        self.files.append(str(p))
+        inside(self.recipe.output, name)  # a folder made above could not have moved it, but check
+        self.files.append(name)
         return p
 
     def params(self, step: Step) -> dict[str, Any]:

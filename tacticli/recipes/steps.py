@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ import numpy as np
 
 from tacticli.errors import RecipeError
 from tacticli.features import FeatureTable, read_table, write_table
+from tacticli.fileio import write_atomic
 from tacticli.recipes.spec import STEP_KINDS, Option, RunContext, Step, StepKind, step_kind
 from tacticli.records import Trial
 
@@ -198,9 +199,26 @@ def _table_of(ctx: RunContext, step: Step) -> FeatureTable:
     )
 
 
+def _name(step: Step) -> str | None:
+    """The step's output file as the recipe names it (relative to the output folder)."""
+    name = step.params.get("output")
+    return str(name) if name else None
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    text = json.dumps(doc, indent=1)
+    write_atomic(path, lambda fh: fh.write(text), binary=False)
+
+
 def _out(ctx: RunContext, step: Step) -> Path | None:
     name = step.params.get("output")
     return ctx.out(str(name)) if name else None
+
+
+def _counted(items: Iterable[Any], bar: Any) -> Iterator[Any]:
+    for item in items:
+        yield item
+        bar.update(1)
 
 
 def _tasks(ctx: RunContext, step: Step, table: FeatureTable) -> list[str]:
@@ -247,7 +265,7 @@ def _log_replay(ctx: RunContext, step: Step, result: Replays) -> None:
             vr.log_identify(ctx.sink, r)
 
 
-_COMMON = {"output": Option("path", help="file to write in the output folder")}
+_COMMON = {"output": Option("path", help="file to write in the output folder", writes=True)}
 
 
 def _run_acquire(ctx: RunContext, step: Step) -> Trials:
@@ -261,29 +279,35 @@ def _run_acquire(ctx: RunContext, step: Step) -> Trials:
 
         grid = {k: ctx.param(step, k) for k in ("Ax", "Ay", "Az", "wx", "wy", "wz")}
         morph = ctx.param(step, "morphologies")
+        movements = sinusoid_grid(**grid)
+        total = len(objects) * len(movements) * len(morph) * ctx.param(step, "repeats")
         trials = simulate_cyskin(
             objects,
-            sinusoid_grid(**grid),
+            movements,
             morph,
             repeats=ctx.param(step, "repeats"),
             seed=seed,
             session=ctx.param(step, "session"),
         )
     else:
+        movements = xu_movements(ctx.param(step, "movements"))
+        total = len(objects) * len(movements) * ctx.param(step, "trials")
+        total *= ctx.param(step, "sessions")
         trials = simulate_biotac(
             objects,
-            xu_movements(ctx.param(step, "movements")),
+            movements,
             trials=ctx.param(step, "trials"),
             sessions=ctx.param(step, "sessions"),
             seed=seed,
         )
-    got = tuple(trials)
+    with ctx.progress(total, f"simulating {rig}") as bar:
+        got = tuple(_counted(trials, bar))
     path = _out(ctx, step)
     if path is not None:
         from tacticli.store import write_session
 
         write_session(path, got, metadata={"sensor": rig, "source": f"sim {rig}", "seed": seed})
-    return Trials(got, str(path) if path else None)
+    return Trials(got, _name(step))
 
 
 step_kind(
@@ -346,7 +370,7 @@ def _run_import(ctx: RunContext, step: Step) -> Trials:
         from tacticli.store import write_session
 
         write_session(path, trials, metadata={"source": str(src), "importer": fmt})
-    return Trials(trials, str(path) if path else None)
+    return Trials(trials, _name(step))
 
 
 step_kind(
@@ -375,7 +399,7 @@ def _run_encode(ctx: RunContext, step: Step) -> Table:
     path = _out(ctx, step)
     if path is not None:
         write_table(table, path)
-    return Table(table, str(path) if path else None)
+    return Table(table, _name(step))
 
 
 _LENGTH = Option("str", "truncate", help="truncate, resample, or a frame count")
@@ -445,7 +469,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
             durations_s=durations,
             encoder=table.encoder,
         )
-    return Beliefs(beliefs, task, durations, str(path) if path else None, table.encoder)
+    return Beliefs(beliefs, task, durations, _name(step), table.encoder)
 
 
 step_kind(
@@ -529,8 +553,8 @@ def _run_classify(ctx: RunContext, step: Step) -> Classification:
     result = classify_table(b.beliefs, table, b.task, per_object=ctx.param(step, "per_object"))
     path = _out(ctx, step)
     if path is not None:
-        path.write_text(json.dumps({"task": b.task, **result}, indent=1), encoding="utf-8")
-    return Classification(result, b.task, str(path) if path else None)
+        _write_json(path, {"task": b.task, **result})
+    return Classification(result, b.task, _name(step))
 
 
 step_kind(
@@ -551,14 +575,18 @@ step_kind(
 
 
 def _run_evaluate(ctx: RunContext, step: Step) -> Evaluations:
-    from tacticli.evaluate import best_pair_accuracy
+    from tacticli.evaluate import best_pair_accuracy, n_combinations
 
     table = _table_of(ctx, step)
-    evals = tuple(
-        best_pair_accuracy(table, task, covariance=ctx.param(step, "covariance"))
-        for task in _tasks(ctx, step, table)
-    )
-    return Evaluations(evals)
+    evals = []
+    for task in _tasks(ctx, step, table):
+        with ctx.progress(n_combinations(table, task), f"evaluate {task}") as bar:
+            evals.append(
+                best_pair_accuracy(
+                    table, task, covariance=ctx.param(step, "covariance"), progress=bar.update
+                )
+            )
+    return Evaluations(tuple(evals))
 
 
 step_kind(
@@ -577,7 +605,6 @@ step_kind(
 
 
 def _run_replay(ctx: RunContext, step: Step) -> Replays:
-    import json
 
     from tacticli.parallel import runner
     from tacticli.replay import replay_coopt, replay_identify
@@ -586,24 +613,26 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
     protocol = ctx.param(step, "protocol")
     policies = ctx.param(step, "policy")
     seeds = ctx.param(step, "seeds")
-    run = runner(ctx.param(step, "jobs"))
+    jobs = ctx.param(step, "jobs")
     results: list[Any] = []
     if protocol == "coopt":
         for task in _tasks(ctx, step, table):
-            results.append(
-                replay_coopt(
-                    table,
-                    task,
-                    policies=policies,
-                    n_seeds=seeds,
-                    seed=ctx.param(step, "seed"),
-                    iterations=ctx.param(step, "iterations"),
-                    max_combinations=ctx.param(step, "max_combinations"),
-                    covariance=ctx.param(step, "covariance"),
-                    density=ctx.param(step, "density"),
-                    runner=run,
+            with ctx.progress(len(policies) * seeds, f"coopt {task}") as bar:
+                run = runner(jobs, on_result=lambda _r, b=bar: b.update(1))
+                results.append(
+                    replay_coopt(
+                        table,
+                        task,
+                        policies=policies,
+                        n_seeds=seeds,
+                        seed=ctx.param(step, "seed"),
+                        iterations=ctx.param(step, "iterations"),
+                        max_combinations=ctx.param(step, "max_combinations"),
+                        covariance=ctx.param(step, "covariance"),
+                        density=ctx.param(step, "density"),
+                        runner=run,
+                    )
                 )
-            )
     else:
         kw = {
             k: ctx.param(step, k)
@@ -617,26 +646,28 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
             )
             if ctx.param(step, k) is not None
         }
-        results.append(
-            replay_identify(
-                table,
-                policies=policies,
-                n_seeds=seeds,
-                train_session=str(ctx.param(step, "train_session")),
-                correct_session=_opt_str(ctx.param(step, "correct_session")),
-                test_session=str(ctx.param(step, "test_session")),
-                task=ctx.param(step, "task"),
-                seed=ctx.param(step, "seed"),
-                covariance=ctx.param(step, "covariance"),
-                density=ctx.param(step, "density"),
-                runner=run,
-                **kw,
+        with ctx.progress(len(policies) * seeds, "identify") as bar:
+            run = runner(jobs, on_result=lambda _r: bar.update(1))
+            results.append(
+                replay_identify(
+                    table,
+                    policies=policies,
+                    n_seeds=seeds,
+                    train_session=str(ctx.param(step, "train_session")),
+                    correct_session=_opt_str(ctx.param(step, "correct_session")),
+                    test_session=str(ctx.param(step, "test_session")),
+                    task=ctx.param(step, "task"),
+                    seed=ctx.param(step, "seed"),
+                    covariance=ctx.param(step, "covariance"),
+                    density=ctx.param(step, "density"),
+                    runner=run,
+                    **kw,
+                )
             )
-        )
     path = _out(ctx, step)
     if path is not None:
-        path.write_text(json.dumps([r.as_dict(runs=False) for r in results], indent=1))
-    return Replays(protocol, tuple(results), str(path) if path else None)
+        _write_json(path, [r.as_dict(runs=False) for r in results])
+    return Replays(protocol, tuple(results), _name(step))
 
 
 def _opt_str(v: Any) -> str | None:
@@ -701,6 +732,7 @@ step_kind(
         help="Say (or, with spawn: true, open) where the recipe's recording is.",
         options={"spawn": Option("bool", False)},
         run=_run_view,
+        cache=False,
     )
 )
 
