@@ -36,14 +36,14 @@ def load_input(path: str, filters: dict[str, Any], label: str = "reading") -> Fe
         if not len(table):
             raise InputError("no rows match (check the filters)", path=path)
         return table
-    from tacticli.store import dataset_files, iter_trials
+    from tacticli.store import dataset_files
+    from tacticli.store.cache import read_cached
 
     files = dataset_files(path)
-    with progress(
-        iter_trials(path, **{k: v or None for k, v in filters.items()}),
-        label=f"{label} {len(files)} file(s)",
-    ) as bar:
-        trials = list(bar)
+    with progress(None, length=len(files), label=f"{label} {len(files)} file(s)") as bar:
+        trials = read_cached(
+            path, on_file=lambda _f: bar.update(1), **{k: v or None for k, v in filters.items()}
+        )
     if not trials:
         raise InputError("no trials match (check the filters)", path=path)
     return trials
