@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 from _harness import cpu_time, print_table, verdict
 
-from tacticli.acquire import emulate as em
-from tacticli.acquire import serial as acq
-from tacticli.acquire import tsf
 from tacticli.records import Movement, Stream, Trial
+from tacticli.rig import emulate as em
+from tacticli.rig import serial as acq
+from tacticli.rig import tsf
 from tacticli.store import SessionWriter
 
 REAL_RATE = 5 * 100.0  # frames/s of 5 BioTacs

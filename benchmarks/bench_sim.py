@@ -14,7 +14,7 @@ from pathlib import Path
 
 from _harness import cpu_time, print_table
 
-from tacticli.acquire import simulate_biotac, simulate_cyskin
+from tacticli.sim import simulate_biotac, simulate_cyskin
 from tacticli.store import write_session
 
 

@@ -251,13 +251,13 @@ _COMMON = {"output": Option("path", help="file to write in the output folder")}
 
 
 def _run_acquire(ctx: RunContext, step: Step) -> Trials:
-    from tacticli.acquire import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
+    from tacticli.sim import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
 
     rig = ctx.param(step, "rig")
     seed = ctx.param(step, "seed")
     objects = resolve_objects(ctx.param(step, "objects"), rig)
     if rig == "cyskin":
-        from tacticli.acquire import sinusoid_grid
+        from tacticli.sim import sinusoid_grid
 
         grid = {k: ctx.param(step, k) for k in ("Ax", "Ay", "Az", "wx", "wy", "wz")}
         morph = ctx.param(step, "morphologies")

@@ -421,8 +421,8 @@ def test_real_scimeca_bayes_finds_the_best_pair_before_systematic(scimeca_table,
 def biotac_table():
     """The simulated BioTac rig (ten Xu objects, 3 days of drift), encoded like ``encode biotac``
     (in memory: ``acquire sim biotac`` and ``encode biotac`` have their own end-to-end tests)."""
-    from tacticli.acquire.sim_biotac import simulate_biotac
     from tacticli.encode import BioTacFeatures
+    from tacticli.sim.biotac import simulate_biotac
 
     return BioTacFeatures().fit_transform(list(simulate_biotac(trials=4, sessions=3, seed=0)))
 

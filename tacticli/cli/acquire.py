@@ -76,7 +76,7 @@ def _report(rows: list[dict[str, Any]], as_json: bool) -> None:
 
 
 def _run(sensor: str, total: int, as_json: bool, viz: VizTarget, **kwargs: Any) -> None:
-    from tacticli.acquire import record_simulation
+    from tacticli.sim import record_simulation
 
     with progress(range(total), length=total, label=f"simulating {sensor}") as bar:
         rows = record_simulation(sensor, on_trial=lambda: bar.update(1), **kwargs)
@@ -142,7 +142,7 @@ def sim_cyskin(
     tacticli acquire sim cyskin -o cyskin-sim.mcap --repeats 10 --seed 0
     tacticli acquire sim cyskin -o small.mcap --morphologies 0mm,3mm --Ax=-2.5,2.5 --Ay 0
     """
-    from tacticli.acquire import parse_morphology, resolve_objects, sinusoid_grid
+    from tacticli.sim import parse_morphology, resolve_objects, sinusoid_grid
 
     objs = resolve_objects(objects, "cyskin")
     axes = {"Ax": Ax, "Ay": Ay, "Az": Az, "wx": wx, "wy": wy, "wz": wz}
@@ -202,7 +202,7 @@ def sim_biotac(
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
     """
-    from tacticli.acquire import resolve_objects, xu_movements
+    from tacticli.sim import resolve_objects, xu_movements
 
     objs = resolve_objects(objects, "biotac")
     movs = xu_movements(movements.split(","), field="--movements")

@@ -151,7 +151,7 @@ def serial(
         --session day1 --object copper --movement static --trials 5 --trigger contact
     tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap
     """
-    from tacticli.acquire import serial as acq
+    from tacticli.rig import serial as acq
 
     if plan:
         p = acq.load_plan(plan)
@@ -309,7 +309,7 @@ def emulate(
     tacticli emulate biotac --port pty --object copper --movement static
     tacticli emulate --from day1.mcap --port pty --speed 20 --junk-rate 0.01 --flip-rate 0.01
     """
-    from tacticli.acquire import emulate as em
+    from tacticli.rig import emulate as em
 
     try:
         rate = math.inf if speed.lower() in ("max", "inf") else float(speed)

@@ -260,7 +260,7 @@ def test_cli_encode_biotac(tmp_path, phac_trials):
 
 
 def test_simulated_xu_rig_orders_objects_like_the_paper():
-    from tacticli.acquire.sim_biotac import simulate_biotac
+    from tacticli.sim.biotac import simulate_biotac
 
     trials = list(simulate_biotac(trials=2, sessions=1, seed=0))
     tab = BioTacFeatures().fit_transform(trials)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from tacticli.acquire import simulate_cyskin, sinusoid_grid
 from tacticli.encode import PairPCA, encoder_from_dict
 from tacticli.errors import InputError
+from tacticli.sim import simulate_cyskin, sinusoid_grid
 
 
 def _trials(Ax: tuple[float, ...], seed: int):

@@ -216,7 +216,7 @@ def test_cli_encode_pca_and_using(tmp_path):
 
 
 def test_matches_numpy_svd_on_the_simulated_cyskin_rig():
-    from tacticli.acquire.sim_cyskin import simulate_cyskin, sinusoid_grid
+    from tacticli.sim.cyskin import simulate_cyskin, sinusoid_grid
 
     trials = list(simulate_cyskin(movements=list(sinusoid_grid())[:1], repeats=3, seed=1))
     tab = PairPCA().fit_transform(trials)

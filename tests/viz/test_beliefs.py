@@ -192,11 +192,11 @@ def test_fit_view_and_encoding_by_object(
 def test_evaluate_logs_every_pairs_accuracy_best_first(tmp_path: Path) -> None:
     from click.testing import CliRunner
 
-    from tacticli.acquire import simulate_cyskin, sinusoid_grid
     from tacticli.cli.main import cli
     from tacticli.encode import PairPCA
     from tacticli.evaluate import best_pair_accuracy
     from tacticli.features import write_table
+    from tacticli.sim import simulate_cyskin, sinusoid_grid
 
     trials = list(
         simulate_cyskin(movements=sinusoid_grid(Ax=[2.5], Ay=[0.0]), morphologies=["0mm", "3mm"],

@@ -29,8 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, lfilter, sosfilt
 
-from tacticli.acquire.objects import XU2013_OBJECTS, BioTacObject
-from tacticli.acquire.seeding import keyed_rng, seed_of
 from tacticli.errors import InputError
 from tacticli.records import (
     BIOTAC_FRAME_HZ,
@@ -40,6 +38,8 @@ from tacticli.records import (
     Stream,
     Trial,
 )
+from tacticli.sim.objects import XU2013_OBJECTS, BioTacObject
+from tacticli.sim.seeding import keyed_rng, seed_of
 
 PAC_HZ = BIOTAC_FRAME_HZ * BIOTAC_N_PAC  # 2200 Hz
 FRAME_NS = round(1e9 / BIOTAC_FRAME_HZ)

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.acquire import tsf
 from tacticli.errors import InputError, ProtocolError
 from tacticli.records import Trial
+from tacticli.rig import tsf
 
 
 @dataclass(frozen=True)
@@ -564,15 +564,15 @@ def simulated_trials(
     morphology: str | None = None,
     seed: int = 0,
 ) -> Iterator[Trial]:
-    """The first ``n`` trials of the simulated rig (``sim_biotac`` / ``sim_cyskin``), filtered."""
+    """The first ``n`` trials of a simulated rig (``tacticli.sim.biotac``, ``.cyskin``) filtered."""
     import importlib
     import inspect
     import itertools
 
-    from tacticli.acquire import objects as catalogue
+    from tacticli.sim import objects as catalogue
 
     try:
-        mod = importlib.import_module(f"tacticli.acquire.sim_{sensor}")
+        mod = importlib.import_module(f"tacticli.sim.{sensor}")
         simulate = getattr(mod, f"simulate_{sensor}")
     except (ImportError, AttributeError) as exc:
         raise InputError(

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tacticli.acquire import tsf
 from tacticli.errors import ProtocolError
+from tacticli.rig import tsf
 
 
 def crc_ccitt_false(data: bytes) -> int:

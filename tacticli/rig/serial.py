@@ -29,9 +29,9 @@ from typing import IO, Any
 
 import numpy as np
 
-from tacticli.acquire import tsf
 from tacticli.errors import InputError
 from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Trial
+from tacticli.rig import tsf
 from tacticli.yamlfile import load_yaml
 
 TRIGGERS = ("duration", "contact", "event")

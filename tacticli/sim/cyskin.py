@@ -38,16 +38,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from tacticli.acquire.objects import (
+from tacticli.errors import InputError
+from tacticli.records import CYSKIN_FRAME_HZ, Movement, Stream, Trial
+from tacticli.sim.objects import (
     SCIMECA2020_MORPHOLOGIES,
     SCIMECA2020_OBJECTS,
     CySkinObject,
     FilterMorphology,
     parse_morphology,
 )
-from tacticli.acquire.seeding import keyed_rng, seed_of
-from tacticli.errors import InputError
-from tacticli.records import CYSKIN_FRAME_HZ, Movement, Stream, Trial
+from tacticli.sim.seeding import keyed_rng, seed_of
 
 N_TAXELS = 7
 TAXEL_PITCH_MM = 7.0

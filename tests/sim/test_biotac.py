@@ -11,10 +11,10 @@ import scipy.io
 from scipy.signal import butter, sosfiltfilt
 from sklearn.naive_bayes import GaussianNB
 
-from tacticli.acquire import XU2013_OBJECTS, resolve_objects, simulate_biotac
-from tacticli.acquire.objects import load_objects_yaml
-from tacticli.acquire.sim_biotac import PRESS, STATIC
 from tacticli.errors import FormatError, InputError
+from tacticli.sim import XU2013_OBJECTS, resolve_objects, simulate_biotac
+from tacticli.sim.biotac import PRESS, STATIC
+from tacticli.sim.objects import load_objects_yaml
 from tacticli.store import read_trials, write_session
 
 RIGID = {"acrylic", "brick", "copper", "wood"}

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from tacticli.acquire import emulate as em
-from tacticli.acquire import serial as acq
-from tacticli.acquire import tsf
 from tacticli.cli.main import cli
 from tacticli.cli.serial import serial as serial_cmd
 from tacticli.errors import InputError
 from tacticli.records import Movement, Stream, Trial
+from tacticli.rig import emulate as em
+from tacticli.rig import serial as acq
+from tacticli.rig import tsf
 from tacticli.store import iter_file, read_trials, validate, write_session
 
 

@@ -12,9 +12,9 @@ from sklearn.decomposition import PCA
 from sklearn.naive_bayes import GaussianNB
 from sklearn.preprocessing import MinMaxScaler
 
-from tacticli.acquire import SCIMECA2020_OBJECTS, parse_morphology, simulate_cyskin, sinusoid_grid
-from tacticli.acquire.sim_cyskin import probe_path_mm
 from tacticli.errors import InputError
+from tacticli.sim import SCIMECA2020_OBJECTS, parse_morphology, simulate_cyskin, sinusoid_grid
+from tacticli.sim.cyskin import probe_path_mm
 from tacticli.store import read_trials, write_session
 
 STEPS = [0, 25, 50, 75]  # the published data samples a touch at t = 0, 0.5, 1.0, 1.5 s
