@@ -375,7 +375,7 @@ def test_log_likelihood_of_many_pairs_at_once_matches_scipy_and_checks_input():
 
 
 def test_log_likelihood_in_small_chunks_equals_one_chunk(monkeypatch):
-    import tacticli.beliefs as tb
+    import tacticli.beliefs.model as tb
 
     rng = np.random.default_rng(12)
     X = rng.normal(size=(200, 3))

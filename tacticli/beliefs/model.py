@@ -1,0 +1,565 @@
+"""The :class:`PairBeliefs` estimator (the model described in :mod:`tacticli.beliefs`)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.special import logsumexp
+
+from tacticli.beliefs._grouping import _Batch, _batches, _split_by, _view
+from tacticli.beliefs.covariance import COVARIANCES, estimate
+from tacticli.beliefs.densities import DENSITIES, log_density
+from tacticli.beliefs.statistics import _STATS, _Group, add_rows
+from tacticli.errors import InputError, NotFittedError
+
+_LL_CHUNK = 1 << 20  # gathered factor entries per log_likelihood chunk (8 MB)
+
+
+@dataclass(frozen=True)
+class BeliefGroup:
+    """Beliefs of all pairs sharing one feature dimension d, stacked.
+
+    ``pairs``: (P_g,) pair ids; ``index``: (P_g,) positions in ``PairBeliefs.pairs_``;
+    ``means``: (P_g, K, d); ``covariances``: (P_g, K, d, d); ``counts``: (P_g, K) trials.
+    """
+
+    n_features: int
+    pairs: tuple[str, ...]
+    index: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    counts: np.ndarray
+
+
+class PairBeliefs:
+    """Class-conditional densities per (movement, morphology) pair; see the module docstring.
+
+    Parameters: ``covariance`` in {"full", "diag", "pooled", "shrunk"}; ``shrinkage`` None
+    (Ledoit-Wolf) or a float in [0, 1] (only for "shrunk"); ``reg`` ridge relative to the pair's
+    feature scale; ``density`` "gaussian" or "student"; ``classes`` the label set and its order
+    (default: sorted labels seen in ``fit``); ``prior_kappa`` and ``prior_dof`` the NIW prior.
+    """
+
+    def __init__(
+        self,
+        covariance: str = "full",
+        shrinkage: float | None = None,
+        reg: float = 1e-6,
+        density: str = "gaussian",
+        classes: Sequence[Any] | None = None,
+        prior_kappa: float = 0.1,
+        prior_dof: float | None = None,
+    ):
+        self.covariance = covariance
+        self.shrinkage = shrinkage
+        self.reg = reg
+        self.density = density
+        self.classes = classes
+        self.prior_kappa = prior_kappa
+        self.prior_dof = prior_dof
+
+    # ------------------------------------------------------------------ params
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        return {
+            "covariance": self.covariance,
+            "shrinkage": self.shrinkage,
+            "reg": self.reg,
+            "density": self.density,
+            "classes": None if self.classes is None else list(self.classes),
+            "prior_kappa": self.prior_kappa,
+            "prior_dof": self.prior_dof,
+        }
+
+    def _check_params(self) -> None:
+        if self.covariance not in COVARIANCES:
+            raise InputError(
+                f"expected one of {COVARIANCES}, got {self.covariance!r}", field="covariance"
+            )
+        if self.density not in DENSITIES:
+            raise InputError(f"expected one of {DENSITIES}, got {self.density!r}", field="density")
+        if self.density == "student" and self.covariance not in ("full", "diag"):
+            raise InputError(
+                "density='student' works with covariance 'full' or 'diag' (its NIW prior already "
+                f"shrinks towards the pooled covariance), got {self.covariance!r}",
+                field="covariance",
+            )
+        if self.shrinkage is not None and not 0.0 <= float(self.shrinkage) <= 1.0:
+            raise InputError(
+                f"expected None or a float in [0, 1], got {self.shrinkage!r}", field="shrinkage"
+            )
+        if not (np.isfinite(self.reg) and self.reg >= 0):
+            raise InputError(f"expected a finite value >= 0, got {self.reg!r}", field="reg")
+        if not self.prior_kappa > 0:
+            raise InputError(f"expected > 0, got {self.prior_kappa!r}", field="prior_kappa")
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X: Any, y: Any, pair: Any, sample_weight: Any | None = None) -> PairBeliefs:
+        """Fit from scratch. ``X`` (N, D), ``y`` (N,), ``pair`` (N,) or one str; returns self.
+
+        ``sample_weight`` (N,) >= 0, e.g. :func:`session_weights` to forget old sessions.
+        """
+        self._check_params()
+        X, y, pairs, w = self._validate(X, y, pair, sample_weight)
+        if self.classes is not None:
+            classes = np.asarray(list(self.classes))
+            if len(np.unique(classes)) != len(classes):
+                raise InputError("class labels must be unique", field="classes")
+        else:
+            classes = np.unique(y)
+        self.classes_ = classes
+        self.n_features_in_ = X.shape[1]
+        self._pairs: list[str] = []
+        self._columns: dict[str, np.ndarray] = {}
+        self._where: dict[str, tuple[int, int]] = {}
+        self._groups: dict[int, _Group] = {}
+        self._derived: dict[int, dict[str, np.ndarray]] = {}
+        self._accumulate(X, y, pairs, w, sign=1.0)
+        return self
+
+    def partial_fit(
+        self, X: Any, y: Any, pair: Any, sample_weight: Any | None = None
+    ) -> PairBeliefs:
+        """Add trials to the current statistics (``fit`` if not fitted yet); returns self.
+
+        New pairs are allowed; labels must be in ``classes_``; ``X`` has the width used in ``fit``.
+        """
+        if not hasattr(self, "classes_"):
+            return self.fit(X, y, pair, sample_weight)
+        X, y, pairs, w = self._validate(X, y, pair, sample_weight)
+        self._accumulate(X, y, pairs, w, sign=1.0)
+        return self
+
+    def update(self, x: Any, y: Any, pair: str, weight: float = 1.0) -> PairBeliefs:
+        """Add one trial: ``x`` (D,) or (d_pair,), its class ``y`` and ``pair``; returns self."""
+        x = np.asarray(x, float).reshape(1, -1)
+        if (
+            hasattr(self, "n_features_in_")
+            and x.shape[1] != self.n_features_in_
+            and pair in self._where
+        ):
+            x = self._embed(x, pair)
+        return self.partial_fit(x, [y], [pair], [weight])
+
+    def remove(self, X: Any, y: Any, pair: Any, sample_weight: Any | None = None) -> PairBeliefs:
+        """Subtract trials added before (an exact downdate of the statistics); returns self."""
+        self._check_fitted()
+        X, y, pairs, w = self._validate(X, y, pair, sample_weight)
+        unknown = sorted(set(np.unique(pairs)) - set(self._where))
+        if unknown:
+            raise InputError(f"cannot remove trials of unknown pair(s) {unknown}", field="pair")
+        self._accumulate(X, y, pairs, w, sign=-1.0)
+        return self
+
+    def decay(self, factor: float, pairs: Iterable[str] | None = None) -> PairBeliefs:
+        """Multiply the weight of every trial seen so far by ``factor`` in (0, 1] (forgetting).
+
+        Means and covariances are unchanged; later trials then count 1/factor times more.
+        """
+        self._check_fitted()
+        if not 0.0 < factor <= 1.0:
+            raise InputError(f"expected a factor in (0, 1], got {factor!r}", field="factor")
+        targets = self._pairs if pairs is None else list(pairs)
+        touched: dict[int, list[int]] = {}
+        for p in targets:
+            g, r = self._locate(p)
+            touched.setdefault(g, []).append(r)
+        for g, rows in touched.items():
+            grp = self._groups[g]
+            for name in ("W", "S1", "S2", "T3", "T4"):
+                getattr(grp, name)[rows] *= factor
+            grp.W2[rows] *= factor * factor
+            self._refresh(g, np.asarray(rows))
+        return self
+
+    # ------------------------------------------------------------------ validation
+    def _validate(self, X: Any, y: Any, pair: Any, sample_weight: Any | None):
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X.reshape(1, -1)
+        if X.ndim != 2:
+            raise InputError(f"expected a 2-D array (N, D), got shape {X.shape}", field="X")
+        n = X.shape[0]
+        y = np.asarray(y)
+        if y.shape != (n,):
+            raise InputError(f"expected shape ({n},), got {y.shape}", field="y")
+        pairs = (
+            np.full(n, pair, dtype=object)
+            if isinstance(pair, str)
+            else np.asarray(pair, dtype=object)
+        )
+        if pairs.shape != (n,):
+            raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
+        pairs = pairs.astype(str)
+        if sample_weight is None:
+            w = np.ones(n)
+        else:
+            w = np.asarray(sample_weight, dtype=float).reshape(-1)
+            if w.shape != (n,):
+                raise InputError(f"expected shape ({n},), got {w.shape}", field="sample_weight")
+            if not np.all(np.isfinite(w) & (w >= 0)):
+                raise InputError("weights must be finite and >= 0", field="sample_weight")
+        if np.isinf(X).any():
+            raise InputError("features must be finite (NaN only as padding)", field="X")
+        if hasattr(self, "n_features_in_") and X.shape[1] != self.n_features_in_:
+            raise InputError(
+                f"expected {self.n_features_in_} columns as in fit, got {X.shape[1]}", field="X"
+            )
+        if hasattr(self, "classes_"):
+            bad = ~np.isin(y, self.classes_)
+            if bad.any():
+                raise InputError(
+                    f"label {y[bad][0]!r} is not among classes {list(self.classes_)}; "
+                    "pass classes= to fit",
+                    field="y",
+                )
+        return X, y, pairs, w
+
+    def _class_index(self, y: np.ndarray) -> np.ndarray:
+        order = np.argsort(self.classes_)
+        pos = np.searchsorted(self.classes_, y, sorter=order)
+        return order[pos]
+
+    # ------------------------------------------------------------------ statistics
+    def _accumulate(
+        self, X: np.ndarray, y: np.ndarray, pairs: np.ndarray, w: np.ndarray, sign: float
+    ) -> None:
+        k_all = self._class_index(y)
+        K = len(self.classes_)
+        # validate every pair before changing anything, then grow each group once
+        split = _split_by(pairs)
+        new: dict[int, list[str]] = {}
+        new_cols: dict[str, np.ndarray] = {}
+        for p, rows in split:
+            if p not in self._columns:
+                cols = np.flatnonzero(~np.all(np.isnan(X[rows]), axis=0))
+                if cols.size == 0:
+                    raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
+                new.setdefault(int(cols.size), []).append(p)
+                new_cols[p] = cols
+        # the used columns of every row, per width: one gather and one NaN check per width
+        cols_of = {p: new_cols[p] if p in new_cols else self._columns[p] for p, _ in split}
+        batches = []
+        for d, b in _batches(split, lambda p: int(cols_of[p].size)).items():
+            Z = X[b.rows[:, None], b.repeat(np.stack([cols_of[p] for p in b.pairs]))]
+            bad = np.isnan(Z).any(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                p = b.pair_of(i)
+                raise InputError(
+                    f"pair {p!r}: row {int(b.rows[i])} has NaN in a used column "
+                    f"(columns {cols_of[p].tolist()})",
+                    field="X",
+                )
+            batches.append((d, b, Z))
+        for d, ps in new.items():
+            grp = self._groups.setdefault(d, _Group(d, K))
+            first = grp.add_pairs(ps)
+            for i, p in enumerate(ps):
+                self._where[p] = (d, first + i)
+        for p, _ in split:
+            if p in new_cols:
+                self._columns[p] = new_cols[p]
+                self._pairs.append(p)
+        for d, b, Z in batches:  # every pair of one width in one pass
+            r_all = b.repeat([self._where[p][1] for p in b.pairs])
+            add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
+            self._refresh(d, np.unique(r_all))
+
+    # ------------------------------------------------------------------ derived densities
+    def _refresh(self, d: int, rows: np.ndarray) -> None:
+        grp = self._groups[d]
+        P = len(grp.pairs)
+        K = grp.n.shape[1]
+        der = self._derived.get(d)
+        if der is None or der["means"].shape[0] != P:
+            old = der
+            der = {
+                "means": np.zeros((P, K, d)),
+                "covs": np.zeros((P, K, d, d)),
+                "linv": np.zeros((P, K, d, d)),
+                "logdet": np.zeros((P, K)),
+                "dof": np.full((P, K), np.inf),
+            }
+            if old is not None:
+                n_old = old["means"].shape[0]
+                for key in der:
+                    der[key][:n_old] = old[key]
+            self._derived[d] = der
+        res = estimate(
+            self,
+            grp.n[rows],
+            grp.W[rows],
+            grp.W2[rows],
+            grp.shift[rows],
+            grp.S1[rows],
+            grp.S2[rows],
+            grp.T3[rows],
+            grp.T4[rows],
+        )
+        for key, val in res.items():
+            der[key][rows] = val
+
+    # ------------------------------------------------------------------ accessors
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "classes_"):
+            raise NotFittedError("PairBeliefs is not fitted yet: call fit(X, y, pair) first")
+
+    def _locate(self, pair: str) -> tuple[int, int]:
+        self._check_fitted()
+        try:
+            return self._where[str(pair)]
+        except KeyError:
+            raise InputError(
+                f"unknown pair {pair!r}; fitted pairs: {self._pairs}", field="pair"
+            ) from None
+
+    @property
+    def pairs_(self) -> np.ndarray:
+        """(P,) pair ids in the order they were first seen (sorted within one ``fit`` call)."""
+        self._check_fitted()
+        return np.asarray(self._pairs, dtype=str)
+
+    @property
+    def n_features_(self) -> np.ndarray:
+        """(P,) feature dimension d_p used by each pair."""
+        self._check_fitted()
+        return np.asarray([self._where[p][0] for p in self._pairs], dtype=int)
+
+    def _stack(self, name: str, dtype: Any = float) -> np.ndarray:
+        self._check_fitted()
+        out = np.zeros((len(self._pairs), len(self.classes_)), dtype)
+        for i, p in enumerate(self._pairs):
+            d, r = self._where[p]
+            out[i] = getattr(self._groups[d], name)[r]
+        return out
+
+    @property
+    def counts_(self) -> np.ndarray:
+        """(P, K) number of trials per pair and class."""
+        return self._stack("n", np.int64)
+
+    @property
+    def weights_(self) -> np.ndarray:
+        """(P, K) sum of trial weights per pair and class (equals counts_ without weighting)."""
+        return self._stack("W")
+
+    @property
+    def means_(self) -> list[np.ndarray]:
+        """Per pair, (K, d_p) class means (predictive means for the Student-t density)."""
+        self._check_fitted()
+        return [self.mean(p) for p in self._pairs]
+
+    @property
+    def covariances_(self) -> list[np.ndarray]:
+        """Per pair, (K, d_p, d_p) class covariances, ridge included."""
+        self._check_fitted()
+        return [self.covariance_of(p) for p in self._pairs]
+
+    def columns(self, pair: str) -> np.ndarray:
+        """Indices of the columns of X that ``pair`` uses."""
+        self._locate(pair)
+        return self._columns[str(pair)].copy()
+
+    def mean(self, pair: str) -> np.ndarray:
+        """(K, d_p) class means of ``pair``."""
+        d, r = self._locate(pair)
+        return self._derived[d]["means"][r].copy()
+
+    def covariance_of(self, pair: str) -> np.ndarray:
+        """(K, d_p, d_p) class covariances of ``pair`` (``covariance`` is the constructor param)."""
+        d, r = self._locate(pair)
+        return self._derived[d]["covs"][r].copy()
+
+    def counts(self, pair: str) -> np.ndarray:
+        """(K,) trials per class of ``pair``."""
+        d, r = self._locate(pair)
+        return self._groups[d].n[r].copy()
+
+    def groups(self, copy: bool = True) -> list[BeliefGroup]:
+        """Stacked beliefs per feature dimension, for vectorised use in :mod:`tacticli.explore`.
+
+        ``copy=False`` returns read-only views (valid until the next update), for speed.
+        """
+        self._check_fitted()
+        pos = {p: i for i, p in enumerate(self._pairs)}
+        out = []
+        for d in sorted(self._groups):
+            grp, der = self._groups[d], self._derived[d]
+            out.append(
+                BeliefGroup(
+                    n_features=d,
+                    pairs=tuple(grp.pairs),
+                    index=np.asarray([pos[p] for p in grp.pairs], dtype=int),
+                    means=_view(der["means"], copy),
+                    covariances=_view(der["covs"], copy),
+                    counts=_view(grp.n, copy),
+                )
+            )
+        return out
+
+    # ------------------------------------------------------------------ inference
+    def _embed(self, x: np.ndarray, pair: str) -> np.ndarray:
+        full = np.full((x.shape[0], self.n_features_in_), np.nan)
+        full[:, self._columns[pair]] = x
+        return full
+
+    def log_likelihood(self, X: Any, pair: Any) -> np.ndarray:
+        """(N, K) log densities log p(x_n | class k, pair_n).
+
+        ``X`` is (N, D) table rows or (N, d_p) already-selected features of one pair; ``pair`` is
+        one id or (N,) ids.
+        """
+        self._check_fitted()
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X.reshape(1, -1)
+        n = X.shape[0]
+        pairs = (
+            np.full(n, str(pair), dtype=object)
+            if isinstance(pair, str)
+            else np.asarray(pair).astype(str)
+        )
+        if pairs.shape != (n,):
+            raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
+        K = len(self.classes_)
+        out = np.empty((n, K))
+        split = _split_by(pairs)
+        where = {p: self._locate(p) for p, _ in split}
+        for d, b in _batches(split, lambda p: where[p][0]).items():  # one width at once
+            r_all = b.repeat([where[p][1] for p in b.pairs])
+            Z = self._gather(X, d, b)
+            der = self._derived[d]
+            step = max(1, _LL_CHUNK // (K * d * d))  # rows per chunk of gathered factors
+            for s0 in range(0, len(b.rows), step):
+                sl = slice(s0, s0 + step)
+                rr = r_all[sl]
+                diff = Z[sl, None, :] - der["means"][rr]
+                z = np.einsum("nkij,nkj->nki", der["linv"][rr], diff)
+                maha = np.einsum("nki,nki->nk", z, z)
+                nu = der["dof"][rr] if self.density == "student" else None
+                out[b.rows[sl]] = log_density(maha, der["logdet"][rr], d, nu)
+        return out
+
+    def _gather(self, X: np.ndarray, d: int, b: _Batch) -> np.ndarray:
+        """The used features (N, d) of a batch of pairs of width ``d``: ``X`` holds table rows
+        (N, D) or already-selected features (N, d)."""
+        if X.shape[1] == self.n_features_in_:
+            Z = X[b.rows[:, None], b.repeat(np.stack([self._columns[p] for p in b.pairs]))]
+        elif X.shape[1] == d:
+            Z = X[b.rows]
+        else:
+            raise InputError(
+                f"pair {b.pairs[0]!r}: expected {self.n_features_in_} (table) or {d} (pair) "
+                f"columns, got {X.shape[1]}",
+                field="X",
+            )
+        bad = ~np.isfinite(Z).all(axis=1)
+        if bad.any():
+            p = b.pair_of(int(np.flatnonzero(bad)[0]))
+            raise InputError(f"pair {p!r}: features in its columns must be finite", field="X")
+        return Z
+
+    def log_posterior(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
+        """(N, K) log P(class | x, pair); ``log_prior`` (K,) or (N, K), default uniform.
+
+        Chain several movements by passing the previous log posterior as ``log_prior``.
+        """
+        ll = self.log_likelihood(X, pair)
+        if log_prior is not None:
+            lp = np.asarray(log_prior, dtype=float)
+            if lp.shape not in ((ll.shape[1],), ll.shape):
+                raise InputError(
+                    f"expected shape ({ll.shape[1]},) or {ll.shape}, got {lp.shape}",
+                    field="log_prior",
+                )
+            ll = ll + lp
+        return ll - logsumexp(ll, axis=1, keepdims=True)
+
+    def predict_proba(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
+        """(N, K) posterior probabilities over ``classes_``."""
+        return np.exp(self.log_posterior(X, pair, log_prior))
+
+    def predict(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
+        """(N,) most probable class labels."""
+        return self.classes_[np.argmax(self.log_posterior(X, pair, log_prior), axis=1)]
+
+    def sample(self, pair: str, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(K, n, d_p) draws from each class density of ``pair`` (Gaussian or Student-t)."""
+        d, r = self._locate(pair)
+        der = self._derived[d]
+        L = np.linalg.inv(der["linv"][r])  # (K, d, d) lower factor of the shape matrix
+        z = rng.standard_normal((L.shape[0], n, d))
+        x = np.einsum("kij,knj->kni", L, z)
+        if self.density == "student":
+            nu = der["dof"][r][:, None]
+            x = x / np.sqrt(rng.chisquare(nu, size=(L.shape[0], n)) / nu)[..., None]
+        return der["means"][r][:, None, :] + x
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dict (lists of floats) of parameters and sufficient statistics."""
+        self._check_fitted()
+        pairs = []
+        for p in self._pairs:
+            d, r = self._where[p]
+            grp = self._groups[d]
+            entry: dict[str, Any] = {"pair": p, "columns": self._columns[p].tolist()}
+            for name in _STATS:
+                entry[name] = getattr(grp, name)[r].tolist()
+            pairs.append(entry)
+        return {
+            "type": "PairBeliefs",
+            "version": 1,
+            "params": self.get_params(),
+            "classes": self.classes_.tolist(),
+            "n_features_in": int(self.n_features_in_),
+            "pairs": pairs,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> PairBeliefs:
+        """Inverse of :meth:`to_dict`; the result predicts exactly as the original."""
+        if data.get("type") != "PairBeliefs":
+            raise InputError(f"expected type 'PairBeliefs', got {data.get('type')!r}", field="type")
+        try:
+            self = cls(**dict(data["params"]))
+            self._check_params()
+            self.classes_ = np.asarray(data["classes"])
+            self.n_features_in_ = int(data["n_features_in"])
+            self._pairs, self._columns, self._where, self._groups, self._derived = (
+                [],
+                {},
+                {},
+                {},
+                {},
+            )
+            K = len(self.classes_)
+            entries = [
+                (str(e["pair"]), np.asarray(e["columns"], dtype=int), e) for e in data["pairs"]
+            ]
+            by_d: dict[int, list[str]] = {}
+            for p, cols, _ in entries:
+                by_d.setdefault(int(cols.size), []).append(p)
+            for d, ps in by_d.items():
+                first = self._groups.setdefault(d, _Group(d, K)).add_pairs(ps)
+                self._where.update({p: (d, first + i) for i, p in enumerate(ps)})
+            for p, cols, entry in entries:
+                d, r = self._where[p]
+                grp = self._groups[d]
+                for name in _STATS:
+                    arr = getattr(grp, name)
+                    arr[r] = np.asarray(entry[name], dtype=arr.dtype).reshape(arr.shape[1:])
+                self._columns[p] = cols
+                self._pairs.append(p)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"malformed beliefs: {exc}", field="pairs") from None
+        for d, grp in self._groups.items():
+            self._refresh(d, np.arange(len(grp.pairs)))
+        return self
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"PairBeliefs({params})"

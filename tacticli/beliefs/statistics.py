@@ -1,0 +1,90 @@
+"""Sufficient statistics per (pair, class), stored per feature dimension.
+
+Per (pair, class): trial count ``n``, weight sums ``W = Σw`` and ``W2 = Σw²``, and weighted
+moments of ``u = x - c`` about a fixed shift ``c``: ``S1 = Σw u``, ``S2 = Σw u uᵀ``,
+``T3 = Σw |u|² u``, ``T4 = Σw |u|⁴``. All are sums, so adding and removing trials is exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tacticli.errors import InputError
+
+_STATS = ("n", "W", "W2", "shift", "S1", "S2", "T3", "T4")
+
+
+class _Group:
+    """Mutable per-dimension storage: sufficient statistics plus derived densities."""
+
+    def __init__(self, d: int, k: int):
+        self.d = d
+        self.pairs: list[str] = []
+        self.n = np.zeros((0, k), np.int64)
+        self.W = np.zeros((0, k))
+        self.W2 = np.zeros((0, k))
+        self.shift = np.zeros((0, k, d))
+        self.S1 = np.zeros((0, k, d))
+        self.S2 = np.zeros((0, k, d, d))
+        self.T3 = np.zeros((0, k, d))
+        self.T4 = np.zeros((0, k))
+
+    def add_pairs(self, pairs: list[str]) -> int:
+        """Append empty statistics for ``pairs``; returns the row of the first."""
+        first = len(self.pairs)
+        self.pairs.extend(pairs)
+        for name in _STATS:
+            a = getattr(self, name)
+            grow = np.zeros((len(pairs), *a.shape[1:]), a.dtype)
+            setattr(self, name, np.concatenate([a, grow]))
+        return first
+
+
+def add_rows(
+    grp: _Group, r: np.ndarray, Z: np.ndarray, k: np.ndarray, w: np.ndarray, sign: float
+) -> None:
+    """Add (sign +1) or remove (-1) rows ``Z`` (N, d) of classes ``k`` to group rows ``r``.
+
+    Sums per (pair, class) over contiguous runs of rows sorted by that key: one pass for
+    every pair, and no BLAS (tiny products under a threaded BLAS on a busy machine cost far
+    more than they compute). Within a run rows keep their order, so the sums are the same
+    numbers whether pairs come together or one at a time.
+    """
+    K = grp.n.shape[1]
+    key = r * K + k
+    order = np.argsort(key, kind="stable")
+    key, r, k, Z, w = key[order], r[order], k[order], Z[order], w[order]
+    ukey, starts, cnt = np.unique(key, return_index=True, return_counts=True)
+    rr, cls = np.divmod(ukey, K)
+    new = grp.n[rr, cls] == 0
+    if sign < 0 and new.any():
+        p = grp.pairs[int(rr[new][0])]
+        raise InputError(f"pair {p!r}: cannot remove trials of a class it has none of", field="y")
+    if new.any():
+        # the shift only has to be near the data; the first chunk's class mean is
+        mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
+        grp.shift[rr[new], cls[new]] = mean
+    u = Z - grp.shift[r, k]
+    uu = np.einsum("ni,ni->n", u, u)
+    sw = sign * w
+    wu = sw[:, None] * u
+    d = Z.shape[1]
+    grp.n[rr, cls] += (sign * cnt).astype(np.int64)
+    grp.W[rr, cls] += np.add.reduceat(sw, starts)
+    grp.W2[rr, cls] += np.add.reduceat(sw * w, starts)
+    grp.S1[rr, cls] += np.add.reduceat(wu, starts, axis=0)
+    outer = (wu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
+    grp.S2[rr, cls] += np.add.reduceat(outer, starts, axis=0).reshape(-1, d, d)
+    grp.T3[rr, cls] += np.add.reduceat(uu[:, None] * wu, starts, axis=0)
+    grp.T4[rr, cls] += np.add.reduceat(sw * uu * uu, starts)
+    rows = np.unique(rr)
+    scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
+    bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
+    if bad.any():
+        p = grp.pairs[int(rows[bad][0])]
+        raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
+    empty = grp.n[rows] == 0
+    if empty.any():  # exact zeros, not rounding residue, once a class has no trials left
+        er, ec = np.nonzero(empty)
+        for name in ("W", "W2", "shift", "S1", "S2", "T3", "T4"):
+            getattr(grp, name)[rows[er], ec] = 0.0
