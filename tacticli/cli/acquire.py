@@ -101,7 +101,8 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 )
 @click.option("--repeats", type=click.IntRange(min=1), default=10, show_default=True,
               help="Touches per object and pair.")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @click.option("--morphologies", default="0mm,3mm,5mm", show_default=True,
               help="0mm (flat2mm), 3mm (cone3mm), 5mm (cone5mm), or any <h>mm.")  # fmt: skip
 @_grid_option("Ax", "-2.5,0,2.5", "amplitude (mm)")
@@ -183,7 +184,8 @@ def sim_cyskin(
               help="Days; baselines and the room drift between them.")  # fmt: skip
 @click.option("--movements", default="press,slide,static", show_default=True,
               help="Subset of press, slide, static.")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @json_option
 @viz_options
 def sim_biotac(

@@ -61,8 +61,20 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     type=click.Path(dir_okay=False),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
-@click.option("--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True)
-@click.option("--density", type=click.Choice(DENSITIES), default="gaussian", show_default=True)
+@click.option(
+    "--covariance",
+    type=click.Choice(COVARIANCES),
+    default="full",
+    show_default=True,
+    help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
+)
+@click.option(
+    "--density",
+    type=click.Choice(DENSITIES),
+    default="gaussian",
+    show_default=True,
+    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
+)
 @click.option(
     "--shrinkage",
     type=click.FloatRange(0, 1),

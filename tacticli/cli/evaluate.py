@@ -58,9 +58,14 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
     type=click.Choice(["full", "diag", "pooled", "shrunk"]),
     default="full",
     show_default=True,
+    help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
 )
 @click.option(
-    "--density", type=click.Choice(["gaussian", "student"]), default="gaussian", show_default=True
+    "--density",
+    type=click.Choice(["gaussian", "student"]),
+    default="gaussian",
+    show_default=True,
+    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
 )
 @click.option(
     "--max-combinations",

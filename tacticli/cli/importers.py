@@ -84,7 +84,12 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
 )
-@click.option("--sensor", required=True, type=click.Choice(["biotac", "cyskin"]))
+@click.option(
+    "--sensor",
+    required=True,
+    type=click.Choice(["biotac", "cyskin"]),
+    help="Sensor that wrote the logs (sets the expected columns).",
+)
 @click.option(
     "--labels",
     default=None,

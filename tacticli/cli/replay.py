@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -52,12 +53,43 @@ def _parallel_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return f
 
 
+def _runs_option(default: int) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``--runs N`` (replays per policy, each on its own seed spawned from ``--seed``); the old
+    ``--seeds`` still works but is hidden: beside ``--seed`` it read as a seed, not a count."""
+
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(f)
+        def wrapper(*args: Any, runs: int, seeds_alias: int | None, **kw: Any) -> Any:
+            return f(*args, seeds=runs if seeds_alias is None else seeds_alias, **kw)
+
+        wrapper = click.option(
+            "--seeds", "seeds_alias", type=click.IntRange(1), default=None, hidden=True
+        )(wrapper)
+        return click.option(
+            "--runs",
+            type=click.IntRange(1),
+            default=default,
+            show_default=True,
+            help="Replays per policy, each on its own seed drawn from --seed.",
+        )(wrapper)
+
+    return decorate
+
+
 def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
-        "--density", type=click.Choice(DENSITIES), default="gaussian", show_default=True
+        "--density",
+        type=click.Choice(DENSITIES),
+        default="gaussian",
+        show_default=True,
+        help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
     )(f)
     f = click.option(
-        "--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True
+        "--covariance",
+        type=click.Choice(COVARIANCES),
+        default="full",
+        show_default=True,
+        help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
     )(f)
     return f
 
@@ -123,9 +155,9 @@ def replay() -> None:
     """Replay explorations offline on recorded trials and compare policies over seeds.
 
     \b
-    tacticli replay coopt scimeca.features.parquet --task texture --seeds 50 -o texture.json
-    tacticli replay identify xu.features.parquet --train-session 1 --correct-session 2 \\
-        --test-session 3
+    tacticli replay coopt scimeca.features.parquet --task texture --runs 50 -o texture.json
+    tacticli replay identify xu.features.parquet --train-session day1 --correct-session day2 \\
+        --test-session day3
     """
 
 
@@ -145,10 +177,14 @@ def replay() -> None:
     type=click.Choice(COOPT_POLICIES),
     help="Policy to replay; repeatable (default: bayes and systematic).",
 )
+@_runs_option(50)
 @click.option(
-    "--seeds", type=click.IntRange(1), default=50, show_default=True, help="Replays per policy."
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Root seed: each run's seed is spawned from it (numpy SeedSequence).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Root seed (SeedSequence).")
 @click.option(
     "--iterations",
     type=click.IntRange(0),
@@ -222,7 +258,7 @@ def coopt(
 
     \b
     tacticli replay coopt scimeca.features.parquet --task texture \\
-        --policy bayes --policy systematic --policy random --seeds 50 --jobs 2 -o texture.json
+        --policy bayes --policy systematic --policy random --runs 50 --jobs 2 -o texture.json
     """
     _check_output(output)
     check_settings(jobs, backend, scheduler)
@@ -384,9 +420,21 @@ def coopt(
 @click.option(
     "--no-uncorrected", is_flag=True, help="Skip the validation on the memory before correction."
 )
-@click.option("--info-samples", type=click.IntRange(1), default=64, show_default=True)
-@click.option("--seeds", type=click.IntRange(1), default=10, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--info-samples",
+    type=click.IntRange(1),
+    default=64,
+    show_default=True,
+    help="Monte Carlo draws per class for the infogain policy.",
+)
+@_runs_option(10)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Root seed: each run's seed is spawned from it (numpy SeedSequence).",
+)
 @_model_options
 @_parallel_options
 @_output_options
@@ -429,8 +477,9 @@ def identify(
 
     \b
     tacticli replay identify xu.features.parquet --policy bayes --policy random \\
-        --threshold 0.98 --train-session 1 --correct-session 2 --test-session 3
-    tacticli replay identify xu.features.parquet ... --backend dask --scheduler tcp://10.0.0.5:8786
+        --threshold 0.98 --train-session day1 --correct-session day2 --test-session day3
+    tacticli replay identify xu.features.parquet --train-session day1 --test-session day3 \\
+        --backend dask --scheduler tcp://scheduler.example:8786
     """
     _check_output(output)
     check_settings(jobs, backend, scheduler)

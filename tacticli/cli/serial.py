@@ -70,6 +70,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     type=click.Choice(["duration", "contact", "event"]),
     default="duration",
     show_default=True,
+    help="When a trial starts: at once (duration), at contact onset, or on the rig's start event.",
 )
 @click.option(
     "--duration",
@@ -104,7 +105,12 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     "--trigger-sensor", type=int, help="Finger/module whose signal triggers (default: first seen)."
 )
 @click.option(
-    "--format", "fmt", type=click.Choice(["tsf", "csv"]), default="tsf", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(["tsf", "csv"]),
+    default="tsf",
+    show_default=True,
+    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
 )
 @click.option(
     "--prompt/--no-prompt", default=None, help="Ask before each trial (default: with --plan)."
@@ -217,7 +223,13 @@ def serial(
     show_default=True,
     help="`pty` (prints its path), a device or a pyserial URL.",
 )
-@click.option("--baud", default=921600, show_default=True)
+@click.option(
+    "--baud",
+    type=click.IntRange(min=1),
+    default=921600,
+    show_default=True,
+    help="Baud rate (ignored by ptys).",
+)
 @click.option(
     "--speed", default="1", show_default=True, help="Times the real rate, or `max` (unpaced)."
 )
@@ -231,7 +243,12 @@ def serial(
     "--seed", type=int, default=0, show_default=True, help="Seed of the simulation and the faults."
 )
 @click.option(
-    "--format", "fmt", type=click.Choice(["tsf", "csv"]), default="tsf", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(["tsf", "csv"]),
+    default="tsf",
+    show_default=True,
+    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
 )
 @click.option("--raw-spi", is_flag=True, help="Send BioTac frames as raw SPI words (type 0x02).")
 @click.option(
@@ -245,7 +262,14 @@ def serial(
     show_default=True,
     help="Seconds of rest frames before each trial.",
 )
-@click.option("--gap", "gap_s", type=click.FloatRange(min=0), default=0.2, show_default=True)
+@click.option(
+    "--gap",
+    "gap_s",
+    type=click.FloatRange(min=0),
+    default=0.2,
+    show_default=True,
+    help="Seconds of silence after each trial.",
+)
 @click.option(
     "--junk-rate",
     type=click.FloatRange(0, 1),
@@ -258,10 +282,28 @@ def serial(
 @click.option(
     "--drop-rate", type=click.FloatRange(0, 1), default=0.0, help="Dropped frames, per frame."
 )
-@click.option("--junk-max", type=click.IntRange(min=1), default=32, show_default=True)
+@click.option(
+    "--junk-max",
+    type=click.IntRange(min=1),
+    default=32,
+    show_default=True,
+    help="Most junk bytes inserted at once (with --junk-rate).",
+)
 @click.option("--fault-events", is_flag=True, help="Let faults hit event frames too.")
-@click.option("--seq-start", type=click.IntRange(0, 65535), default=0, show_default=True)
-@click.option("--device-start-us", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option(
+    "--seq-start",
+    type=click.IntRange(0, 65535),
+    default=0,
+    show_default=True,
+    help="First frame sequence number (it wraps at 65535).",
+)
+@click.option(
+    "--device-start-us",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Device clock at the first frame, in µs.",
+)
 @click.option(
     "--wait/--no-wait",
     default=True,

@@ -166,8 +166,22 @@ def rerun_executable() -> list[str]:
     return [found]
 
 
+def has_display() -> bool:
+    """Whether a native window can open: always on macOS and Windows, on Linux only under X11
+    or Wayland (the viewer otherwise dies with a winit ``EventLoopError``)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def require_display(what: str, hint: str) -> None:
+    if not has_display():
+        raise InputError(f"no display (DISPLAY is not set) for {what}: {hint}")
+
+
 def spawn_viewer(port: int = 9876) -> None:
     """Start a native viewer listening on ``port`` (rerun's own spawn, without a recording)."""
+    require_display("--spawn", "save with --rrd PATH, then `tacticli view PATH --web`")
     rr.spawn(port=port, connect=False)
 
 
@@ -230,4 +244,5 @@ def view_file(paths: Sequence[str | os.PathLike[str]]) -> int:
     for p in paths:
         if not Path(p).is_file():
             raise InputError("no such .rrd file", path=p)
+    require_display("the native viewer", f"use `tacticli view {Path(paths[0]).name} --web`")
     return subprocess.call([*rerun_executable(), *map(str, paths)])

@@ -224,3 +224,15 @@ def test_bad_input_is_one_line_naming_file_and_field(tables, args, message):
     assert res.exit_code == 2, res.output
     assert res.stderr.strip().startswith("error:") and message in res.stderr
     assert "Traceback" not in res.output
+
+
+def test_runs_counts_replays_and_the_old_seeds_name_still_works(tables):
+    def runs(*opt):
+        res = invoke(
+            "replay", "coopt", tables["coopt"], "--task", "kind", "--iterations", 2, *opt, "--json"
+        )
+        assert res.exit_code == 0, res.output
+        return json.loads(res.stdout)["summary"]
+
+    new, old = runs("--runs", 2), runs("--seeds", 2)
+    assert {r["seeds"] for r in new} == {2} and new == old  # two runs of each policy

@@ -162,3 +162,19 @@ def test_view_web_serves_until_stopped(tmp_path: Path, cyskin_file: Path) -> Non
         proc.wait(timeout=20)
     time.sleep(0.5)
     assert _listening(web) == [] and _listening(grpc) == []  # the server went with it
+
+
+def test_view_without_a_display_points_at_web(
+    tmp_path: Path, cyskin_file: Path, monkeypatch
+) -> None:
+    rrd = tmp_path / "raw.rrd"
+    assert CliRunner().invoke(cli, ["info", str(cyskin_file), "--rrd", str(rrd)]).exit_code == 0
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    r = CliRunner().invoke(cli, ["view", str(rrd)])
+    assert r.exit_code != 0 and "Traceback" not in r.output
+    (line,) = r.output.strip().splitlines()
+    assert "no display" in line and "tacticli view raw.rrd --web" in line
+    r = CliRunner().invoke(cli, ["info", str(cyskin_file), "--spawn"])
+    assert r.exit_code != 0 and "no display" in r.output and "--web" in r.output
