@@ -66,7 +66,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     type=click.Choice(COVARIANCES),
     default="full",
     show_default=True,
-    help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
+    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
 )
 @click.option(
     "--density",

@@ -58,7 +58,7 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
     type=click.Choice(["full", "diag", "pooled", "shrunk"]),
     default="full",
     show_default=True,
-    help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
+    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
 )
 @click.option(
     "--density",

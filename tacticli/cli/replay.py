@@ -89,7 +89,7 @@ def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
         type=click.Choice(COVARIANCES),
         default="full",
         show_default=True,
-        help="Class covariance: full, diag (independent features), pooled (one shared by all classes), shrunk (Ledoit-Wolf).",
+        help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
     )(f)
     return f
 

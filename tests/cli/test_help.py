@@ -1,4 +1,4 @@
-"""Every command explains itself: help on every option, and its examples run on what tacticli writes."""
+"""Every command explains itself: help on every option, examples on what tacticli writes."""
 
 from __future__ import annotations
 
