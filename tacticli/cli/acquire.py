@@ -76,7 +76,7 @@ def _report(rows: list[dict[str, Any]], as_json: bool) -> None:
 
 
 def _run(sensor: str, total: int, as_json: bool, viz: VizTarget, **kwargs: Any) -> None:
-    from tacticli.acquire import record_simulation
+    from tacticli.sim import record_simulation
 
     with progress(range(total), length=total, label=f"simulating {sensor}") as bar:
         rows = record_simulation(sensor, on_trial=lambda: bar.update(1), **kwargs)
@@ -101,7 +101,8 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 )
 @click.option("--repeats", type=click.IntRange(min=1), default=10, show_default=True,
               help="Touches per object and pair.")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @click.option("--morphologies", default="0mm,3mm,5mm", show_default=True,
               help="0mm (flat2mm), 3mm (cone3mm), 5mm (cone5mm), or any <h>mm.")  # fmt: skip
 @_grid_option("Ax", "-2.5,0,2.5", "amplitude (mm)")
@@ -142,7 +143,7 @@ def sim_cyskin(
     tacticli acquire sim cyskin -o cyskin-sim.mcap --repeats 10 --seed 0
     tacticli acquire sim cyskin -o small.mcap --morphologies 0mm,3mm --Ax=-2.5,2.5 --Ay 0
     """
-    from tacticli.acquire import parse_morphology, resolve_objects, sinusoid_grid
+    from tacticli.sim import parse_morphology, resolve_objects, sinusoid_grid
 
     objs = resolve_objects(objects, "cyskin")
     axes = {"Ax": Ax, "Ay": Ay, "Az": Az, "wx": wx, "wy": wy, "wz": wz}
@@ -183,7 +184,8 @@ def sim_cyskin(
               help="Days; baselines and the room drift between them.")  # fmt: skip
 @click.option("--movements", default="press,slide,static", show_default=True,
               help="Subset of press, slide, static.")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @json_option
 @viz_options
 def sim_biotac(
@@ -202,7 +204,7 @@ def sim_biotac(
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
     """
-    from tacticli.acquire import resolve_objects, xu_movements
+    from tacticli.sim import resolve_objects, xu_movements
 
     objs = resolve_objects(objects, "biotac")
     movs = xu_movements(movements.split(","), field="--movements")
