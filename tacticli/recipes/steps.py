@@ -177,9 +177,9 @@ def _trials_of(ctx: RunContext, step: Step) -> list[Trial]:
     if isinstance(value, Trials):
         return list(value.trials)
     if isinstance(value, Path):
-        from tacticli.store import read_trials
+        from tacticli.store.cache import read_cached
 
-        return read_trials(value)
+        return read_cached(value)
     raise RecipeError(
         f"{step.mark}: {step.id}.input: expected trials (an acquire/import step "
         f"or an MCAP file), got a {type(value).__name__} step"

@@ -551,9 +551,9 @@ def expected_lost(frames: Sequence[WireFrame], faulted: dict[int, str]) -> int:
 
 def trials_from_file(path: str, **filters: Any) -> Iterator[Trial]:
     """A recorded session (MCAP file or folder) as a trial source."""
-    from tacticli.store import iter_trials
+    from tacticli.store.cache import read_cached
 
-    yield from iter_trials(path, **filters)
+    yield from read_cached(path, **filters)
 
 
 def simulated_trials(
