@@ -25,13 +25,14 @@ def _report(summary: ImportSummary, as_json: bool, viz: VizTarget, output: Path)
 
 @click.group("import")
 def import_group() -> None:
-    """Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV) into MCAP sessions.
+    """Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV, ROS bags) into MCAP.
 
     \b
     tacticli import scimeca ../shared/datasets/scimeca2020/experiment_1 -o scimeca-exp1.mcap
     tacticli import phac ../shared/datasets/phac2-hold -o phac2-hold.mcap
     tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
         --labels '{object}/{object}_{trial}_bio.csv' -o slides.mcap
+    tacticli import rosbag shadow_run.bag -o run.mcap --object mug --movement grasp
     """
 
 
@@ -164,4 +165,96 @@ def csv_(
         stream=stream,
         delimiter=delimiter,
     )
+    _report(summary, as_json, viz, output)
+
+
+@import_group.command("rosbag")
+@click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+)
+@click.option(
+    "--topic",
+    "topics",
+    multiple=True,
+    help="Read only this topic (repeatable; default: every topic of a known type).",
+)
+@click.option(
+    "--map",
+    "maps",
+    multiple=True,
+    help="TOPIC=STREAM[:ATTR[:UNIT]]: a generic numeric field as cyskin/<m> taxels or "
+    "robot/<name> displacement, e.g. '/skin=cyskin/0:data' (repeatable).",
+)
+@click.option("--object", "object_", default=None, help="Object of every trial (if no labels).")
+@click.option("--movement", default=None, help="Movement id of every trial (if no labels).")
+@click.option("--morphology", default=None, help="Morphology id (if no labels; default none).")
+@click.option("--session", default=None, help="Session name (default: each bag's name).")
+@click.option(
+    "--labels-from",
+    default=None,
+    help="A std_msgs/String topic whose JSON (or key=value,...) messages start trials.",
+)
+@click.option(
+    "--trial-gap",
+    type=click.FloatRange(min=0.0, min_open=True, max=3600.0),
+    default=None,
+    help="Split trials where no BioTac is in contact for this many seconds.",
+)
+@click.option(
+    "--contact-threshold",
+    type=click.FloatRange(min=0.0, min_open=True, max=4095.0),
+    default=10.0,
+    show_default=True,
+    help="PDC counts above baseline that mean contact (with --trial-gap).",
+)
+@json_option
+@viz_options
+def rosbag(
+    bags: tuple[Path, ...],
+    output: Path,
+    topics: tuple[str, ...],
+    maps: tuple[str, ...],
+    object_: str | None,
+    movement: str | None,
+    morphology: str | None,
+    session: str | None,
+    labels_from: str | None,
+    trial_gap: float | None,
+    contact_threshold: float,
+    as_json: bool,
+    viz: VizTarget,
+) -> None:
+    """ROS 1 .bag files or ROS 2 bag folders (sqlite3 or mcap): BioTacHand, BiotacAll
+    (Shadow hand, BioTac SP), JointState, and any numeric field with --map.
+
+    Unplugged fingers (constant or out-of-range values) are reported and left out.
+
+    \b
+    tacticli import rosbag shadow_run.bag -o run.mcap --topic /rh/tactile --object mug \\
+        --movement grasp
+    tacticli import rosbag rosbag2_dir/ -o run.mcap --labels-from /experiment/labels
+    """
+    from tacticli.importers.rosbag import TopicMap, import_rosbag
+
+    summary, report = import_rosbag(
+        bags,
+        output,
+        progress=progress,
+        topics=topics or None,
+        maps=[TopicMap.parse(m) for m in maps],
+        object=object_,
+        movement=movement,
+        morphology=morphology,
+        session=session,
+        labels_from=labels_from,
+        trial_gap_s=trial_gap,
+        contact_threshold=contact_threshold,
+    )
+    for line in report.warnings():
+        click.echo(f"warning: {line}", err=True)
+    if as_json:
+        viz.log("import", "tacticli.viz.raw:log_dataset", output)
+        echo_json({**summary.as_dict(), "topics": report.topics, "left_out": report.unplugged})
+        return
     _report(summary, as_json, viz, output)

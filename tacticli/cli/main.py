@@ -42,7 +42,12 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "import": (
         "tacticli.cli.importers",
         "import_group",
-        "Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV) into MCAP sessions.",
+        "Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV, ROS bags) into MCAP.",
+    ),
+    "export": (
+        "tacticli.cli.export",
+        "export",
+        "Write a session in another tool's format (a ROS 2 bag that ros2 bag play reads).",
     ),
     "datasets": (
         "tacticli.cli.datasets",
