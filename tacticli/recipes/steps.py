@@ -178,9 +178,9 @@ def _trials_of(ctx: RunContext, step: Step) -> list[Trial]:
     if isinstance(value, Trials):
         return list(value.trials)
     if isinstance(value, Path):
-        from tacticli.store import read_trials
+        from tacticli.store.cache import read_cached
 
-        return read_trials(value)
+        return read_cached(value)
     raise RecipeError(
         f"{step.mark}: {step.id}.input: expected trials (an acquire/import step "
         f"or an MCAP file), got a {type(value).__name__} step"
@@ -269,13 +269,13 @@ _COMMON = {"output": Option("path", help="file to write in the output folder", w
 
 
 def _run_acquire(ctx: RunContext, step: Step) -> Trials:
-    from tacticli.acquire import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
+    from tacticli.sim import resolve_objects, simulate_biotac, simulate_cyskin, xu_movements
 
     rig = ctx.param(step, "rig")
     seed = ctx.param(step, "seed")
     objects = resolve_objects(ctx.param(step, "objects"), rig)
     if rig == "cyskin":
-        from tacticli.acquire import sinusoid_grid
+        from tacticli.sim import sinusoid_grid
 
         grid = {k: ctx.param(step, k) for k in ("Ax", "Ay", "Az", "wx", "wy", "wz")}
         morph = ctx.param(step, "morphologies")
