@@ -7,8 +7,10 @@ per SIMD lane in registers.
 
 Why generated source: LLVM vectorises the loop over lanes only when its body is straight-line
 code, so each dimension d gets its own unrolled LDLᵀ elimination, written to
-``<cache_dir>/kernels`` and compiled once by numba (``cache=True`` keeps the machine code on disk
-beside it). Lanes are blocks of :data:`LANES` pairs; every (i, j) block is first copied into one
+``<cache_dir>/kernels`` and compiled once by numba, which keeps the machine code on disk beside it
+(numba's cache files are pickles: the folder must be this user's alone, and only files tacticli
+recorded writing are loaded, see :func:`_kernel_folder` and :func:`_prune`).
+Lanes are blocks of :data:`LANES` pairs; every (i, j) block is first copied into one
 scratch buffer, so all loads and stores of the hot loop sit at constant offsets from one pointer
 and LLVM needs no run-time alias checks (with dozens of pointers it gives up vectorising).
 
@@ -17,10 +19,12 @@ Set ``TACTICLI_NUMBA=0`` to force the numpy path.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
 import itertools
+import json
 import os
 import sys
 import tempfile
@@ -28,12 +32,13 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
-from tacticli.errors import InputError
+from tacticli.errors import InputError, TacticliError
 from tacticli.fileio import write_atomic
-from tacticli.paths import cache_dir
+from tacticli.paths import cache_dir, private_dir
 
 LANES = 16  # pairs per SIMD block (fastest of 16/32/64/256 for d = 8 on AVX2 and AVX-512)
 MAX_DIM = 12  # larger d: compile time grows as d³ and numpy's per-op cost is amortised anyway
@@ -48,6 +53,7 @@ NUMPY_S_DIAG = 12.8e-9  # x d
 _loaded: set[tuple[int, bool]] = set()  # kernels imported into this process
 _spent = {"s": 0.0}  # estimated numpy seconds of confusion work, while no kernel was loaded
 _broken: dict[str, str | None] = {"why": None}  # set when a kernel failed to build
+_pending: dict[str, Path] = {}  # kernel modules whose cache files are not yet recorded
 
 
 def threads() -> int:
@@ -151,7 +157,7 @@ def source(d: int, diag: bool = False, lanes: int = LANES) -> str:
         "from numba import njit",
         "",
         "",
-        '@njit(cache=True, nogil=True, error_model="numpy")',
+        '@njit(nogil=True, error_model="numpy")',
         "def pair_bc(m, S, rq, E, F, nw):",
         "    nblk, K = m.shape[0], m.shape[1]",
         "    for blk in range(nblk):",
@@ -200,7 +206,7 @@ def source(d: int, diag: bool = False, lanes: int = LANES) -> str:
         "    return bad",
         "",
         "",
-        '@njit(cache=True, nogil=True, error_model="numpy")',
+        '@njit(nogil=True, error_model="numpy")',
         "def own_det(S, do, mo, nw):",
         "    nblk, K = S.shape[0], S.shape[1]",
         "    S = S.ravel()",
@@ -220,7 +226,7 @@ def source(d: int, diag: bool = False, lanes: int = LANES) -> str:
         f"            mo[n * {W} + b] = buf[{(T + 1) * W} + b]",
         "",
         "",
-        "@njit(cache=True, nogil=True)",
+        "@njit(nogil=True)",
         "def pack(S, rows, cols, out, nw):",
         "    P = S.shape[0]",
         "    nblk, K, T = out.shape[0], out.shape[1], out.shape[2]",
@@ -236,7 +242,7 @@ def source(d: int, diag: bool = False, lanes: int = LANES) -> str:
         "                        out[blk, k, t, b] = 1.0 if r == c else 0.0",
         "",
         "",
-        "@njit(cache=True, nogil=True)",
+        "@njit(nogil=True)",
         "def pack_means(m, out, nw):",
         "    P = m.shape[0]",
         "    nblk, K, d = out.shape[0], out.shape[1], out.shape[2]",
@@ -253,11 +259,113 @@ def source(d: int, diag: bool = False, lanes: int = LANES) -> str:
 
 def _write_once(path: Path, text: str) -> None:
     # never rewrite an existing file: numba's disk cache is keyed on its modification time
-    if path.exists() and path.read_text() == text:
+    if path.is_file() and not path.is_symlink() and path.read_text() == text:
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
     # atomic: parallel workers never import a half-written file
     write_atomic(path, lambda fh: fh.write(text), binary=False)
+
+
+def _kernel_folder() -> Path | None:
+    """The per-user folder for kernel sources and numba's cache, or None (no disk cache).
+
+    ``$TACTICLI_CACHE/kernels``, else ``<tmp>/tacticli-<uid>``; each is used only if this user
+    owns it and nobody else may write to it (:func:`tacticli.paths.private_dir`), with the same
+    check on its ``__pycache__``: numba's cache files are pickles, so whoever can write them can
+    run code in tacticli's process.
+    """
+    user = getattr(os, "getuid", lambda: "user")()
+    problems = []
+    for folder in (cache_dir() / "kernels", Path(tempfile.gettempdir()) / f"tacticli-{user}"):
+        try:
+            private_dir(folder)
+            private_dir(folder / "__pycache__")
+            return folder
+        except TacticliError as exc:
+            problems.append(str(exc))
+    warnings.warn(
+        "tacticli: no private folder for compiled kernels (" + "; ".join(problems) + "); "
+        "compiling in memory, without a disk cache",
+        RuntimeWarning,
+        3,
+    )
+    return None
+
+
+def _manifest(folder: Path, name: str) -> Path:
+    return folder / f"{name}.trusted.json"
+
+
+def _cache_files(folder: Path, name: str) -> list[Path]:
+    return sorted((folder / "__pycache__").glob(f"{name}.*"))
+
+
+def _prune(folder: Path, name: str) -> None:
+    """Delete the numba cache files of ``name`` that tacticli did not record writing."""
+    try:
+        trusted = json.loads(_manifest(folder, name).read_text())
+        if not isinstance(trusted, dict):
+            trusted = {}
+    except (OSError, ValueError):
+        trusted = {}
+    removed = 0
+    for f in _cache_files(folder, name):
+        ok = f.is_file() and not f.is_symlink() and trusted.get(f.name) == _digest(f)
+        if not ok:
+            f.unlink(missing_ok=True)
+            removed += 1
+    if removed:
+        warnings.warn(
+            f"tacticli: removed {removed} compiled-kernel cache file(s) in {folder} that "
+            "tacticli did not write; recompiling",
+            RuntimeWarning,
+            3,
+        )
+
+
+def _record(folder: Path, name: str) -> None:
+    """Remember the numba cache files of ``name`` as tacticli's own (after numba wrote them)."""
+    doc = {f.name: _digest(f) for f in _cache_files(folder, name) if f.is_file()}
+    text = json.dumps(doc, indent=1, sort_keys=True)
+    with contextlib.suppress(OSError):
+        write_atomic(_manifest(folder, name), lambda fh: fh.write(text), binary=False)
+
+
+def _digest(path: Path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def _pin_cache(module: ModuleType) -> bool:
+    """Give each kernel of ``module`` numba's disk cache in its own ``__pycache__`` only.
+
+    The source is generated with ``cache=False`` and caching is switched on here with one
+    locator: the in-tree one. numba's default list would also read ``$NUMBA_CACHE_DIR`` and
+    the user-wide cache, folders tacticli has not checked.
+    """
+    try:
+        from numba.core import caching
+
+        if numba_config().CACHE_LOCATOR_CLASSES:
+            return False  # the user replaced numba's locators: leave caching off
+
+        class _Impl(caching.CompileResultCacheImpl):
+            _locator_classes = [caching.InTreeCacheLocator]  # noqa: RUF012 - numba's API
+
+        class _Cache(caching.FunctionCache):
+            _impl_class = _Impl
+
+        for fn in vars(module).values():
+            if hasattr(fn, "py_func") and hasattr(fn, "_cache"):
+                fn._cache = _Cache(fn.py_func)
+        return True
+    except Exception:  # another numba's internals: no disk cache rather than an unchecked one
+        return False
+
+
+def numba_config() -> Any:
+    from numba.core import config
+
+    return config
 
 
 @functools.cache
@@ -265,21 +373,23 @@ def _module(d: int, diag: bool) -> ModuleType:
     text = source(d, diag)
     digest = hashlib.sha1(text.encode()).hexdigest()[:10]
     name = f"bc_{'diag' if diag else 'full'}{d}_{digest}"
-    user = getattr(os, "getuid", lambda: "user")()
-    for folder in (cache_dir() / "kernels", Path(tempfile.gettempdir()) / f"tacticli-{user}"):
-        try:  # a read-only home falls back to one fixed folder, so the disk cache still works
-            path = folder / f"{name}.py"
-            _write_once(path, text)
-            break
-        except OSError:
-            continue
+    folder = _kernel_folder()
+    modname = f"tacticli_kernels.{name}"
+    if folder is None:
+        module = ModuleType(modname)
+        exec(compile(text, f"<tacticli kernel {name}>", "exec"), module.__dict__)  # our source
     else:
-        raise OSError("no writable folder for the compiled kernels")
-    spec = importlib.util.spec_from_file_location(f"tacticli_kernels.{name}", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
+        path = folder / f"{name}.py"
+        _write_once(path, text)
+        _prune(folder, name)
+        spec = importlib.util.spec_from_file_location(modname, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+        if _pin_cache(module):
+            _pending[name] = folder
+    module.__dict__["_tacticli_name"] = name
     _loaded.add((d, diag))
     return module
 
@@ -333,4 +443,7 @@ def confusion(means: np.ndarray, covs: np.ndarray, diag: bool = False) -> np.nda
     else:
         with ThreadPoolExecutor(len(parts)) as pool:
             bad = sum(pool.map(part, parts))
+    name = mod.__dict__.get("_tacticli_name")
+    if name in _pending:  # numba compiled (and cached) every kernel of the module by now
+        _record(_pending.pop(name), name)
     return None if bad else C[:P]

@@ -13,9 +13,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from tacticli.errors import FormatError, InputError
+from tacticli.yamlfile import loads, read_text
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 REQUIRED = ("name", "title", "kind", "sensor", "summary", "source", "license", "channels")
@@ -67,13 +66,8 @@ class DatasetCard:
 
 def load_card(path: str | os.PathLike[str], text: str | None = None) -> DatasetCard:
     """Parse and check one card; errors name the file and the field."""
-    try:
-        text = Path(path).read_text() if text is None else text
-        data = yaml.safe_load(text)
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from exc
-    except yaml.YAMLError as exc:
-        raise FormatError(f"not valid YAML: {exc}".splitlines()[0], path=path) from exc
+    text = read_text(path) if text is None else text
+    data = loads(text, str(path))  # the safe, bounded reader: its errors name file:line:column
     if not isinstance(data, dict):
         raise FormatError("expected a mapping of card fields", path=path)
     for key in REQUIRED:

@@ -47,6 +47,7 @@ class _Composer(yaml.SafeLoader):
         self._aliases = 0
         self._alias_nodes = 0
         self._sizes: dict[int, int] = {}
+        self._open: set[str] = set()  # anchors of the collections being composed
 
     def _fail(self, mark: Any, msg: str) -> YamlError:
         return YamlError(f"{_where(self._file, mark)}: {msg}")
@@ -57,6 +58,8 @@ class _Composer(yaml.SafeLoader):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
                 raise self._fail(event.start_mark, f"more than {MAX_ALIASES} aliases")
+            if event.anchor in self._open:
+                raise self._fail(event.start_mark, "recursive alias")
             anchor = self.anchors.get(event.anchor)
             if anchor is not None:
                 self._alias_nodes += self._size(anchor, event.start_mark)
@@ -67,12 +70,17 @@ class _Composer(yaml.SafeLoader):
                     )
             return super().compose_node(parent, index)
         self._depth += 1
+        event = self.peek_event()
         if self._depth > MAX_DEPTH:
-            raise self._fail(self.peek_event().start_mark, f"nested deeper than {MAX_DEPTH} levels")
+            raise self._fail(event.start_mark, f"nested deeper than {MAX_DEPTH} levels")
+        anchor = getattr(event, "anchor", None)
+        if anchor is not None:
+            self._open.add(anchor)
         try:
             node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
+            self._open.discard(anchor)
         if node.tag not in KNOWN_TAGS:
             raise self._fail(node.start_mark, f"unsupported tag {node.tag!r}")
         return node

@@ -12,35 +12,7 @@ from tacticli import __version__
 from tacticli.cli.main import cli
 from tacticli.errors import RecipeError
 from tacticli.recipes import load_recipe, run_recipe
-
-SMALL = """\
-name: small
-output: {out}
-steps:
-  - acquire:
-      rig: cyskin
-      repeats: 3
-      seed: 1
-      morphologies: [0mm, 3mm]
-      Ax: [2.5]
-      Ay: [0]
-      output: sim.mcap
-  - encode:
-      method: pca
-      input: acquire
-      output: sim.features.csv
-  - fit:
-      input: encode
-      task: texture
-  - rank:
-      input: fit
-"""
-
-
-def write(tmp_path: Path, text: str, name: str = "r.yaml") -> Path:
-    p = tmp_path / name
-    p.write_text(text)
-    return p
+from tests.recipes.helpers import SMALL, write
 
 
 def problems(tmp_path: Path, text: str, *overrides: str) -> str:
@@ -161,7 +133,7 @@ def test_run_caches_overrides_and_reports(tmp_path: Path) -> None:
 
 
 def test_every_shipped_recipe_validates() -> None:
-    root = Path(__file__).resolve().parent.parent / "recipes"
+    root = Path(__file__).resolve().parents[2] / "recipes"
     recipes = sorted(root.glob("*.yaml"))
     assert recipes
     for r in recipes:
