@@ -23,6 +23,7 @@ beside the file (``xu.features.csv`` -> ``xu.features.encoder.json``).
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import re
@@ -96,18 +97,43 @@ class FeatureTable:
     def __len__(self) -> int:
         return len(self.trial_id)
 
-    @property
+    @functools.cached_property
     def pair(self) -> np.ndarray:
-        """(N,) pair ids ``<movement>@<morphology>``."""
-        return np.array(
-            [pair_id(m, h) for m, h in zip(self.movement, self.morphology, strict=True)],
-            dtype=object,
-        )
+        """(N,) pair ids ``<movement>@<morphology>`` (built once: a table's columns never change,
+        and per-pair loops over a rebuilt column made ``fit`` quadratic in pairs)."""
+        names, codes = self._pair_codes
+        pair = np.array(names, dtype=object)[codes] if len(codes) else np.empty(0, object)
+        pair.flags.writeable = False
+        return pair
+
+    @functools.cached_property
+    def _pair_codes(self) -> tuple[list[str], np.ndarray]:
+        """(sorted distinct pairs, (N,) index of each row's pair among them)."""
+        mov, cm = _factorize(self.movement)
+        mor, ch = _factorize(self.morphology)
+        combos, codes = np.unique(cm * max(len(mor), 1) + ch, return_inverse=True)
+        names = [pair_id(mov[c // max(len(mor), 1)], mor[c % max(len(mor), 1)]) for c in combos]
+        rank = np.argsort(np.array(names, dtype=str)) if names else np.empty(0, np.intp)
+        where = np.empty_like(rank)
+        where[rank] = np.arange(len(rank))
+        return [names[i] for i in rank], where[codes.ravel()]
+
+    @functools.cached_property
+    def _groups(self) -> dict[str, np.ndarray]:
+        """Row indices (ascending) of each pair, pairs sorted, from one stable sort."""
+        names, codes = self._pair_codes
+        order = np.argsort(codes, kind="stable")
+        bounds = np.cumsum(np.bincount(codes, minlength=len(names)))[:-1]
+        return dict(zip(names, np.split(order, bounds), strict=True)) if names else {}
 
     @property
     def pairs(self) -> list[str]:
         """Sorted distinct pairs."""
-        return sorted(set(self.pair.tolist()))
+        return list(self._groups)
+
+    def indices(self, pair: str) -> np.ndarray:
+        """(N_p,) ascending row indices of ``pair`` (empty if the table has none)."""
+        return self._groups.get(pair, np.empty(0, np.intp))
 
     @property
     def tasks(self) -> list[str]:
@@ -124,12 +150,12 @@ class FeatureTable:
 
     def n_features(self, pair: str) -> int:
         """Number of columns ``pair`` uses."""
-        return int(_used_columns(self.X[self.rows(pair)]))
+        return int(_used_columns(self.X[self.indices(pair)]))
 
     def X_for(self, pair: str) -> np.ndarray:
         """(N_p, d_p) features of the rows of ``pair``, without the padding columns."""
-        mask = self.rows(pair)
-        if not mask.any():
+        mask = self.indices(pair)
+        if not len(mask):
             raise InputError(
                 f"no trials of pair {pair!r} (pairs: {', '.join(self.pairs)})",
                 path=self.source or None,
@@ -143,7 +169,7 @@ class FeatureTable:
         is the object column itself (identification)."""
         if task == "object" and task not in self.labels:
             y = np.asarray(self.object, dtype=object)
-            return y if pair is None else y[self.rows(pair)]
+            return y if pair is None else y[self.indices(pair)]
         if task not in self.labels:
             raise InputError(
                 f"no task {task!r} in the table (tasks: {', '.join(self.tasks) or 'none'})",
@@ -151,12 +177,33 @@ class FeatureTable:
                 field=task,
             )
         y = self.labels[task]
-        return y if pair is None else y[self.rows(pair)]
+        return y if pair is None else y[self.indices(pair)]
 
     def duration_of(self, pair: str) -> float | None:
         """Median robot time (s) of a pair's trials, None if the table does not say."""
-        d = self.duration_s[self.rows(pair)]
+        d = self.duration_s[self.indices(pair)]
         return float(np.nanmedian(d)) if np.isfinite(d).any() else None
+
+    def durations(self, pairs: Sequence[str] | None = None) -> dict[str, float]:
+        """``duration_of`` of every pair (or of ``pairs``) that has one, in one sorted pass."""
+        groups = self._groups
+        names = list(groups) if pairs is None else [p for p in pairs if p in groups]
+        if not names:
+            return {}
+        rows = [groups[p] for p in names]
+        gid = np.repeat(np.arange(len(names)), [len(r) for r in rows])
+        d = self.duration_s[np.concatenate(rows)]
+        has = np.bincount(gid[np.isfinite(d)], minlength=len(names)) > 0
+        keep = ~np.isnan(d)  # as nanmedian: NaN ignored, inf counts
+        gid, d = gid[keep], d[keep]
+        order = np.lexsort((d, gid))
+        gid, d = gid[order], d[order]
+        n = np.bincount(gid, minlength=len(names))
+        start = np.cumsum(n) - n
+        lo, hi = start + (n - 1) // 2, start + n // 2
+        ok = has & (n > 0)
+        med = (d[lo[ok]] + d[hi[ok]]) / 2
+        return dict(zip(np.asarray(names, dtype=object)[ok].tolist(), med.tolist(), strict=True))
 
     def names_for(self, pair: str) -> list[str]:
         """Names of the columns of ``pair`` (``f0``... when the encoder gave none)."""
@@ -196,10 +243,25 @@ def _str_array(values: Any, n: int, name: str, default: str | None = None) -> np
         if default is None:
             raise FormatError(f"column {name!r} is required")
         return np.full(n, default, dtype=object)
-    arr = np.array(["" if v is None else str(v) for v in values], dtype=object)
+    arr = np.empty(len(values), dtype=object)
+    arr[:] = _strs(values)
     if len(arr) != n:
         raise FormatError(f"column {name!r} has {len(arr)} rows, expected {n}")
     return arr
+
+
+def _factorize(values: Any) -> tuple[list[Any], np.ndarray]:
+    """(distinct values in order of appearance, (N,) index of each value among them): a dict
+    pass, far faster than sorting Python objects."""
+    index = {v: i for i, v in enumerate(dict.fromkeys(values))}
+    return list(index), np.fromiter(map(index.__getitem__, values), np.intp, len(values))
+
+
+def _strs(values: Any) -> list[str]:
+    """``values`` as strings, None as ''; a list that already holds only str is kept as it is."""
+    if isinstance(values, list | np.ndarray) and set(map(type, values)) <= {str}:
+        return list(values)
+    return ["" if v is None else str(v) for v in values]
 
 
 def _used_columns(Xp: np.ndarray) -> int:
@@ -251,7 +313,16 @@ def _read_parquet(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
                 meta[key] = json.loads(raw[key.encode()])
             except json.JSONDecodeError as exc:
                 raise FormatError(f"metadata is not JSON ({exc})", path=p, field=key) from exc
-    return {name: tbl.column(name).to_pylist() for name in tbl.column_names}, meta
+    return {name: _arrow_values(name, tbl.column(name)) for name in tbl.column_names}, meta
+
+
+def _arrow_values(name: str, col: Any) -> Any:
+    """A float feature column as an array (nulls -> NaN, no Python objects), others as a list."""
+    import pyarrow as pa
+
+    if pa.types.is_floating(col.type) and (name == "duration_s" or _FEATURE_RE.match(name)):
+        return col.to_numpy(zero_copy_only=False).astype(float)
+    return col.to_pylist()
 
 
 def _read_csv(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
@@ -342,6 +413,11 @@ def _from_columns(columns: dict[str, list[Any]], meta: dict[str, Any], p: Path) 
 
 
 def _floats(values: list[Any], p: Path, col: str) -> np.ndarray:
+    if not any(isinstance(v, bool) for v in values[:1]):
+        try:  # numbers, numeric strings and None (-> NaN) in one C loop; errors named below
+            return np.array(values, dtype=float)
+        except (TypeError, ValueError):
+            pass
     out = np.empty(len(values))
     for i, v in enumerate(values):
         if v is None or (isinstance(v, str) and v.strip().lower() in ("", "nan", "na")):
@@ -357,8 +433,8 @@ def _floats(values: list[Any], p: Path, col: str) -> np.ndarray:
 
 
 def _strings(values: list[Any], p: Path, col: str, required: bool = False) -> list[str]:
-    out = ["" if v is None else str(v) for v in values]
-    if required:
+    out = _strs(values)
+    if required and "" in out:
         empty = [i for i, v in enumerate(out) if not v]
         if empty:
             raise FormatError(f"row {empty[0] + 2}: empty value", path=p, field=col)
@@ -379,27 +455,33 @@ def _pairs(columns: dict[str, list[Any]], n: int, p: Path) -> tuple[list[str], l
             else [NO_MORPHOLOGY] * n
         )
     if has_pair:
-        split = [split_pair(v) for v in _strings(columns["pair"], p, "pair", required=True)]
+        # split each distinct pair once: tables repeat a few pairs over many rows
+        names, inverse = _factorize(_strings(columns["pair"], p, "pair", required=True))
+        split = [split_pair(v) for v in names]
+        pm = np.array([m for m, _ in split], dtype=object)[inverse]
+        ph = np.array([h for _, h in split], dtype=object)[inverse]
         if has_mov:
-            for i, (pm, ph) in enumerate(split):
-                if (pm, ph) != (movement[i], morph[i]):
-                    raise FormatError(
-                        f"row {i + 2}: pair {pm}@{ph} disagrees with movement {movement[i]!r} "
-                        f"and morphology {morph[i]!r}",
-                        path=p,
-                        field="pair",
-                    )
+            bad = np.flatnonzero(
+                (pm != np.asarray(movement, object)) | (ph != np.asarray(morph, object))
+            )
+            if len(bad):
+                i = int(bad[0])
+                raise FormatError(
+                    f"row {i + 2}: pair {pm[i]}@{ph[i]} disagrees with movement "
+                    f"{movement[i]!r} and morphology {morph[i]!r}",
+                    path=p,
+                    field="pair",
+                )
         else:
-            movement, morph = [m for m, _ in split], [h for _, h in split]
+            movement, morph = pm.tolist(), ph.tolist()
     return movement, morph
 
 
 def _check_filled(table: FeatureTable, p: Path) -> None:
     if not len(table):
         raise FormatError("the table has no rows", path=p)
-    pair = table.pair
     for pr in table.pairs:
-        idx = np.flatnonzero(pair == pr)
+        idx = table.indices(pr)
         Xp = table.X[idx]
         d = _used_columns(Xp)
         if d == 0:

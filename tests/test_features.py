@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tacticli.errors import FormatError, InputError
 from tacticli.features import ENCODER_KEY, FeatureTable, read_table, sidecar_path, write_table
@@ -139,3 +141,53 @@ def test_subset_and_unknown_task_or_pair():
         t.y_for("colour")
     with pytest.raises(InputError, match="no trials of pair"):
         t.X_for("tap@none")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["a0", "a1", "b", "a0@x"]),
+            st.sampled_from(["none", "3mm", "0mm"]),
+            st.sampled_from([1.0, 2.5, 4.0, np.nan, np.inf]),
+        ),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_pairs_groups_and_durations_match_a_row_by_row_loop(rows):
+    mov, mor, dur = (list(c) for c in zip(*rows, strict=True))
+    t = FeatureTable(
+        trial_id=[f"t{i}" for i in range(len(rows))],
+        object=["o"] * len(rows),
+        movement=mov,
+        morphology=mor,
+        X=np.zeros((len(rows), 1)),
+        duration_s=dur,
+    )
+    naive = [f"{m}@{h}" for m, h in zip(mov, mor, strict=True)]
+    assert t.pair.tolist() == naive
+    assert t.pairs == sorted(set(naive))
+    durations = t.durations()
+    for p in t.pairs:
+        idx = [i for i, q in enumerate(naive) if q == p]
+        assert t.indices(p).tolist() == idx
+        d = np.array([dur[i] for i in idx])
+        want = float(np.nanmedian(d)) if np.isfinite(d).any() else None
+        assert t.duration_of(p) == want
+        assert durations.get(p) == want
+    assert t.durations(["nope", t.pairs[0]]).keys() <= {t.pairs[0]}
+
+
+def test_parquet_pair_column_is_checked_against_movement(tmp_path):
+    t = _table()
+    path = write_table(t, tmp_path / "t.parquet")
+    tbl = pq.read_table(path)
+    pairs = tbl.column("pair").to_pylist()
+    pairs[3] = "press@none"
+    import pyarrow as pa
+
+    tbl = tbl.set_column(tbl.column_names.index("pair"), "pair", pa.array(pairs))
+    pq.write_table(tbl, path)
+    with pytest.raises(FormatError, match="row 5: pair press@none disagrees"):
+        read_table(path)

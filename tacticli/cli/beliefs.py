@@ -126,7 +126,7 @@ def fit(
         shrinkage=shrinkage,
         reg=reg,
     )
-    durations = {p: d for p in beliefs.pairs_.tolist() if (d := ft.duration_of(p)) is not None}
+    durations = ft.durations(beliefs.pairs_.tolist())
     write_beliefs(
         output, beliefs, task=task, source=str(table), durations_s=durations, encoder=ft.encoder
     )

@@ -358,7 +358,7 @@ class PairEncoder(BaseEstimator, TransformerMixin):
     ) -> tuple[np.ndarray, int | None, int | None]:
         if isinstance(data, FeatureTable):
             return (
-                data.X_for(pair)[np.searchsorted(np.flatnonzero(data.rows(pair)), idx)],
+                data.X_for(pair)[np.searchsorted(data.indices(pair), idx)],
                 None,
                 None,
             )

@@ -434,7 +434,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
         density=ctx.param(step, "density"),
         half_life=ctx.param(step, "half_life"),
     )
-    durations = {p: d for p in beliefs.pairs_.tolist() if (d := table.duration_of(p)) is not None}
+    durations = table.durations(beliefs.pairs_.tolist())
     path = _out(ctx, step)
     if path is not None:
         write_beliefs(
