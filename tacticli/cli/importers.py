@@ -104,9 +104,9 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--time-unit",
     type=click.Choice(["s", "ms", "us", "ns"]),
-    default="s",
-    show_default=True,
-    help="Unit of time columns named t/time/timestamp.",
+    default=None,
+    help="Unit of a time column named t/time/timestamp whose file does not say (t_ms, "
+    "'time (ms)' or a units row do); default s.",
 )
 @click.option(
     "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
@@ -127,7 +127,7 @@ def csv_(
     movement: str | None,
     morphology: str | None,
     session: str | None,
-    time_unit: str,
+    time_unit: str | None,
     rate_hz: float | None,
     stream: str | None,
     delimiter: str | None,
@@ -135,6 +135,9 @@ def csv_(
     viz: VizTarget,
 ) -> None:
     """Per-trial CSV files matching a glob (quote it), labels parsed from their paths.
+
+    Any common dialect: , ; tab or | delimiters, a BOM, CRLF, # comments, quoted headers, a
+    units row, trailing delimiters, epoch timestamps with 9 decimals (kept exactly).
 
     \b
     tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\

@@ -35,13 +35,11 @@ CySkin 50 Hz unless ``--rate-hz``).
 
 from __future__ import annotations
 
-import csv
 import glob
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +54,15 @@ from tacticli.importers import (
     with_progress,
     write_counted,
 )
+from tacticli.importers.csvfile import (
+    TIME_UNITS,
+    UNIT_SPELLINGS,
+    floats,
+    integer_block,
+    read_values,
+    scan,
+    times_ns,
+)
 from tacticli.records import (
     BIOTAC_FRAME_HZ,
     CYSKIN_FRAME_HZ,
@@ -69,7 +76,6 @@ from tacticli.records import (
 from tacticli.store import topic_for
 
 SPECIAL = ("object", "movement", "morphology", "session", "trial")
-TIME_UNITS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
 DEFAULT_RATE_HZ = {"biotac": BIOTAC_FRAME_HZ, "cyskin": CYSKIN_FRAME_HZ}
 DEFAULT_STREAM = {"biotac": "biotac/F0", "cyskin": "cyskin/0"}
 REQUIRED = {"biotac": ("electrodes", "pdc", "tac", "tdc", "pac"), "cyskin": ("taxels",)}
@@ -176,13 +182,31 @@ def plan_columns(
     header: Sequence[str],
     sensor: str,
     mapping: Mapping[str, Sequence[str]],
-    time_unit: str,
+    time_unit: str | None,
     path: object,
+    units: Sequence[str] = (),
 ) -> ColumnPlan:
-    """Assign every header column to a field, or fail naming the column."""
+    """Assign every header column to a field, or fail naming the column. A time column's unit
+    is its name's (``t_ms``), else its ``units`` entry (``time (ms)`` or a units row), else
+    ``time_unit``, else seconds."""
     from fnmatch import fnmatchcase
 
     plan = ColumnPlan(names=list(header))
+
+    def unit_of(col: int, named: str | None) -> str:
+        if named:
+            return named
+        declared = units[col].strip().lower() if col < len(units) else ""
+        if declared:
+            if declared not in UNIT_SPELLINGS:
+                raise FormatError(
+                    f"unknown time unit {units[col]!r} (s, ms, us, ns)",
+                    path=path,
+                    field=header[col],
+                )
+            return UNIT_SPELLINGS[declared]
+        return time_unit or "s"
+
     taken: dict[int, str] = {}
     groups: dict[str, list[tuple[int, int]]] = {}  # field -> [(index key, column)]
 
@@ -218,7 +242,7 @@ def plan_columns(
                     field=key,
                 )
             if tm:
-                plan.time = (cols[0], tm.group(1) or time_unit)
+                plan.time = (cols[0], unit_of(cols[0], tm.group(1)))
             else:
                 plan.fields[key] = cols
         else:
@@ -242,7 +266,7 @@ def plan_columns(
             if plan.time is not None:
                 raise FormatError("a second time column", path=path, field=raw)
             m = _TIME.fullmatch(name)
-            plan.time = (i, (m.group(1) if m else None) or time_unit)
+            plan.time = (i, unit_of(i, m.group(1) if m else None))
         elif fld in SCALAR:
             if fld in plan.fields:
                 raise FormatError(f"a second {fld} column", path=path, field=raw)
@@ -298,133 +322,44 @@ def _axis(tok: str | None) -> int:
     return _AXIS.get(tok, 0) or int(tok)
 
 
-# -- values --------------------------------------------------------------------------------------
-def _read_table(path: Path, delimiter: str | None) -> tuple[list[str], np.ndarray]:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError as exc:
-        raise InputError("no such file", path=path) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FormatError(f"not a readable text file ({exc})", path=path) from exc
-    lines = text.splitlines()
-    if not lines or not lines[0].strip():
-        raise FormatError("expected a header row", path=path)
-    if delimiter is None:
-        head = lines[0]
-        delimiter = "\t" if "\t" in head else ";" if ";" in head and "," not in head else ","
-    rows = [r for r in csv.reader(lines, delimiter=delimiter) if r]
-    header = [h.strip() for h in rows[0]]
-    body = rows[1:]
-    for n, r in enumerate(body, start=2):
-        if len(r) != len(header):
-            raise FormatError(
-                f"line {n} has {len(r)} values, the header has {len(header)}",
-                path=path,
-                field=f"line {n}",
-            )
-    if not body:
-        raise FormatError("expected at least one data row", path=path)
-    return header, np.array(body, dtype=str).reshape(len(body), len(header))
-
-
-def _integers(col: np.ndarray, name: str, path: Path, dtype: Any) -> np.ndarray:
-    stripped = np.char.strip(col)
-    empty = np.flatnonzero(stripped == "")
-    if empty.size:
-        raise FormatError(f"empty value on line {empty[0] + 2}", path=path, field=name)
-    try:
-        v = stripped.astype(np.int64)
-    except ValueError:
-        try:
-            f = stripped.astype(np.float64)
-        except ValueError:
-            bad = next(i for i, s in enumerate(stripped) if not _is_number(s))
-            raise FormatError(
-                f"expected a number on line {bad + 2}, got {stripped[bad]!r}", path=path, field=name
-            ) from None
-        if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
-            bad = int(np.flatnonzero(~np.isfinite(f) | (f != np.round(f)))[0])
-            raise FormatError(
-                f"expected integer ADC counts, got {stripped[bad]!r} on line {bad + 2}",
-                path=path,
-                field=name,
-            ) from None
-        v = f.astype(np.int64)
-    info = np.iinfo(dtype)
-    if v.size and (v.min() < info.min or v.max() > info.max):
-        raise FormatError(
-            f"values {v.min()}..{v.max()} do not fit {np.dtype(dtype).name}", path=path, field=name
-        )
-    return v.astype(dtype)
-
-
-def _floats(col: np.ndarray, name: str, path: Path) -> np.ndarray:
-    try:
-        return np.char.strip(col).astype(np.float64)
-    except ValueError:
-        bad = next(i for i, s in enumerate(col) if not _is_number(s))
-        raise FormatError(
-            f"expected a number on line {bad + 2}, got {col[bad]!r}", path=path, field=name
-        ) from None
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
-
-
-def _times_ns(col: np.ndarray, unit: str, name: str, path: Path) -> np.ndarray:
-    scale = TIME_UNITS[unit]
-    stripped = np.char.strip(col)
-    try:
-        t = stripped.astype(np.int64) * scale
-    except ValueError:
-        try:
-            t = np.array(
-                [int((Decimal(str(s)) * scale).to_integral_value()) for s in stripped], np.int64
-            )
-        except InvalidOperation:
-            bad = next(i for i, s in enumerate(stripped) if not _is_number(s))
-            raise FormatError(
-                f"expected a time on line {bad + 2}, got {stripped[bad]!r}", path=path, field=name
-            ) from None
-    if np.any(np.diff(t) < 0):
-        bad = int(np.flatnonzero(np.diff(t) < 0)[0]) + 3
-        raise FormatError(f"time goes backwards on line {bad}", path=path, field=name)
-    return t
-
-
 def read_csv_streams(
     path: str | os.PathLike[str],
     *,
     sensor: str,
     mapping: Mapping[str, Sequence[str]] | None = None,
-    time_unit: str = "s",
+    time_unit: str | None = None,
     rate_hz: float | None = None,
     stream: str | None = None,
     delimiter: str | None = None,
 ) -> tuple[dict[str, Stream], ColumnPlan]:
-    """One CSV trial's streams with times from 0 (device times kept) and its column plan."""
+    """One CSV trial's streams with times from 0 (device times kept) and its column plan.
+
+    The time unit is the time column's own (``t_ms``, ``time (ms)``, a units row), else
+    ``time_unit``, else seconds."""
     path = Path(path)
-    header, table = _read_table(path, delimiter)
-    plan = plan_columns(header, sensor, mapping or {}, time_unit, path)
-    n = table.shape[0]
+    pre = scan(path, delimiter)
+    plan = plan_columns(pre.header, sensor, mapping or {}, time_unit, path, pre.units)
+    f = read_values(pre, text_columns=[plan.time[0]] if plan.time is not None else [])
+    n = f.n_rows
     dtype = SENSOR_DTYPE[sensor]
     fields: dict[str, np.ndarray] = {}
     disp: dict[str, np.ndarray] = {}
     for fld, cols in plan.fields.items():
         if fld.startswith("disp_") or fld == "effort":
-            arr = np.stack([_floats(table[:, c], header[c], path) for c in cols], axis=1)
-            disp[fld] = arr
+            disp[fld] = np.stack([floats(f, c) for c in cols], axis=1)
         else:
-            arr = np.stack([_integers(table[:, c], header[c], path, dtype) for c in cols], axis=1)
+            arr = integer_block(f, cols, dtype)
             fields[fld] = arr[:, 0] if fld in SCALAR else arr
     if plan.time is not None:
         col, unit = plan.time
-        dev = _times_ns(table[:, col], unit, header[col], path)
+        dev = times_ns(f, col, unit)
+        back = np.flatnonzero(np.diff(dev) < 0)
+        if back.size:
+            raise FormatError(
+                f"time goes backwards on line {f.line(int(back[0]) + 1)}",
+                path=path,
+                field=pre.header[col],
+            )
         if dev[0] < 0:
             dev = dev - dev[0]
         rel = dev - dev[0]
@@ -473,7 +408,7 @@ def read_csv_trials(
     movement: str | None = None,
     morphology: str | None = None,
     session: str | None = None,
-    time_unit: str = "s",
+    time_unit: str | None = None,
     rate_hz: float | None = None,
     stream: str | None = None,
     delimiter: str | None = None,
@@ -482,7 +417,7 @@ def read_csv_trials(
     """Trials of every CSV file matching ``pattern`` (see the module docstring)."""
     if sensor not in SENSORS:
         raise InputError(f"expected one of {', '.join(SENSORS)}", field="--sensor")
-    if time_unit not in TIME_UNITS:
+    if time_unit is not None and time_unit not in TIME_UNITS:
         raise InputError(f"expected one of {', '.join(TIME_UNITS)}", field="--time-unit")
     if rate_hz is not None and not rate_hz > 0:
         raise InputError("expected a positive rate", field="--rate-hz")

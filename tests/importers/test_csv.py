@@ -198,7 +198,7 @@ def test_unknown_column_is_a_one_line_error(tmp_path, run):
         (lambda c: c.pop("e7"), "electrodes", "missing [7]"),
         (lambda c: c.__setitem__("pdc", ["1", "2.5", "3"]), "pdc", "expected integer ADC counts"),
         (lambda c: c.__setitem__("pdc", ["1", "", "3"]), "pdc", "empty value on line 3"),
-        (lambda c: c.__setitem__("e1", [1, 70000, 3]), "e1", "do not fit uint16"),
+        (lambda c: c.__setitem__("e1", [1, 70000, 3]), "e1", "70000 on line 3 does not fit uint16"),
         (lambda c: c.__setitem__("t_us", [3, 2, 1]), "t_us", "time goes backwards"),
     ],
 )
