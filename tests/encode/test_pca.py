@@ -112,6 +112,11 @@ def test_min_max_scaling_uses_training_statistics_only():
         for t in test
     ]
     enc = PairPCA().fit(train)
+    fitted = {
+        k: np.array(v, copy=True)
+        for k, v in enc.maps_["a0@3mm"].info.items()
+        if k in ("data_min", "data_max")
+    }
     Ftr = np.stack([trial_frames(t) for t in train])
     Fte = np.stack([trial_frames(t) for t in test])
     ref_tr, ref_te, _ = svd_pca(Ftr, Fte)
@@ -119,11 +124,17 @@ def test_min_max_scaling_uses_training_statistics_only():
     signs = np.sign(np.sum(enc.transform(train).X_for("a0@3mm") * ref_tr, axis=0))
     np.testing.assert_allclose(got_te, ref_te * signs, rtol=1e-7, atol=1e-9)
     flat = (Ftr - Ftr[:, :1]).reshape(len(Ftr), -1)
+    np.testing.assert_array_equal(fitted["data_min"], flat.min(0))
+    np.testing.assert_array_equal(fitted["data_max"], flat.max(0))
+    # the harder test touches fall outside the training range: had transform refitted the
+    # scaler on them, their largest scaled value would be 1
+    flat_te = (Fte - Fte[:, :1]).reshape(len(Fte), -1)
+    span = np.where(flat.max(0) > flat.min(0), flat.max(0) - flat.min(0), 1.0)
+    assert ((flat_te - flat.min(0)) / span).max() > 1.5
+    # transforming test trials leaves the fitted statistics unchanged
     info = enc.maps_["a0@3mm"].info
-    np.testing.assert_array_equal(info["data_min"], flat.min(0))
-    np.testing.assert_array_equal(info["data_max"], flat.max(0))
-    # transforming test trials leaves the fit unchanged
-    assert enc.maps_["a0@3mm"].info["data_max"] == info["data_max"]
+    np.testing.assert_array_equal(info["data_min"], fitted["data_min"])
+    np.testing.assert_array_equal(info["data_max"], fitted["data_max"])
 
 
 def test_lengths_truncate_pad_and_resample():

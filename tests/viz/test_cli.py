@@ -74,19 +74,30 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path: Path, cyskin_file:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+    stored = np.concatenate([t.streams["cyskin/0"]["taxels"] for t in read_trials(cyskin_file)])
+
+    def received_all() -> bool:
+        try:
+            c = read_rrd(received)
+            got = c["/raw/cyskin/0/taxels"].array("Scalars:scalars", "trial", "sample_time")
+        except Exception:  # not written yet, or written up to a partial message
+            return False
+        return got.shape == stored.shape
+
     try:
-        time.sleep(1.5)
+        _wait_until(lambda: _listening(port) != [], what=f"the viewer server on port {port}")
         local = tmp_path / "local.rrd"
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         r = CliRunner().invoke(
             cli, ["info", str(cyskin_file), "--connect", url, "--rrd", str(local)]
         )
         assert r.exit_code == 0, r.output
-        time.sleep(1.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a stream being saved has no footer yet
+            _wait_until(received_all, what=f"every frame in {received}")
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
-    stored = np.concatenate([t.streams["cyskin/0"]["taxels"] for t in read_trials(cyskin_file)])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a saved stream has no footer
         for path in (received, local):
@@ -99,6 +110,14 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path: Path, cyskin_file:
 def test_view_needs_an_existing_file(tmp_path: Path) -> None:
     r = CliRunner().invoke(cli, ["view", str(tmp_path / "missing.rrd")])
     assert r.exit_code == 2 and "does not exist" in r.output
+
+
+def _wait_until(condition, *, what: str, timeout: float = 60.0) -> None:
+    """Poll ``condition`` until it holds (a readiness wait, never a fixed sleep)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
 
 
 def _listening(port: int) -> list[str]:
@@ -160,8 +179,8 @@ def test_view_web_serves_until_stopped(tmp_path: Path, cyskin_file: Path) -> Non
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    time.sleep(0.5)
-    assert _listening(web) == [] and _listening(grpc) == []  # the server went with it
+    # the server goes with it (the kernel may take a moment to close the sockets)
+    _wait_until(lambda: _listening(web) == [] and _listening(grpc) == [], what="ports closed")
 
 
 def test_view_without_a_display_points_at_web(

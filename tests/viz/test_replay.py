@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -116,8 +117,21 @@ def test_rebuilt_beliefs_match_a_fresh_fit_on_the_gathered_trials(result, conten
 
 
 def test_accuracy_matrix_pads_short_runs(result) -> None:
-    A = accuracy_matrix(result.runs_of("bayes"))
+    runs = list(result.runs_of("bayes"))
+    A = accuracy_matrix(runs)
     assert A.shape == (3, 8) and np.isfinite(A).all()
+    # a run that stopped early (every pair exhausted) is padded with NaN, never with zeros
+    short = replace(
+        runs[1],
+        chosen=runs[1].chosen[:5],
+        accuracy=runs[1].accuracy[:5],
+        best_so_far=runs[1].best_so_far[:5],
+    )
+    B = accuracy_matrix([runs[0], short, runs[2]])
+    assert B.shape == (3, 8)
+    np.testing.assert_array_equal(B[1, :5], runs[1].best_so_far[:5])
+    assert np.isnan(B[1, 5:]).all() and np.isfinite(np.delete(B, 1, axis=0)).all()
+    np.testing.assert_array_equal(B[[0, 2]], A[[0, 2]])
 
 
 def test_identification_posteriors(tmp_path: Path) -> None:
