@@ -302,12 +302,30 @@ def standard(
     )
 
 
-@encode_group.command("biotac")
+class _BioTacHelp(click.Command):
+    """``encode biotac --help`` ends with every feature's name and meaning (imported only when
+    help is shown: the encoders pull in scipy and scikit-learn)."""
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        from tacticli.encode.biotac import FEATURES, RICH
+
+        with formatter.section("Features (--features name,name,... or rich)"):
+            formatter.write_dl(list(FEATURES.items()))
+        formatter.write_paragraph()
+        formatter.write_text(
+            "rich = " + ", ".join(RICH) + ", plus compliance and traction where every trial of "
+            "the pair has a displacement / force stream. Every value is finite, or the trial is "
+            "refused with an error naming it and the reason."
+        )
+
+
+@encode_group.command("biotac", cls=_BioTacHelp)
 @common_options
 @click.option(
     "--features",
-    help="Comma-separated features for every pair (default: compliance for press, "
-    "texture for slide, thermal for static, compliance+thermal for hold).",
+    help="Comma-separated features for every pair, or 'rich' (every descriptor; see below). "
+    "Default: compliance for press, texture for slide, thermal for static, compliance+thermal "
+    "for hold.",
 )
 @click.option(
     "--electrodes",
@@ -369,6 +387,7 @@ def biotac(
     \b
     tacticli encode biotac biotac-sim.mcap -o xu.features.parquet
     tacticli encode biotac phac2-hold.mcap -o phac.parquet --features compliance,tdc_delta
+    tacticli encode biotac slides.mcap --features rich -o slides.features.parquet
     """
     filters = _filters(kw)
     enc = make_encoder(

@@ -30,7 +30,20 @@ Features (names for ``features``):
 - Fishel & Loeb 2012: ``roughness`` = log10 of the PAC power in ``band`` (Welch PSD, same span);
   ``fineness`` = spectral centroid (Hz) of that PSD; ``traction`` = mean tangential over mean
   normal force over the span, from a ``force_n`` (T, 3) field (z normal) when a stream has one.
-- ``pac_bands``: log10 power in each of ``bands`` (named ``band_20_50``, ...).
+- ``pac_bands``: log10 power in each of ``bands`` (named ``band_20_50``, ...): the variance over
+  the span of the contact band-passed to that band (Parseval), so a short span needs no
+  frequency resolution, unlike a Welch PSD that has fewer bins than a narrow band needs.
+
+Never NaN. Every power has the ADC's quantisation noise added (1/12 count², white over 0..fs/2,
+so a band gets its share): a constant or saturated PAC gives the floor (and fineness the band's
+centre), never log10(0). A vibration feature needs its span to hold at least ``min_cycles`` (2)
+cycles of the lowest frequency it measures (20 Hz: 0.1 s, i.e. a 0.2 s contact by default):
+a shorter contact (a late onset) is refused with an error naming the trial, as is a value that is
+still not finite (NaN in a recorded signal, a traction without normal force).
+
+``features="rich"``: every descriptor the pair's trials support: texture, roughness, fineness,
+pac_bands, thermal, thermal_mean, tdc_delta, pdc_delta, electrodes_total, electrode_deltas, and
+compliance / traction when every trial of the pair has a displacement / force stream.
 - ``pdc_delta``: PDC at ``compliance_s`` minus its baseline; ``electrodes_total``: Σ |ΔE| over
   all 19 electrodes at ``compliance_s``; ``electrode_deltas``: each ΔE (``e1_delta`` ...).
 
@@ -56,19 +69,34 @@ from tacticli.features import FeatureTable, concat_features
 from tacticli.records import BIOTAC_FRAME_HZ, BIOTAC_N_ELECTRODES, Trial
 
 FEATURES: dict[str, str] = {
-    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes",
-    "texture": "log10 var(PAC band-passed) over the middle of the contact",
-    "thermal": "ΔTAC from contact onset to thermal_s",
-    "thermal_mean": "mean TAC over the thermal window minus the onset value",
-    "tdc_delta": "ΔTDC from contact onset to thermal_s",
-    "roughness": "log10 PAC power in the band (Welch)",
+    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes, onset to "
+    "compliance_s (needs a robot/* disp_<unit> stream)",
+    "texture": "log10 var(PAC band-passed 20-500 Hz) over the middle of the contact, counts²",
+    "thermal": "ΔTAC from contact onset to thermal_s, counts",
+    "thermal_mean": "mean TAC over the thermal window minus the onset value, counts",
+    "tdc_delta": "ΔTDC from contact onset to thermal_s, counts",
+    "roughness": "log10 PAC power in the band (Welch PSD over the span), counts²",
     "fineness": "spectral centroid of PAC in the band, Hz",
-    "traction": "mean tangential / mean normal force (needs a force_n field)",
-    "pac_bands": "log10 PAC power per band (several columns)",
-    "pdc_delta": "PDC at compliance_s minus its baseline",
-    "electrodes_total": "sum of |ΔE| over all 19 electrodes",
-    "electrode_deltas": "each electrode's change (19 columns)",
+    "traction": "mean tangential / mean normal force over the span (needs a force_n field)",
+    "pac_bands": "log10 PAC power per band: band_20_50, band_50_100, band_100_200, band_200_500",
+    "pdc_delta": "PDC at compliance_s minus its pre-contact baseline, counts",
+    "electrodes_total": "sum of |ΔE| over all 19 electrodes at compliance_s, counts",
+    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta, counts",
 }
+RICH: tuple[str, ...] = (
+    "texture",
+    "roughness",
+    "fineness",
+    "pac_bands",
+    "thermal",
+    "thermal_mean",
+    "tdc_delta",
+    "pdc_delta",
+    "electrodes_total",
+    "electrode_deltas",
+)
+QUANTISATION_VAR = 1.0 / 12.0  # counts²: the noise power of rounding to whole ADC counts
+VIBRATION = ("texture", "roughness", "fineness", "pac_bands", "traction")
 DEFAULT_FEATURES: dict[str, tuple[str, ...]] = {
     "press": ("compliance",),
     "slide": ("texture",),
@@ -143,6 +171,25 @@ def force_n(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
                 len(s.t_ns), -1
             )
     return None
+
+
+def groups_of(names: Sequence[str], bands: Sequence[tuple[float, float]]) -> tuple[str, ...]:
+    """Feature groups behind column names (``band_20_50`` -> pac_bands, ``e3_delta`` ->
+    electrode_deltas, ``texture[F0]`` -> texture)."""
+    bands_names = {f"band_{lo:g}_{hi:g}" for lo, hi in bands}
+    out: list[str] = []
+    for n in names:
+        base = n.split("[", 1)[0]
+        g = (
+            "pac_bands"
+            if base in bands_names
+            else "electrode_deltas"
+            if base.endswith("_delta") and base[:1] == "e" and base[1:-6].isdigit()
+            else base
+        )
+        if g not in out:
+            out.append(g)
+    return tuple(out)
 
 
 # ------------------------------------------------------------------------------ signal pieces
@@ -220,6 +267,7 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         ),
         filter_order: int = 4,
         fingers: str = "mean",
+        min_cycles: float = 2.0,
     ):
         self.features = features
         self.electrodes = electrodes
@@ -235,10 +283,13 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         self.bands = bands
         self.filter_order = filter_order
         self.fingers = fingers
+        self.min_cycles = min_cycles
 
     # ------------------------------------------------------------------ configuration
-    def feature_list(self, kind: str) -> tuple[str, ...]:
-        """Feature groups for a movement kind (``features`` param, else the kind's default)."""
+    def feature_list(self, kind: str, trial: Trial | None = None) -> tuple[str, ...]:
+        """Feature groups for a movement kind (``features`` param, else the kind's default).
+        ``"rich"``: every group; compliance and traction only if ``trial`` (when given) has a
+        displacement / force stream."""
         if self.features is None:
             if kind not in DEFAULT_FEATURES:
                 raise InputError(
@@ -248,6 +299,12 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
                     field="features",
                 )
             return DEFAULT_FEATURES[kind]
+        if isinstance(self.features, str) and self.features.strip() == "rich":
+            extra = {"compliance", "traction"}
+            if trial is not None:
+                extra = {"compliance"} if displacement_mm(trial) is not None else set()
+                extra |= {"traction"} if force_n(trial) is not None else set()
+            return tuple(f for f in FEATURES if f in RICH or f in extra)
         feats = (
             [f.strip() for f in self.features.split(",")]
             if isinstance(self.features, str)
@@ -256,10 +313,18 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         bad = [f for f in feats if f not in FEATURES]
         if bad or not feats:
             raise InputError(
-                f"unknown feature {bad[0] if bad else '(none)'!r}; known: {', '.join(FEATURES)}",
+                f"unknown feature {bad[0] if bad else '(none)'!r}; known: rich, "
+                f"{', '.join(FEATURES)}",
                 field="features",
             )
         return tuple(feats)
+
+    def _groups(self, trial: Trial) -> tuple[str, ...]:
+        """The feature groups of a trial: its pair's as fitted, else from the trial itself."""
+        fitted = getattr(self, "features_", {}).get(trial.pair)
+        if fitted is not None:
+            return groups_of(fitted, self._bands())
+        return self.feature_list(trial.movement.kind, trial)
 
     def _electrode_index(self) -> np.ndarray:
         e = self.electrodes
@@ -278,9 +343,9 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
     def _bands(self) -> list[tuple[float, float]]:
         return [(float(lo), float(hi)) for lo, hi in self.bands]
 
-    def column_names(self, kind: str) -> list[str]:
+    def column_names(self, kind: str, groups: Sequence[str] | None = None) -> list[str]:
         names: list[str] = []
-        for f in self.feature_list(kind):
+        for f in self.feature_list(kind) if groups is None else groups:
             if f == "pac_bands":
                 names += [f"band_{lo:g}_{hi:g}" for lo, hi in self._bands()]
             elif f == "electrode_deltas":
@@ -339,7 +404,7 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
             return end - self.avg_s * 1e9, end
 
         out: dict[str, float] = {}
-        names = self.feature_list(kind)
+        names = self._groups(trial)
         if {"compliance", "electrodes_total", "electrode_deltas", "pdc_delta"} & set(names):
             win = read(self.compliance_s)
             dE = window_mean(t, sig.electrodes, *win) - window_mean(t, sig.electrodes, *ref)
@@ -375,8 +440,8 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
                 out["tdc_delta"] = float(
                     window_mean(t, sig.tdc, *win)[0] - window_mean(t, sig.tdc, *ref)[0]
                 )
-        if {"texture", "roughness", "fineness", "pac_bands", "traction"} & set(names):
-            out.update(self._vibration(trial, sig, i_on, names))
+        if set(VIBRATION) & set(names):
+            out.update(self._vibration(trial, key, sig, i_on, names))
         return out
 
     def _span(self, n: int) -> slice:
@@ -390,30 +455,44 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         return slice(start, max(round(b * n), start + 1))
 
     def _vibration(
-        self, trial: Trial, sig: FingerSignals, i_on: int, names: Sequence[str]
+        self, trial: Trial, key: str, sig: FingerSignals, i_on: int, names: Sequence[str]
     ) -> dict[str, float]:
         per = len(sig.pac) // len(sig.t_ns)
+        fs = sig.pac_hz
         x = sig.pac[i_on * per :]
         span = self._span(len(x))
-        y = bandpass(x, sig.pac_hz, self.band, self.filter_order)[span]
-        out: dict[str, float] = {}
-        if "texture" in names:
-            out["texture"] = float(np.log10(np.var(y)))
-        if {"roughness", "fineness", "pac_bands"} & set(names):
-            f, p = welch(y, fs=sig.pac_hz, nperseg=min(len(y), 256))
-            lo, hi = (float(v) for v in self.band)
-            sel = (f >= lo) & (f <= hi)
-            if "roughness" in names:
-                out["roughness"] = float(np.log10(band_power(f, p, lo, hi)))
-            if "fineness" in names:
-                out["fineness"] = float(np.sum(f[sel] * p[sel]) / np.sum(p[sel]))
-            if "pac_bands" in names:
-                out.update(
-                    {
-                        f"band_{a:g}_{b:g}": float(np.log10(band_power(f, p, a, b)))
-                        for a, b in self._bands()
-                    }
+        lo, hi = (float(v) for v in self.band)
+        lows = [lo] if {"texture", "roughness", "fineness"} & set(names) else []
+        lows += [a for a, _ in self._bands()] if "pac_bands" in names else []
+        if lows:
+            need = self.min_cycles / min(lows)
+            have = (span.stop - span.start) / fs
+            if have < need:
+                raise InputError(
+                    f"trial {trial.trial_id}: {key}: {len(x) / fs:.3f} s of contact after onset, "
+                    f"its middle {have:.3f} s; the vibration features need {self.min_cycles:g} "
+                    f"cycles of {min(lows):g} Hz ({need:.3f} s): too short a contact or a late "
+                    "onset (leave the trial out, or lower min_cycles / the band)",
+                    field=f"{key}: pac",
                 )
+        q = QUANTISATION_VAR / (fs / 2)  # white quantisation noise, counts² per Hz
+        out: dict[str, float] = {}
+        if {"texture", "roughness", "fineness"} & set(names):
+            y = bandpass(x, fs, self.band, self.filter_order)[span]
+            if "texture" in names:
+                out["texture"] = float(np.log10(np.var(y) + q * (hi - lo)))
+            if {"roughness", "fineness"} & set(names):
+                f, p = welch(y, fs=fs, nperseg=min(len(y), 256))
+                p = p + q
+                sel = (f >= lo) & (f <= hi)
+                if "roughness" in names:
+                    out["roughness"] = float(np.log10(band_power(f, p, lo, hi)))
+                if "fineness" in names:
+                    out["fineness"] = float(np.sum(f[sel] * p[sel]) / np.sum(p[sel]))
+        if "pac_bands" in names:
+            for a, b in self._bands():
+                yb = bandpass(x, fs, (a, b), self.filter_order)[span]
+                out[f"band_{a:g}_{b:g}"] = float(np.log10(np.var(yb) + q * (b - a)))
         if "traction" in names:
             fr = force_n(trial)
             if fr is None:
@@ -424,23 +503,37 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
             tf, F = fr
             fspan = self._span(int(np.sum(tf >= sig.t_ns[i_on])))
             Fc = F[tf >= sig.t_ns[i_on]][fspan]
-            out["traction"] = float(
-                np.linalg.norm(Fc[:, :2], axis=1).mean() / np.abs(Fc[:, 2]).mean()
-            )
+            normal = float(np.abs(Fc[:, 2]).mean()) if len(Fc) else 0.0
+            if not normal > 0:
+                raise InputError(
+                    f"trial {trial.trial_id}: traction needs a normal force, but mean |Fz| over "
+                    "the span is 0",
+                    field="force_n",
+                )
+            out["traction"] = float(np.linalg.norm(Fc[:, :2], axis=1).mean() / normal)
         return out
 
     def extract(self, trial: Trial) -> np.ndarray:
-        """(d,) feature values of one trial in ``column_names`` order (fingers combined)."""
-        names = self.column_names(trial.movement.kind)
+        """(d,) feature values of one trial in column order (fingers combined); every value
+        finite, or an error naming the trial, the feature and why."""
+        names = self.column_names(trial.movement.kind, self._groups(trial))
         keys = self._fingers(trial)
         per = [self.finger_features(trial, k) for k in keys]
         vals = np.array([[f[n] for n in names] for f in per])
+        bad = np.argwhere(~np.isfinite(vals))
+        if len(bad):
+            k, j = bad[0]
+            raise InputError(
+                f"trial {trial.trial_id}: {names[j]} of {keys[k]} is {vals[k, j]} (a recorded "
+                "signal holds NaN or inf)",
+                field=f"{keys[k]}: {names[j]}",
+            )
         if self.fingers == "each":
             return vals.reshape(-1)
         return vals.mean(axis=0)
 
     def _pair_names(self, trial: Trial) -> list[str]:
-        names = self.column_names(trial.movement.kind)
+        names = self.column_names(trial.movement.kind, self._groups(trial))
         if self.fingers == "each":
             return [f"{n}[{k.split('/', 1)[1]}]" for k in self._fingers(trial) for n in names]
         return names
@@ -451,9 +544,17 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         if isinstance(trials, FeatureTable):
             raise InputError("BioTac features are computed from trials, not from a features table")
         self._electrode_index()
+        if hasattr(self, "features_"):
+            del self.features_  # a refit decides the pairs' groups afresh
+        groups: dict[str, tuple[str, ...]] = {}
+        for t in trials:  # a pair keeps the groups every one of its trials supports ("rich")
+            g = self.feature_list(t.movement.kind, t)
+            groups[t.pair] = tuple(x for x in groups.get(t.pair, g) if x in g)
         feats: dict[str, list[str]] = {}
         for t in trials:
-            names = self._pair_names(t)
+            names = self.column_names(t.movement.kind, groups[t.pair])
+            if self.fingers == "each":
+                names = [f"{n}[{k.split('/', 1)[1]}]" for k in self._fingers(t) for n in names]
             if feats.setdefault(t.pair, names) != names:
                 raise InputError(
                     f"pair {t.pair}: trials differ in movement kind or fingers", field="pair"
