@@ -44,9 +44,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.special import xlogy
 
-from tacticli import _kernels
+from tacticli import _infogain, _kernels
 from tacticli.errors import InputError
 
 if TYPE_CHECKING:
@@ -461,35 +460,74 @@ def expected_information_gain(
     prior: Any | None = None,
     rng: np.random.Generator | None = None,
     n_samples: int = 256,
-) -> np.ndarray:
-    """Monte Carlo mutual information I(class; x) in nats of one trial under each pair.
+    *,
+    method: str = "auto",
+    skip_tol: float = 1e-4,
+    return_error: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Mutual information I(class; x) in nats of one trial under each pair: the information gain
+    a movement is expected to bring (for ``rank``, the replays and the live loop).
 
-    For every class k, ``n_samples`` draws x ~ p(x | k, pair) (seeded by ``rng``); the estimate is
-    H(prior) - Σ_k P_k mean_x H(P(· | x)). ``prior`` is (K,) or (len(pairs), K). Returns
-    (len(pairs),), by default for all ``beliefs.pairs_``.
+    ``beliefs`` fitted :class:`~tacticli.beliefs.PairBeliefs`; ``pairs`` one id, several, or None
+    (all ``beliefs.pairs_``); ``prior`` (K,) or (len(pairs), K) over ``beliefs.classes_`` (the
+    current posterior; default uniform); ``rng`` seeds the ``n_samples`` Monte Carlo draws per
+    class (same generator state, same result); ``method`` "auto" (Gauss-Hermite quadrature where
+    the problem has at most 2 effective dimensions and Gaussian densities, else Monte Carlo),
+    "mc" or "quadrature"; classes whose prior mass δ keeps h2(δ) + δ ln K <= ``skip_tol`` nats
+    are skipped (a hard bound on the error this adds). Returns (len(pairs),) nats, and with
+    ``return_error`` also (len(pairs),) errors: the Monte Carlo standard error or the quadrature
+    error estimate, plus the skipping bound. Method and bounds: :mod:`tacticli._infogain`.
+    Batched over pairs, classes and draws; about K² n r operations for pooled beliefs, K² n d²/2
+    otherwise.
     """
-    if rng is None:
+    if method not in _infogain.METHODS:
+        raise InputError(f"expected one of {_infogain.METHODS}, got {method!r}", field="method")
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
+        raise InputError(f"expected an integer >= 1, got {n_samples!r}", field="n_samples")
+    if not (np.isfinite(skip_tol) and 0.0 <= skip_tol < 1.0):
+        raise InputError(f"expected a value in [0, 1), got {skip_tol!r}", field="skip_tol")
+    if rng is None and method == "mc":
         raise InputError("pass a numpy.random.Generator for the Monte Carlo draws", field="rng")
+    all_pairs = list(beliefs.pairs_)
     if pairs is None:
-        pairs = list(beliefs.pairs_)
+        pairs = all_pairs
     elif isinstance(pairs, str):
         pairs = [pairs]
+    pairs = [str(p) for p in pairs]
+    unknown = sorted(set(pairs) - set(all_pairs))
+    if unknown:
+        raise InputError(f"unknown pair(s) {unknown}", field="pairs")
     K = len(beliefs.classes_)
     p = _as_prior(prior, K)
     if p.ndim == 2 and p.shape[0] != len(pairs):
         raise InputError(
             f"expected a ({len(pairs)}, {K}) prior, one row per pair, got {p.shape}", field="prior"
         )
-    out = np.empty(len(pairs))
-    for i, pair in enumerate(pairs):
-        pi = p if p.ndim == 1 else p[i]
-        with np.errstate(divide="ignore"):
-            log_prior = np.log(pi)
-        x = beliefs.sample(pair, n_samples, rng)  # (K, n, d)
-        lp = beliefs.log_posterior(x.reshape(K * n_samples, -1), pair, log_prior)
-        h = -np.sum(xlogy(np.exp(lp), np.exp(lp)), axis=1).reshape(K, n_samples)
-        out[i] = -np.sum(xlogy(pi, pi)) - np.sum(pi * h.mean(axis=1))
-    return out
+    rows = np.broadcast_to(p, (len(pairs), K))
+    out = np.zeros(len(pairs))
+    err = np.zeros(len(pairs))
+    at: dict[str, list[int]] = {}
+    for i, name in enumerate(pairs):
+        at.setdefault(name, []).append(i)
+    for g in beliefs.groups(copy=False):
+        sel = [(r, i) for r, name in enumerate(g.pairs) for i in at.get(name, ())]
+        if not sel:
+            continue
+        gr, dest = (np.asarray(v) for v in zip(*sel, strict=True))
+        ix = slice(None) if np.array_equal(gr, np.arange(len(g.pairs))) else gr
+        ig, e, _ = _infogain.information_gain(
+            g.means[ix],
+            g.linv[ix],
+            g.logdet[ix],
+            g.dof[ix],
+            rows[dest],
+            n_samples=int(n_samples),
+            rng=rng,
+            method=method,
+            skip_tol=float(skip_tol),
+        )
+        out[dest], err[dest] = ig, e
+    return (out, err) if return_error else out
 
 
 # ---------------------------------------------------------------------- ranking and policies

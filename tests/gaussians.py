@@ -19,3 +19,27 @@ def bc_loop(mi, Si, mj, Sj) -> float:
         np.linalg.slogdet(Sb)[1] - 0.5 * (np.linalg.slogdet(Si)[1] + np.linalg.slogdet(Sj)[1])
     )
     return float(np.exp(-db))
+
+
+def information_gain_loop(beliefs, pairs, prior, rng, n_samples: int, return_error=False):
+    """The information gain as tacticli computed it before issue 18, kept as the reference: one
+    pair at a time, ``n_samples`` draws per class through ``beliefs.sample`` and every draw's
+    posterior through ``beliefs.log_posterior``; H(prior) - Σ_k P_k mean H(P(· | x)).
+    With ``return_error`` also its Monte Carlo standard error (from the per-class variances)."""
+    from scipy.special import xlogy
+
+    K = len(beliefs.classes_)
+    p = np.full(K, 1.0 / K) if prior is None else np.asarray(prior, float)
+    p = p / p.sum(axis=-1, keepdims=True)
+    out = np.empty(len(pairs))
+    se = np.empty(len(pairs))
+    for i, pair in enumerate(pairs):
+        pi = p if p.ndim == 1 else p[i]
+        with np.errstate(divide="ignore"):
+            log_prior = np.log(pi)
+        x = beliefs.sample(pair, n_samples, rng)  # (K, n, d)
+        lp = beliefs.log_posterior(x.reshape(K * n_samples, -1), pair, log_prior)
+        h = -np.sum(xlogy(np.exp(lp), np.exp(lp)), axis=1).reshape(K, n_samples)
+        out[i] = -np.sum(xlogy(pi, pi)) - np.sum(pi * h.mean(axis=1))
+        se[i] = np.sqrt(np.sum(pi**2 * h.var(axis=1, ddof=1)) / n_samples)
+    return (out, se) if return_error else out

@@ -23,7 +23,7 @@ from tacticli.explore import (
     scimeca_eq8,
     unbiased_benefit,
 )
-from tests.gaussians import bc_loop, random_spd
+from tests.gaussians import bc_loop, information_gain_loop, random_spd
 
 FAST = settings(max_examples=40, deadline=None)
 
@@ -279,34 +279,162 @@ def _beliefs_1d(sep: float, n: int = 400, seed: int = 0) -> PairBeliefs:
     return PairBeliefs().fit(X, y, "p@none")
 
 
-def _mutual_information_1d(b: PairBeliefs) -> float:
-    """I(C; x) for the fitted two-class 1-D beliefs by quadrature."""
-    m, S = b.mean("p@none")[:, 0], np.sqrt(b.covariance_of("p@none")[:, 0, 0])
-    pdfs = [stats.norm(m[k], S[k]).pdf for k in range(2)]
+def _mi_1d_quad(b: PairBeliefs, pair: str, prior: np.ndarray) -> float:
+    """I(C; x) of 1-D beliefs with K classes by adaptive quadrature (scipy.integrate.quad)."""
+    m, s = b.mean(pair)[:, 0], np.sqrt(b.covariance_of(pair)[:, 0, 0])
 
     def integrand(x):
-        px = [0.5 * f(x) for f in pdfs]
-        tot = sum(px)
-        return sum(v * np.log(v / (tot * 0.5)) for v in px if v > 0)
+        px = prior * stats.norm.pdf(x, m, s)
+        ok = px > 0
+        return float(np.sum(px[ok] * np.log(px[ok] / (px.sum() * prior[ok]))))
 
-    lo, hi = m.min() - 12 * S.max(), m.max() + 12 * S.max()
-    return integrate.quad(integrand, lo, hi, points=list(m), limit=200)[0]
+    lo, hi = (m - 12 * s).min(), (m + 12 * s).max()
+    return integrate.quad(integrand, lo, hi, points=sorted(m), limit=400, epsabs=1e-11)[0]
 
 
-def test_expected_information_gain_matches_quadrature_and_is_seeded():
-    for sep in (0.0, 1.5, 12.0):
-        b = _beliefs_1d(sep)
-        ig = expected_information_gain(b, "p@none", rng=np.random.default_rng(0), n_samples=4000)
-        assert ig[0] == pytest.approx(_mutual_information_1d(b), abs=0.01)
-    b = _beliefs_1d(12.0)
-    assert expected_information_gain(b, rng=np.random.default_rng(0), n_samples=500)[
-        0
-    ] == pytest.approx(np.log(2), abs=1e-3)
+def _mi_2d_quad(b: PairBeliefs, pair: str, prior: np.ndarray) -> float:
+    """I(C; x) of 2-D Gaussian beliefs by scipy.integrate.dblquad."""
+    m, S = b.mean(pair), b.covariance_of(pair)
+    Si = np.linalg.inv(S)
+    norm = prior / (2 * np.pi * np.sqrt(np.linalg.det(S)))
+
+    def integrand(x1, x0):
+        u = np.array([x0, x1]) - m
+        px = norm * np.exp(-0.5 * np.einsum("ki,kij,kj->k", u, Si, u))
+        ok = px > 0
+        return float(np.sum(px[ok] * np.log(px[ok] / (px.sum() * prior[ok]))))
+
+    sd = np.sqrt(np.diagonal(S, axis1=1, axis2=2)).max(axis=0)
+    lo, hi = m.min(axis=0) - 9 * sd, m.max(axis=0) + 9 * sd
+    return integrate.dblquad(integrand, lo[0], hi[0], lo[1], hi[1], epsabs=1e-8)[0]
+
+
+def _fit_classes(rng, K, d, n, spread, covariance="full", pairs=("p@none",), **kw):
+    X, y, pp = [], [], []
+    for i, pair in enumerate(pairs):
+        mu = rng.normal(size=(K, d)) * spread * (i + 1)
+        for k in range(K):
+            X.append(mu[k] + rng.normal(size=(n, d)) * rng.uniform(0.5, 1.5, d))
+            y += [f"c{k}"] * n
+            pp += [pair] * n
+    return PairBeliefs(covariance=covariance, **kw).fit(np.vstack(X), np.array(y), np.array(pp))
+
+
+@pytest.mark.parametrize("sep", [0.3, 1.5, 4.0, 12.0])
+def test_information_gain_1d_quadrature_equals_scipy_quad(sep):
+    rng = np.random.default_rng(1)
+    X = np.concatenate([rng.normal(sep * k, 0.5 + 0.4 * k, 60) for k in range(4)])[:, None]
+    b = PairBeliefs().fit(X, np.repeat(list("abcd"), 60), "p@none")
+    prior = np.array([0.1, 0.2, 0.3, 0.4])
+    ig, err = expected_information_gain(b, "p@none", prior, return_error=True)  # no rng needed
+    ref = _mi_1d_quad(b, "p@none", prior)
+    assert abs(ig[0] - ref) <= err[0] and err[0] < 1e-3
+    # the Monte Carlo rule agrees within its own standard error (plus 1e-4: a standard error
+    # from 4000 draws cannot see the rare overlaps of well-separated classes)
+    mc, se = expected_information_gain(
+        b, "p@none", prior, np.random.default_rng(0), 4000, method="mc", return_error=True
+    )
+    assert abs(mc[0] - ref) <= 4 * se[0] + 1e-4
+
+
+def test_information_gain_2d_quadrature_equals_scipy_dblquad():
+    b = _fit_classes(np.random.default_rng(2), K=3, d=2, n=30, spread=1.2)
+    prior = np.array([0.5, 0.3, 0.2])
+    ig, err = expected_information_gain(b, "p@none", prior, return_error=True)
+    ref = _mi_2d_quad(b, "p@none", prior)
+    assert abs(ig[0] - ref) <= max(err[0], 1e-6) and err[0] < 2e-3
+
+
+def test_pooled_beliefs_reduce_to_the_span_of_their_means():
+    # 3 pooled classes in 9-D: the problem is exactly 2-D, so the quadrature applies and agrees
+    # with today's Monte Carlo loop (which draws in all 9 dimensions) within its error
+    b = _fit_classes(np.random.default_rng(3), K=3, d=9, n=20, spread=0.6, covariance="pooled")
+    ig, err = expected_information_gain(b, "p@none", return_error=True)
+    ref, se = information_gain_loop(
+        b, ["p@none"], None, np.random.default_rng(0), 6000, return_error=True
+    )
+    assert err[0] < 2e-3
+    assert abs(ig[0] - ref[0]) <= 4 * se[0] + err[0]
+    with pytest.raises(InputError, match="quadrature"):
+        expected_information_gain(
+            _fit_classes(np.random.default_rng(3), K=5, d=9, n=20, spread=0.6),
+            method="quadrature",
+        )
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"covariance": "pooled"},
+        {"covariance": "full"},
+        {"covariance": "diag"},
+        {"covariance": "shrunk"},
+        {"covariance": "full", "density": "student"},
+    ],
+    ids=["pooled", "full", "diag", "shrunk", "student"],
+)
+def test_information_gain_agrees_with_the_reference_loop(kw):
+    """The batched estimator and today's per-pair loop agree within their Monte Carlo errors,
+    with and without a posterior-like prior, on several pairs at once."""
+    rng = np.random.default_rng(4)
+    pairs = ("a@none", "b@none", "c@none")
+    b = _fit_classes(rng, K=7, d=5, n=12, spread=0.5, pairs=pairs, **kw)
+    for prior in (None, rng.dirichlet(np.full(7, 0.7))):
+        ig, err = expected_information_gain(
+            b, None, prior, np.random.default_rng(5), 1500, return_error=True
+        )
+        ref, se = information_gain_loop(
+            b, list(pairs), prior, np.random.default_rng(6), 1500, return_error=True
+        )
+        assert np.all(np.abs(ig - ref) <= 4 * np.hypot(err, se)), (ig, ref, err, se)
+        assert np.all(err < 0.03)
+
+
+def test_information_gain_skips_negligible_classes_within_its_bound():
+    from tacticli._infogain import kept_classes, skip_bound
+
+    rng = np.random.default_rng(7)
+    X = np.concatenate([rng.normal(1.1 * k, 1.0, 40) for k in range(8)])[:, None]
+    b = PairBeliefs().fit(X, np.repeat(np.arange(8), 40), "p@none")
+    prior = np.array([0.3, 0.3, 0.2, 0.2 - 3e-3, 1e-3, 1e-3, 1e-3, 0.0])
+    prior = prior / prior.sum()
+    full = expected_information_gain(b, prior=prior, skip_tol=0.0)[0]
+    assert full == pytest.approx(_mi_1d_quad(b, "p@none", prior), abs=1e-4)
+    for tol in (1e-4, 0.05):
+        keep = kept_classes(prior[None], tol)
+        dropped = 1 - prior[keep].sum()
+        bound = float(skip_bound(dropped, 8))
+        skipped, err = expected_information_gain(b, prior=prior, skip_tol=tol, return_error=True)
+        assert bound <= tol and err[0] >= bound
+        assert abs(skipped[0] - full) <= bound + 1e-4  # + the quadrature error of both
+    assert kept_classes(prior[None], 0.05).tolist() == [0, 1, 2, 3]  # the three 1e-3 dropped
+    assert kept_classes(prior[None], 0.0).tolist() == list(range(7))  # only P = 0 is free
+    # the bound itself: h2(δ) + δ ln K
+    assert float(skip_bound(0.01, 8)) == pytest.approx(
+        -0.01 * np.log(0.01) - 0.99 * np.log(0.99) + 0.01 * np.log(8)
+    )
+    # a prior sure of one class: nothing to gain, exactly
+    assert expected_information_gain(b, prior=np.eye(8)[2])[0] == 0.0
+
+
+def test_information_gain_is_seeded_and_checks_its_arguments():
+    b = _fit_classes(np.random.default_rng(8), K=6, d=4, n=10, spread=0.5)
     a = expected_information_gain(b, rng=np.random.default_rng(7), n_samples=50)
     c = expected_information_gain(b, rng=np.random.default_rng(7), n_samples=50)
     np.testing.assert_array_equal(a, c)
-    with pytest.raises(InputError):
-        expected_information_gain(b)
+    assert not np.array_equal(a, expected_information_gain(b, rng=np.random.default_rng(8)))
+    # one draw per class still gives an estimate (and the widest error)
+    one, e1 = expected_information_gain(
+        b, rng=np.random.default_rng(0), n_samples=1, return_error=True
+    )
+    assert np.isfinite(one).all() and e1[0] >= 0.5 * np.log(6)
+    with pytest.raises(InputError, match="Generator"):
+        expected_information_gain(b)  # 4-D: Monte Carlo, which needs a generator
+    for bad in ({"n_samples": 0}, {"method": "exact"}, {"skip_tol": -1}, {"pairs": "x@none"}):
+        with pytest.raises(InputError):
+            expected_information_gain(b, rng=np.random.default_rng(0), **bad)
+    b1 = _beliefs_1d(12.0)
+    assert expected_information_gain(b1)[0] == pytest.approx(np.log(2), abs=1e-6)
 
 
 def _three_pair_beliefs() -> PairBeliefs:

@@ -24,6 +24,9 @@ class BeliefGroup:
 
     ``pairs``: (P_g,) pair ids; ``index``: (P_g,) positions in ``PairBeliefs.pairs_``;
     ``means``: (P_g, K, d); ``covariances``: (P_g, K, d, d); ``counts``: (P_g, K) trials.
+    The density factors the log-likelihoods use: ``linv`` (P_g, K, d, d) inverse lower Cholesky
+    factor of each shape matrix, ``logdet`` (P_g, K) its log-determinant, ``dof`` (P_g, K)
+    Student-t degrees of freedom (inf for Gaussian beliefs).
     """
 
     n_features: int
@@ -32,6 +35,9 @@ class BeliefGroup:
     means: np.ndarray
     covariances: np.ndarray
     counts: np.ndarray
+    linv: np.ndarray | None = None
+    logdet: np.ndarray | None = None
+    dof: np.ndarray | None = None
 
 
 class PairBeliefs:
@@ -396,6 +402,9 @@ class PairBeliefs:
                     means=_view(der["means"], copy),
                     covariances=_view(der["covs"], copy),
                     counts=_view(grp.n, copy),
+                    linv=_view(der["linv"], copy),
+                    logdet=_view(der["logdet"], copy),
+                    dof=_view(der["dof"], copy),
                 )
             )
         return out
