@@ -58,7 +58,9 @@ def plan(recipe: Recipe, use_cache: bool = True) -> list[dict[str, Any]]:
                 "command": s.kind,
                 "would": "use cache" if not why else f"run ({why})",
                 "options": ", ".join(
-                    f"{k}={v}" for k, v in resolved.items() if v is not None and v != []
+                    f"{k}={','.join(map(str, v)) if isinstance(v, list) else v}"
+                    for k, v in resolved.items()
+                    if v is not None and v != []
                 ),
             }
         )
