@@ -54,6 +54,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "emulate",
         "Stream a simulated or recorded session as TSF frames into a pty or serial port.",
     ),
+    "explore": (
+        "tacticli.cli.explore",
+        "explore",
+        "Explore live with the rig in the loop (DESIGN §6): every decision is recorded.",
+    ),
     "encode": (
         "tacticli.cli.encode",
         "encode_group",

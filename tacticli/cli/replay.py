@@ -552,3 +552,12 @@ def identify(
     )
     for p in written:
         click.echo(f"wrote {p}")
+
+
+def _add_session() -> None:
+    from tacticli.cli.explore import session
+
+    replay.add_command(session)
+
+
+_add_session()

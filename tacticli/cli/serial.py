@@ -206,10 +206,19 @@ def serial(
     d = result.as_dict()
     if as_json:
         echo_json(d)
-        return
-    d.pop("trial_ids")
-    d["discarded"] = ", ".join(result.discarded) or "-"
-    echo_table([{"field": k, "value": v} for k, v in d.items()])
+    else:
+        d.pop("trial_ids")
+        d["discarded"] = ", ".join(result.discarded) or "-"
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+    # What was recorded is saved either way; the exit code says whether the plan was done.
+    if result.stopped == "interrupted":
+        sys.exit(130)
+    if result.stopped not in ("done", "quit"):
+        click.echo(
+            f"stopped ({result.stopped}) after {len(result.trials)} of {len(specs)} trials",
+            err=True,
+        )
+        sys.exit(1)
 
 
 @click.command()
@@ -317,6 +326,31 @@ def serial(
     show_default=True,
     help="pty: seconds to wait for the reader to close after the last frame.",
 )
+@click.option(
+    "--commands/--no-commands",
+    default=None,
+    help="Answer the command channel (PROTOCOL.md 0x30/0x31): each 'perform movement' streams "
+    "an unused recorded trial of the presented object under it; --no-commands: never reply, "
+    "read `PAIR [PRESENTATION]` lines on stdin instead (a rig without a bridge). Default: "
+    "stream the whole session.",
+)
+@click.option(
+    "--per-object",
+    type=click.IntRange(min=1),
+    help="With --commands: present each object this many times, in the order and with the "
+    "draws of `replay identify --seed SEED` (run --run, phase --phase).",
+)
+@click.option(
+    "--run", type=click.IntRange(min=0), default=0, show_default=True, help="Replay run index."
+)
+@click.option(
+    "--phase",
+    type=click.Choice(["test", "correct"]),
+    default="test",
+    show_default=True,
+    help="Replay phase whose draws to make.",
+)
+@click.option("--session", "session_", help="Only trials of this session (with --commands).")
 @json_option
 def emulate(
     sensor: str | None,
@@ -343,6 +377,11 @@ def emulate(
     device_start_us: int,
     wait: bool,
     linger: float,
+    commands: bool | None,
+    per_object: int | None,
+    run: int,
+    phase: str,
+    session_: str | None,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -350,8 +389,16 @@ def emulate(
     \b
     tacticli emulate biotac --port pty --object copper --movement static
     tacticli emulate --from day1.mcap --port pty --speed 20 --junk-rate 0.01 --flip-rate 0.01
+    tacticli emulate --from day3.mcap --commands --port pty --object copper
+    tacticli emulate --from xu.mcap --commands --session day3 --per-object 10 --seed 0
     """
     from tacticli.rig import emulate as em
+
+    if commands is not None:
+        _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
+                speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
+                as_json)  # fmt: skip
+        return
 
     try:
         rate = math.inf if speed.lower() in ("max", "inf") else float(speed)
@@ -400,6 +447,58 @@ def emulate(
         if isinstance(out, em.PtyPort) and stats.stopped == "done":
             out.wait_closed(linger)
     d = stats.as_dict()
+    if as_json:
+        echo_json(d)
+    else:
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+
+
+def _bridge(
+    source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
+    run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
+    gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
+    port: str, as_json: bool,
+) -> None:  # fmt: skip
+    """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
+    import numpy as np
+
+    from tacticli.rig import emulate as em
+
+    if port != "pty":
+        raise InputError("--commands needs --port pty (a bridge on a pty)", field="--port")
+    try:
+        rate = math.inf if speed.lower() in ("max", "inf") else float(speed)
+    except ValueError:
+        raise InputError(f"expected a number or `max`, got {speed!r}", field="--speed") from None
+    if source:
+        pool = list(em.trials_from_file(source, **({"sessions": [session_]} if session_ else {})))
+    elif sensor:
+        pool = list(em.simulated_trials(sensor, n, obj, None, None, seed))
+    else:
+        raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
+    if per_object is not None:
+        pools = em.replay_draws(pool, seed=seed, run=run, phase=phase, per_object=per_object)
+    elif obj is not None:
+        pools = em.Pools(pool, np.random.default_rng(seed), object=obj)
+    else:
+        raise InputError(
+            "give --object (one object) or --per-object N (a schedule)", field="--object"
+        )
+    faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed)
+    with _sigterm_as_interrupt(), em.PtyPort() as out:
+        click.echo(f"pty: {out.path}")
+        sys.stdout.flush()
+        bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
+                           gap_s=gap_s, commands=commands,
+                           lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
+        if not commands:
+            out.wait_for_reader()
+        try:
+            stats = bridge.run()
+        except KeyboardInterrupt:
+            stats = bridge.stats
+            stats.stopped = "interrupted"
+    d = {**stats.as_dict(), "reused": pools.reused}
     if as_json:
         echo_json(d)
     else:

@@ -249,7 +249,7 @@ class _Memory:
         return self._conf
 
 
-def _next_movement(
+def score_movements(
     memory: _Memory,
     policy: str,
     prior: np.ndarray,
@@ -257,21 +257,25 @@ def _next_movement(
     durations: np.ndarray,
     rng: np.random.Generator,
     n_info_samples: int,
-) -> int:
-    """Index of the movement a policy makes next; ties go to the first movement (sorted ids)."""
+) -> tuple[int, np.ndarray | None]:
+    """(index of the movement a policy makes next, the policy's score of every movement: U_m
+    for bayes (lower is better), benefit per second, expected information gain; None for
+    fixed and random); ties go to the first movement (sorted ids). The live loop
+    (``tacticli.live``) makes the same choice with this."""
     names = memory.movements
     if policy == "fixed":
-        return names.index(choose_pair("systematic", order=names, iteration=step))
+        return names.index(choose_pair("systematic", order=names, iteration=step)), None
     if policy == "random":
-        return names.index(choose_pair("random", order=names, rng=rng))
+        return names.index(choose_pair("random", order=names, rng=rng)), None
     if policy == "bayes":  # Xu eq. 8 with the current posterior as P(O)
-        return int(np.argmin(predicted_uncertainty(memory.confusion, prior)))
+        u = predicted_uncertainty(memory.confusion, prior)
+        return int(np.argmin(u)), u
     if policy == "per_second":
         b_hat = unbiased_benefit(memory.confusion, prior)
-        return int(np.argmax(benefit_per_second(b_hat, prior, durations)))
-    return int(
-        np.argmax(expected_information_gain(memory.beliefs, names, prior, rng, n_info_samples))
-    )
+        score = benefit_per_second(b_hat, prior, durations)
+        return int(np.argmax(score)), score
+    gain = expected_information_gain(memory.beliefs, names, prior, rng, n_info_samples)
+    return int(np.argmax(gain)), gain
 
 
 def _identify_one(
@@ -294,7 +298,7 @@ def _identify_one(
     trail = [lp]
     r0 = pools.reused
     while len(movs) < budget:
-        m = _next_movement(
+        m, _ = score_movements(
             memory, policy, np.exp(lp), len(movs), data.durations, rng, n_info_samples
         )
         r = pools.draw(o, m)

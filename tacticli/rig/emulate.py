@@ -120,22 +120,54 @@ def session_frames(
     ``seq_start`` and ``device_start_us`` set the first sequence number of every (type, sensor)
     and the first device time, e.g. just below 2**16 and 2**32 to exercise wrap-around.
     """
-    seqs: dict[tuple[int, int], int] = {}
-    cursor = int(device_start_us)
-    index = 0
+    layout = Layout(seq_start=seq_start, device_start_us=device_start_us)
+    for trial in trials:
+        yield from layout.trial(trial, raw_spi=raw_spi, events=events, idle_s=idle_s, gap_s=gap_s)
 
-    def make(typ: int, sensor: int, dev: int, payload: bytes, value: Any, tid: str) -> WireFrame:
-        nonlocal index
+
+class Layout:
+    """One device clock and one sequence counter per (type, sensor) across trials and replies,
+    so a bridge that streams trial after trial (and answers commands) looks like one device."""
+
+    def __init__(self, *, seq_start: int = 0, device_start_us: int = 0) -> None:
+        self.seq_start = seq_start
+        self.seqs: dict[tuple[int, int], int] = {}
+        self.cursor = int(device_start_us)
+        self.index = 0
+
+    def make(self, typ: int, sensor: int, dev: int, payload: bytes, value: Any, tid: str):
         key = (typ, sensor)
-        s = seqs.get(key, seq_start)
-        seqs[key] = s + 1
+        s = self.seqs.get(key, self.seq_start)
+        self.seqs[key] = s + 1
         wf = WireFrame(
-            index, typ, sensor, s, dev, tsf.encode_frame(typ, sensor, s, dev, payload), value, tid
+            self.index,
+            typ,
+            sensor,
+            s,
+            dev,
+            tsf.encode_frame(typ, sensor, s, dev, payload),
+            value,
+            tid,
         )
-        index += 1
+        self.index += 1
         return wf
 
-    for trial in trials:
+    def reply(self, request_id: int, status: int, text: str = "{}") -> WireFrame:
+        """A command reply (type 0x31) at the current device time."""
+        payload = tsf.encode_reply(request_id, status, text)
+        return self.make(tsf.REPLY, 0, self.cursor, payload, (request_id, status, text), "")
+
+    def trial(
+        self,
+        trial: Trial,
+        *,
+        raw_spi: bool = False,
+        events: bool = True,
+        idle_s: float = 0.0,
+        gap_s: float = 0.2,
+    ) -> Iterator[WireFrame]:
+        """One trial's frames (see :func:`session_frames`); the clock moves on past it."""
+        make = self.make
         names = [n for n, s in trial.streams.items() if len(s)]
         rows = [_stream_rows(n, trial.streams[n], raw_spi) for n in names]
         t_ns = [np.asarray(trial.streams[n].t_ns, np.int64) for n in names]
@@ -150,43 +182,44 @@ def session_frames(
             idle.sort()
             for dt, k, _ in idle:
                 typ, sensor, payloads, values = rows[k]
-                yield make(typ, sensor, cursor + dt, payloads[0], values[0], "")
-            cursor += int(idle_s * 1e6)
+                yield make(typ, sensor, self.cursor + dt, payloads[0], values[0], "")
+            self.cursor += int(idle_s * 1e6)
         if events:
             text = trial.trial_id
             yield make(
                 tsf.EVENT,
                 0,
-                cursor,
+                self.cursor,
                 tsf.encode_event(tsf.EVENT_TRIAL_START, text),
                 (tsf.EVENT_TRIAL_START, text),
                 trial.trial_id,
             )
-            cursor += 1
+            self.cursor += 1
         if names:
             t_all = np.concatenate(t_ns)
             which = np.concatenate([np.full(len(t), k) for k, t in enumerate(t_ns)])
             row = np.concatenate([np.arange(len(t)) for t in t_ns])
             order = np.lexsort((row, which, t_all))
             rel = (t_all - t0) // 1000
+            cursor = self.cursor
             for o in order.tolist():
                 typ, sensor, payloads, values = rows[which[o]]
                 r = int(row[o])
                 yield make(
                     typ, sensor, cursor + int(rel[o]), payloads[r], values[r], trial.trial_id
                 )
-            cursor += int(rel.max()) + 1
+            self.cursor += int(rel.max()) + 1
         if events:
             text = trial.trial_id
             yield make(
                 tsf.EVENT,
                 0,
-                cursor,
+                self.cursor,
                 tsf.encode_event(tsf.EVENT_TRIAL_END, text),
                 (tsf.EVENT_TRIAL_END, text),
                 trial.trial_id,
             )
-        cursor += int(gap_s * 1e6)
+        self.cursor += int(gap_s * 1e6)
 
 
 def csv_lines(
@@ -448,6 +481,8 @@ class PtyPort:
         os.close(slave)
         self._poll = select.poll()
         self._poll.register(self.master, select.POLLOUT)
+        self._poll_in = select.poll()
+        self._poll_in.register(self.master, select.POLLIN)
         self._reader_seen = False
 
     def _hung_up(self) -> bool:
@@ -494,6 +529,29 @@ class PtyPort:
             except OSError as exc:
                 raise ProtocolError(f"pty write failed: {exc.strerror}", path=self.path) from exc
             view = view[n:]
+
+    def read(self, timeout: float) -> bytes:
+        """What the reader sent (commands), waiting up to ``timeout`` s; ``ReaderGone`` once
+        a reader that was seen closed the slave."""
+        events = 0
+        for _, ev in self._poll_in.poll(int(timeout * 1000)):
+            events |= ev
+        if events & select.POLLIN:
+            try:
+                return os.read(self.master, 65536)
+            except BlockingIOError:
+                return b""
+            except OSError:
+                if self._reader_seen:
+                    raise ReaderGone("the reader closed the pty", path=self.path) from None
+                return b""
+        if events & select.POLLHUP:
+            if self._reader_seen:
+                raise ReaderGone("the reader closed the pty", path=self.path)
+            time.sleep(min(timeout, 0.01))
+        else:
+            self._reader_seen = True
+        return b""
 
     def close(self) -> None:
         if self.master >= 0:
@@ -613,3 +671,287 @@ def simulated_trials(
     if movement is not None and "movements" not in kwargs:
         trials = (t for t in trials if t.movement.id == movement)
     return itertools.islice(trials, n)
+
+
+# -- a bridge that answers commands ----------------------------------------------------------
+class Pools:
+    """Which recorded trial answers "perform movement": an unused trial of the presented object
+    under the requested pair, from a pool per (object, pair) shuffled with ``rng`` and
+    reshuffled once used up (as ``replay identify``'s draws: :func:`replay_draws`).
+
+    ``schedule`` (object names, one per presentation) says which object the world presents
+    at each presentation; ``object`` presents one object throughout.
+    """
+
+    def __init__(
+        self,
+        trials: Sequence[Trial],
+        rng: np.random.Generator,
+        *,
+        object: str | None = None,
+        schedule: Sequence[str] | None = None,
+    ) -> None:
+        self.trials = list(trials)
+        self.rng = rng
+        self.object = object
+        self.schedule = None if schedule is None else list(schedule)
+        self.groups: dict[tuple[str, str], np.ndarray] = {}
+        idx: dict[tuple[str, str], list[int]] = {}
+        for i, t in enumerate(self.trials):
+            idx.setdefault((t.object, t.pair), []).append(i)
+        self.groups = {k: np.asarray(v) for k, v in idx.items()}
+        self.left: dict[tuple[str, str], list[int]] = {}
+        self.reused = 0
+        if object is not None and not any(o == object for o, _ in self.groups):
+            names = ", ".join(sorted({o for o, _ in self.groups}))
+            raise InputError(f"no trials of object {object!r} (objects: {names})", field="--object")
+
+    def presented(self, presentation: int) -> str | None:
+        if self.schedule is not None:
+            return self.schedule[presentation] if 0 <= presentation < len(self.schedule) else None
+        return self.object
+
+    def draw(self, presentation: int, pair: str) -> Trial | str:
+        """The trial to stream, or why the command is refused."""
+        obj = self.presented(presentation)
+        if obj is None:
+            return f"no object at presentation {presentation}"
+        key = (obj, pair)
+        if key not in self.groups:
+            return f"no recorded trial of {obj} under {pair}"
+        if not self.left.get(key):
+            if key in self.left:
+                self.reused += 1
+            self.left[key] = [int(r) for r in self.rng.permutation(self.groups[key])]
+        return self.trials[self.left[key].pop()]
+
+
+def replay_draws(
+    trials: Sequence[Trial],
+    *,
+    seed: int = 0,
+    run: int = 0,
+    phase: str = "test",
+    per_object: int = 10,
+    session: str | None = None,
+) -> Pools:
+    """Pools that draw exactly what run ``run`` of ``replay identify --seed SEED`` draws in
+    ``phase`` (``test``: the validation; ``correct``: the supervised correction) on a session:
+    the same presentation order (``per_object`` presentations of each object, objects sorted)
+    and, for the same requested movements, the same trials. ``trials`` are the session's
+    trials in recorded order (a features table of them has its rows in the same order)."""
+    from tacticli.replay.common import children, spawn_seeds
+
+    if phase not in ("test", "correct"):
+        raise InputError(f"expected test or correct, got {phase!r}", field="phase")
+    if session is not None:
+        trials = [t for t in trials if t.session == session]
+    if not trials:
+        raise InputError("no trials to draw from", field="session")
+    _, cor, test, _, _ = children(spawn_seeds(seed, run + 1)[run], 5)
+    rng = np.random.default_rng(test if phase == "test" else cor)
+    objects = sorted({t.object for t in trials})
+    order = rng.permutation(np.repeat(np.arange(len(objects)), per_object))
+    return Pools(trials, rng, schedule=[objects[int(o)] for o in order])
+
+
+@dataclass
+class BridgeStats:
+    """What a commanded emulator did: commands per code, replies per status, trials streamed."""
+
+    commands: int = 0
+    performed: int = 0
+    refused: int = 0
+    aborted: int = 0
+    malformed: int = 0
+    streamed: list[str] = field(default_factory=list)
+    frames: EmulatorStats = field(default_factory=EmulatorStats)
+    stopped: str = "done"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "commands": self.commands,
+            "performed": self.performed,
+            "refused": self.refused,
+            "aborted": self.aborted,
+            "malformed_commands": self.malformed,
+            "trials_streamed": len(self.streamed),
+            **{k: v for k, v in self.frames.as_dict().items() if k not in ("elapsed_s", "stopped")},
+            "stopped": self.stopped,
+        }
+
+
+class Bridge:
+    """A sensor bridge with a command channel (PROTOCOL.md, types 0x30/0x31) on a pty.
+
+    For each "perform movement" command it replies ``accepted``, streams the trial ``pools``
+    draws for the command's presentation and pair (trial-start event, frames, trial-end event)
+    and replies ``done`` with ``{"trial": <recorded id>, "object": <object>}``; a request it
+    cannot serve is ``refused`` with the reason; ``abort`` stops the movement under way
+    (``failed``: aborted) and is answered ``done``; ``ping`` is answered ``done``. With
+    ``commands=False`` it never replies and reads the operator's lines instead (``lines``:
+    ``PAIR [PRESENTATION]`` each), as a rig without a bridge would be driven by hand or by a
+    robot command.
+    """
+
+    def __init__(
+        self,
+        port: PtyPort,
+        pools: Pools,
+        *,
+        speed: float = math.inf,
+        faults: Faults | None = None,
+        raw_spi: bool = False,
+        idle_s: float = 0.0,
+        gap_s: float = 0.05,
+        commands: bool = True,
+        lines: Any = None,
+    ) -> None:
+        self.port = port
+        self.pools = pools
+        self.speed = speed
+        self.faults = faults or Faults()
+        self.raw_spi = raw_spi
+        self.idle_s = idle_s
+        self.gap_s = gap_s
+        self.commands = commands
+        self.lines = lines
+        self.layout = Layout()
+        self.parser = tsf.FrameParser()
+        self.stats = BridgeStats()
+        self._pending: list[tsf.Frame] = []
+        self._abort: int | None = None
+
+    # -- wire
+    def _send(self, frames: Iterable[WireFrame]) -> None:
+        for f in frames:
+            self.port.write(f.data)
+
+    def _reply(self, rid: int, status: int, text: str = "{}") -> None:
+        self._send([self.layout.reply(rid, status, text)])
+
+    def _poll(self, timeout: float) -> None:
+        data = self.port.read(timeout)
+        if data:
+            self._pending += [f for f in self.parser.feed(data) if f.type == tsf.COMMAND]
+
+    def run(self) -> BridgeStats:
+        """Serve commands (or operator lines) until the reader closes the port."""
+        try:
+            if self.commands:
+                while True:
+                    self._poll(0.1)
+                    while self._pending:
+                        self._handle(self._pending.pop(0))
+            else:
+                for line in self.lines:
+                    parts = line.split()
+                    if not parts:
+                        continue
+                    pres = int(parts[1]) if len(parts) > 1 else 0
+                    self._perform(None, pres, parts[0])
+        except ReaderGone:
+            self.stats.stopped = "reader closed"
+        st = self.parser.stats
+        self.stats.malformed += st.malformed
+        return self.stats
+
+    def _handle(self, f: tsf.Frame) -> None:
+        import json
+
+        rid, code, text = f.value
+        self.stats.commands += 1
+        if code == tsf.CMD_PING:
+            self._reply(rid, tsf.DONE)
+            return
+        if code == tsf.CMD_ABORT:
+            self._reply(rid, tsf.DONE)  # nothing under way: aborts end inside _perform
+            return
+        try:
+            cmd = json.loads(text)
+            mov = str(cmd["movement"])
+            morph = str(cmd.get("morphology") or "none")
+            pres = int(cmd.get("presentation", 0))
+        except (ValueError, KeyError, TypeError) as exc:
+            self.stats.refused += 1
+            self._reply(rid, tsf.REFUSED, f"expected JSON with a movement id ({exc})")
+            return
+        self._perform(rid, pres, f"{mov}@{morph}")
+
+    def _perform(self, rid: int | None, presentation: int, pair: str) -> None:
+        import json
+
+        if "@" not in pair:
+            pair = f"{pair}@none"
+        trial = self.pools.draw(presentation, pair)
+        if isinstance(trial, str):
+            self.stats.refused += 1
+            if rid is not None:
+                self._reply(rid, tsf.REFUSED, trial)
+            return
+        if rid is not None:
+            self._reply(rid, tsf.ACCEPTED)
+        frames = self.layout.trial(
+            trial, raw_spi=self.raw_spi, idle_s=self.idle_s, gap_s=self.gap_s
+        )
+        fz = self.faults
+        n = len(self.stats.streamed)
+        emu = Emulator(
+            self._watch(frames, rid),
+            self.port.write,
+            speed=self.speed,
+            faults=Faults(fz.junk_rate, fz.flip_rate, fz.drop_rate, fz.junk_max, fz.seed + n),
+            batch_bytes=4096,
+            record=False,
+        )
+        st = emu.run()
+        if st.stopped == "reader closed":
+            raise ReaderGone("the reader closed the pty", path=self.port.path)
+        total = self.stats.frames
+        for k in ("frames", "sent", "dropped", "flipped", "junk", "junk_bytes", "bytes"):
+            setattr(total, k, getattr(total, k) + getattr(st, k))
+        self.stats.streamed.append(trial.trial_id)
+        if rid is None:
+            self.stats.performed += 1
+            return
+        if self._abort is not None:
+            self.stats.aborted += 1
+            self._reply(rid, tsf.FAILED, "aborted")
+            self._reply(self._abort, tsf.DONE)
+            self._abort = None
+            return
+        self.stats.performed += 1
+        self._reply(rid, tsf.DONE, json.dumps({"trial": trial.trial_id, "object": trial.object}))
+
+    def _watch(self, frames: Iterator[WireFrame], rid: int | None) -> Iterator[WireFrame]:
+        """The trial's frames, stopping at an abort command for this movement."""
+        for i, f in enumerate(frames):
+            if rid is not None and self.commands and i % 64 == 0:
+                self._poll(0)
+                for c in [c for c in self._pending if c.value[1] == tsf.CMD_ABORT]:
+                    self._pending.remove(c)
+                    self.stats.commands += 1
+                    self._abort = c.value[0]
+                if self._abort is not None:
+                    return
+            yield f
+
+
+def as_sent(trial: Trial) -> Trial:
+    """The trial as a reader receives it over TSF: times whole microseconds after the trial's
+    first frame (the device clock's resolution), displacements rounded to f32 (their wire
+    type). Encoding this gives exactly what a live loop encodes from the emulated trial."""
+    from dataclasses import replace
+
+    names = [n for n, s in trial.streams.items() if len(s)]
+    t0 = min((int(trial.streams[n].t_ns[0]) for n in names), default=0)
+    streams = {}
+    for name, s in trial.streams.items():
+        t = np.asarray(s.t_ns, np.int64)
+        t = t0 + (t - t0) // 1000 * 1000
+        fields = {
+            k: np.asarray(v, np.float32).astype(np.float64) if k.startswith("disp_") else v
+            for k, v in s.fields.items()
+        }
+        streams[name] = replace(s, t_ns=t, fields=fields, device_t_ns=t)
+    return replace(trial, streams=streams)

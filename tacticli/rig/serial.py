@@ -336,13 +336,25 @@ class Acquisition:
         self._last_flush = time.monotonic()
         self._last_status = 0.0
         self._last_frames = 0
+        # The live loop's hooks: command-channel frames (never trial data) go to ``on_reply``,
+        # ``on_tick`` runs about every 0.1 s while waiting, and ``collect`` (a list) receives
+        # every written frame; either hook may raise to cut the trial short.
+        self.on_reply: Callable[[tsf.Frame], Any] | None = None
+        self.on_tick: Callable[[], Any] | None = None
+        self.collect: list[tsf.Frame] | None = None
+        self.last_complete = True
 
     # -- frames in --------------------------------------------------------------------------
     def _frames(self) -> Iterator[tsf.Frame]:
         """Frames in arrival order (pushed-back ones first); raises ``_End`` at end of stream."""
         while True:
             while self._backlog:
-                yield self._backlog.popleft()
+                f = self._backlog.popleft()
+                if f.type in (tsf.COMMAND, tsf.REPLY):
+                    if self.on_reply is not None:
+                        self.on_reply(f)
+                    continue
+                yield f
             try:
                 chunk, reason = self.reader.queue.get(timeout=0.1)
             except queue.Empty:
@@ -354,6 +366,8 @@ class Acquisition:
             self._tick()
 
     def _tick(self) -> None:
+        if self.on_tick is not None:
+            self.on_tick()
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self.writer.flush()
@@ -430,6 +444,7 @@ class Acquisition:
         self._current = trial_id
         last_ns = start_ns
         peak = -np.inf
+        ended = False
         try:
             self._backlog.extendleft(reversed(first))
             for f in frames:
@@ -452,11 +467,14 @@ class Acquisition:
                     sig = self._signal(f)
                     if sig is not None and sig > peak:
                         peak = sig
+            ended = True
         finally:
             if contact is not None:
                 # Released once the signal falls halfway back from its peak (robust to drift).
                 self._release = max(contact[1], (contact[0] + peak) / 2)
-            self.writer.end_trial(last_ns)
+            # cut short (port closed, Ctrl-C, a movement that timed out): kept, flagged
+            self.last_complete = ended
+            self.writer.end_trial(last_ns, complete=ended)
             self.result.trials.append(trial_id)
             self._current = ""
 
@@ -517,6 +535,8 @@ class Acquisition:
             name = self._names[key] = stream_name(typ, f.sensor)
         self.writer.write_frame(name, f.host_ns, fields, self.clock.to_host(f.device_us))
         self._n_written += 1
+        if self.collect is not None:
+            self.collect.append(f)
 
     # -- the session ------------------------------------------------------------------------
     def run(self) -> AcquireResult:

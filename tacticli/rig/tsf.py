@@ -49,12 +49,16 @@ BIOTAC_RAW_SPI = 0x02
 CYSKIN = 0x03
 DISPLACEMENT = 0x10
 EVENT = 0x20
+COMMAND = 0x30
+REPLY = 0x31
 TYPE_NAMES = {
     BIOTAC: "biotac",
     BIOTAC_RAW_SPI: "biotac-spi",
     CYSKIN: "cyskin",
     DISPLACEMENT: "displacement",
     EVENT: "event",
+    COMMAND: "command",
+    REPLY: "reply",
 }
 
 EVENT_CONTACT_START = 1
@@ -62,6 +66,14 @@ EVENT_CONTACT_END = 2
 EVENT_TRIAL_START = 3
 EVENT_TRIAL_END = 4
 EVENT_CODES = (EVENT_CONTACT_START, EVENT_CONTACT_END, EVENT_TRIAL_START, EVENT_TRIAL_END)
+
+# Command channel (host -> device 0x30, device -> host 0x31).
+CMD_PERFORM, CMD_ABORT, CMD_PING = 1, 2, 3
+COMMAND_CODES = (CMD_PERFORM, CMD_ABORT, CMD_PING)
+ACCEPTED, DONE, REFUSED, FAILED = 0, 1, 2, 3
+REPLY_STATUSES = (ACCEPTED, DONE, REFUSED, FAILED)
+STATUS_NAMES = {ACCEPTED: "accepted", DONE: "done", REFUSED: "refused", FAILED: "failed"}
+_RID = struct.Struct("<HB")
 
 # BioTac canonical word order: E1..E19, PDC, TAC, TDC, PAC1..PAC22.
 BIOTAC_WORDS = 44
@@ -132,7 +144,8 @@ class Frame:
     ``device_us`` is the unwrapped device time (may exceed 2**32); ``host_ns`` the host receive
     time of the chunk it came in; ``value`` the decoded payload: a tuple of 44 ints in canonical
     BioTac order for types 0x01 and 0x02, a tuple of taxel ints for 0x03, a tuple of floats for
-    0x10, ``(code, text)`` for 0x20. ``seq`` is None in line mode.
+    0x10, ``(code, text)`` for 0x20,
+    ``(request id, code or status, text)`` for 0x30 and 0x31. ``seq`` is None in line mode.
     """
 
     __slots__ = ("device_us", "host_ns", "payload", "sensor", "seq", "type", "value")
@@ -213,6 +226,26 @@ def encode_event(code: int, text: str = "") -> bytes:
     return bytes([code]) + text.encode("utf-8")
 
 
+def encode_command(request_id: int, code: int, text: str = "") -> bytes:
+    """Type-0x30 payload: u16 request id, u8 code (1 perform, 2 abort, 3 ping), UTF-8 JSON."""
+    return _RID.pack(request_id & 0xFFFF, code) + text.encode("utf-8")
+
+
+def encode_reply(request_id: int, status: int, text: str = "") -> bytes:
+    """Type-0x31 payload: u16 request id, u8 status (0 accepted .. 3 failed), UTF-8 text."""
+    return _RID.pack(request_id & 0xFFFF, status) + text.encode("utf-8")
+
+
+def _decode_request(payload: bytes, known: tuple[int, ...], what: str) -> tuple[int, int, str]:
+    if len(payload) < 3 or payload[2] not in known:
+        raise MalformedPayload(f"{what} payload without a request id and a known code")
+    rid, code = _RID.unpack_from(payload)
+    try:
+        return rid, code, payload[3:].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MalformedPayload(f"{what} text is not UTF-8") from exc
+
+
 def decode_payload(type: int, payload: bytes) -> Any:
     """Decode a payload by type; raise ``MalformedPayload`` if it does not fit its type."""
     n = len(payload)
@@ -237,6 +270,10 @@ def decode_payload(type: int, payload: bytes) -> Any:
             return payload[0], payload[1:].decode("utf-8")
         except UnicodeDecodeError as exc:
             raise MalformedPayload("event text is not UTF-8") from exc
+    if type == COMMAND:
+        return _decode_request(payload, COMMAND_CODES, "command")
+    if type == REPLY:
+        return _decode_request(payload, REPLY_STATUSES, "reply")
     raise MalformedPayload(f"unknown frame type 0x{type:02x}")
 
 

@@ -58,6 +58,10 @@ class ReadReport:
     frames_orphaned: int = 0
     problems: list[str] = field(default_factory=list)
     sessions: list[dict[str, str]] = field(default_factory=list)
+    # JSON messages on other topics than the trial channel (e.g. /tacticli/decision), in order:
+    # (topic, log_time, document)
+    records: list[tuple[str, int, Any]] = field(default_factory=list, repr=False)
+    record_schemas: dict[str, tuple[str, str]] = field(default_factory=dict, repr=False)
 
     @property
     def intact(self) -> bool:
@@ -218,20 +222,28 @@ class _Assembler:
         self.pending: Trial | None = None
         self.skip = False
         self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
+        self.record_topics: set[str] = set()
+        self.schema_text: dict[str, str] = {}
 
     def schema(self, content: memoryview) -> None:
         s = Schema.read(ReadDataStream(BytesIO(bytes(content))))
         self.schemas[s.id] = s.name
+        if s.encoding == "jsonschema":
+            self.schema_text[s.name] = s.data.decode("utf-8", "replace")
 
     def channel(self, content: memoryview) -> None:
         c = Channel.read(ReadDataStream(BytesIO(bytes(content))))
         self.channels[c.id] = (c.topic, self.schemas.get(c.schema_id, ""))
+        if c.message_encoding == "json" and c.topic != TRIAL_TOPIC:
+            self.record_topics.add(c.topic)
 
     def metadata(self, content: memoryview) -> None:
         m = Metadata.read(ReadDataStream(BytesIO(bytes(content))))
         if m.name == CHANNEL_METADATA:
             cid = int(m.metadata["id"])
             self.channels.setdefault(cid, (m.metadata["topic"], m.metadata["schema"]))
+            if m.metadata.get("encoding") == "json" and m.metadata["topic"] != TRIAL_TOPIC:
+                self.record_topics.add(m.metadata["topic"])
         elif m.name == SESSION_METADATA:
             self.report.sessions.append(dict(m.metadata))
 
@@ -244,6 +256,12 @@ class _Assembler:
         topic, _schema = ch
         if topic == TRIAL_TOPIC:
             return self._trial_event(json.loads(bytes(content[_MSG.size :])))
+        if topic in self.record_topics:
+            doc = json.loads(bytes(content[_MSG.size :]))
+            if topic not in self.report.record_schemas:
+                self.report.record_schemas[topic] = (_schema, self.schema_text.get(_schema, "{}"))
+            self.report.records.append((topic, log_time, doc))
+            return []
         if self.open is None:
             self.report.frames_orphaned += 1
             return []
@@ -300,7 +318,9 @@ class _Assembler:
         got = {k: len(v) for k, v in streams.items()}
         intact = end is not None and got == {k: v for k, v in expected.items() if v}
         # a trial rewritten by `recover` from a cut recording stays flagged incomplete
-        complete = intact and bool(head.get("complete", True))
+        complete = (
+            intact and bool(head.get("complete", True)) and bool((end or {}).get("complete", True))
+        )
         if not intact:
             self.report.trials_incomplete.append(head["trial_id"])
         elif not complete:
@@ -537,6 +557,9 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> ReadRep
     with SessionWriter(dst, metadata=meta) as w:
         for t in trials:
             w.write_trial(t)
+        for topic, t_ns, doc in rep.records:  # e.g. a live session's decisions
+            name, schema = rep.record_schemas.get(topic, (topic, "{}"))
+            w.write_record(topic, name, json.loads(schema or "{}"), t_ns, doc)
     if not rep.trials_ok and not rep.frames_ok:
         raise StoreError("nothing could be recovered", path=src)
     return rep

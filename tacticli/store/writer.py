@@ -146,9 +146,12 @@ class SessionWriter:
         self._message(cid, t_ns, dev, msg)
         self._counts[stream] = self._counts.get(stream, 0) + 1
 
-    def end_trial(self, end_ns: int | None = None, *, discarded: bool = False) -> None:
+    def end_trial(
+        self, end_ns: int | None = None, *, discarded: bool = False, complete: bool = True
+    ) -> None:
         """Close the open trial; a ``discarded`` one (an operator's redo) stays in the file
-        but readers skip it."""
+        but readers skip it; one not ``complete`` (cut short: the port closed, a movement
+        timed out) is read back flagged ``complete=False``."""
         if self._open is None:
             raise StoreError("end_trial without an open trial", path=self.path)
         end = self._open["start_ns"] if end_ns is None else int(end_ns)
@@ -158,6 +161,7 @@ class SessionWriter:
             "end_ns": end,
             "frames": dict(self._counts),
             **({"discarded": True} if discarded else {}),
+            **({} if complete else {"complete": False}),
         }
         self._message(self._trial_channel, end, end, dumps(footer).encode())
         self._open = None
@@ -170,6 +174,14 @@ class SessionWriter:
             raise StoreError("discard_trial while a trial is open", path=self.path)
         ev = {"event": "discard", "trial_id": trial_id}
         self._message(self._trial_channel, t_ns, t_ns, dumps(ev).encode())
+
+    def write_record(
+        self, topic: str, schema_name: str, schema: Mapping[str, Any], t_ns: int, doc: Any
+    ) -> None:
+        """One JSON message (jsonschema ``schema``) on ``topic``, outside or inside a trial;
+        readers return these in ``ReadReport.records`` (e.g. ``/tacticli/decision``)."""
+        cid = self._channel(topic, "jsonschema", schema_name, json.dumps(schema))
+        self._message(cid, int(t_ns), int(t_ns), dumps(doc).encode())
 
     def _message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
         self._seq += 1

@@ -214,7 +214,10 @@ def test_line_mode_counts_junk_lines_and_keeps_every_intact_line(tmp_path):
     )
     assert st.junk > 5 and st.dropped > 2
     assert result.parser["bad_lines"] == st.junk
-    (got,) = read_trials(tmp_path / "l.mcap")
+    # the stream ended before the trial's 100 s: kept, flagged as cut short
+    assert read_trials(tmp_path / "l.mcap") == []
+    (got,) = read_trials(tmp_path / "l.mcap", partial=True)
+    assert not got.complete
     want = [f.value for f in em.expected_frames(frames, st.faulted)]
     assert stored_rows(got.streams["cyskin/0"], "cyskin/0") == want
 
@@ -449,8 +452,11 @@ def test_closed_port_mid_trial_ends_the_trial_and_finishes_the_file(tmp_path):
     from tacticli.store import validate
 
     (rep,) = validate(out)
-    assert rep.intact and rep.trials_ok == 1
-    (got,) = read_trials(out)
+    # the file is whole; the trial the closing port cut is kept but flagged incomplete
+    assert rep.finished and rep.trials_ok == 0 and rep.trials_partial == 1
+    assert read_trials(out) == []
+    (got,) = read_trials(out, partial=True)
+    assert not got.complete
     sent = by_stream(frames[: len(frames) // 2])
     for name, s in got.streams.items():
         assert stored_rows(s, name) == [f.value for f in sent[name]]
@@ -480,10 +486,13 @@ def test_ctrl_c_finishes_the_file(tmp_path):
         emu.terminate()
         emu.wait(10)
     assert json.loads(stdout)["stopped"] == "interrupted"
+    assert reader.returncode == 130  # interrupted: not a success, whatever was saved
     from tacticli.store import validate
 
     (rep,) = validate(out)
-    assert rep.finished and not rep.chunks_damaged and rep.trials_ok >= 1
+    # the trial under way when Ctrl-C came is kept, flagged incomplete
+    assert rep.finished and not rep.chunks_damaged and rep.trials_ok + rep.trials_partial >= 1
+    assert rep.trials_partial == 1
 
 
 def test_simulated_sources_filter_and_name_what_is_wrong():

@@ -280,3 +280,39 @@ def test_line_mode_header_bad_lines_and_sensor_column():
         (tsf.CYSKIN, 1, 500, (1, 1, 1)),
     ]
     assert p.stats.bad_lines == 3 and p.stats.frames == 4
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    rid=st.integers(0, 65535),
+    code=st.sampled_from(tsf.COMMAND_CODES),
+    status=st.sampled_from(tsf.REPLY_STATUSES),
+    text=st.text(max_size=200),
+)
+def test_commands_and_replies_round_trip_through_the_parser(rid, code, status, text):
+    cmd = struct.pack("<HB", rid, code) + text.encode()  # PROTOCOL.md's layout, by hand
+    assert tsf.encode_command(rid, code, text) == cmd
+    rep = struct.pack("<HB", rid, status) + text.encode()
+    assert tsf.encode_reply(rid, status, text) == rep
+    wire = tsf.encode_frame(tsf.COMMAND, 0, 1, 5, cmd) + tsf.encode_frame(tsf.REPLY, 0, 1, 6, rep)
+    p = tsf.FrameParser()
+    a, b = p.feed(wire)
+    assert (a.type, a.value) == (tsf.COMMAND, (rid, code, text))
+    assert (b.type, b.value) == (tsf.REPLY, (rid, status, text))
+
+
+@pytest.mark.parametrize(
+    ("typ", "payload"),
+    [
+        (0x30, b"\x01\x00"),  # no code
+        (0x30, b"\x01\x00\x09{}"),  # unknown command code
+        (0x31, b"\x01\x00\x04"),  # unknown status
+        (0x31, b"\x01\x00\x01\xff"),  # text not UTF-8
+    ],
+)
+def test_malformed_commands_and_replies_are_counted_and_skipped(typ, payload):
+    p = tsf.FrameParser()
+    ok = tsf.encode_frame(tsf.REPLY, 0, 0, 0, tsf.encode_reply(7, tsf.DONE, "{}"))
+    frames = p.feed(tsf.encode_frame(typ, 0, 0, 0, payload) + ok)
+    assert [f.value for f in frames] == [(7, tsf.DONE, "{}")]
+    assert p.stats.malformed == 1

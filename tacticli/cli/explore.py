@@ -1,0 +1,196 @@
+"""``tacticli explore``: exploration with the rig in the loop; ``replay session``: its audit."""
+
+from __future__ import annotations
+
+import datetime
+import sys
+from typing import Any
+
+import click
+
+from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.errors import InputError
+
+
+@click.group("explore")
+def explore() -> None:
+    """Explore live with the rig in the loop (DESIGN §6): every decision is recorded."""
+
+
+@explore.command("identify")
+@click.argument("port")
+@click.option(
+    "--beliefs",
+    "beliefs_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False),
+    help="Beliefs file from `tacticli fit` (it carries the encoder).",
+)
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
+)
+@click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), required=True, help="Sensor.")
+@click.option("--session", help="Session label (default: today's date).")
+@click.option(
+    "--policy",
+    type=click.Choice(["bayes", "random", "fixed", "infogain", "per_second"]),
+    default="bayes",
+    show_default=True,
+    help="Which movement next (as in `replay identify`).",
+)
+@click.option(
+    "--threshold",
+    type=click.FloatRange(0, 1, min_open=True),
+    default=0.98,
+    show_default=True,
+    help="Claim when the max posterior reaches it.",
+)
+@click.option(
+    "--budget",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Most movements per identification.",
+)
+@click.option(
+    "--presentations",
+    type=click.IntRange(min=1),
+    help="Stop after this many presentations (default: until the rig refuses or Ctrl-C).",
+)
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Policy seed root."
+)
+@click.option(
+    "--run",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Take the policy stream of this run of `replay identify --seed`.",
+)
+@click.option(
+    "--phase",
+    type=click.Choice(["test", "correct"]),
+    default="test",
+    show_default=True,
+    help="Policy stream of the validation (test) or the correction phase.",
+)
+@click.option(
+    "--info-samples",
+    type=click.IntRange(min=1),
+    default=64,
+    show_default=True,
+    help="Monte Carlo draws per class for infogain.",
+)
+@click.option(
+    "--timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    default=10.0,
+    show_default=True,
+    help="Seconds past a movement's duration before it is aborted.",
+)
+@click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
+@json_option
+def identify(
+    port: str,
+    beliefs_path: str,
+    output: str,
+    sensor: str,
+    session: str | None,
+    policy: str,
+    threshold: float,
+    budget: int,
+    presentations: int | None,
+    seed: int,
+    run: int,
+    phase: str,
+    info_samples: int,
+    timeout: float,
+    baud: int,
+    as_json: bool,
+) -> None:
+    """Identify objects live (Xu 2013 online) through the rig's TSF command channel.
+
+    \b
+    tacticli emulate --from day3.mcap --commands --port pty --object copper   # prints the pty
+    tacticli explore identify /dev/pts/5 --sensor biotac --beliefs memory.beliefs.npz \\
+        -o day3-live.mcap --threshold 0.98 --budget 8 --policy bayes
+    """
+    from tacticli.live.identify import LiveOptions, explore_identify
+
+    opt = LiveOptions(
+        policy=policy,
+        threshold=threshold,
+        budget=budget,
+        seed=seed,
+        run=run,
+        phase=phase,
+        n_info_samples=info_samples,
+        presentations=presentations,
+        timeout_s=timeout,
+    )
+
+    def show(row: dict[str, Any]) -> None:
+        if not as_json:
+            click.echo(
+                f"presentation {row['presentation']}: {row['claim']} "
+                f"(p={row['max_posterior']:.4f}) after {' '.join(row['movements'])}",
+                err=True,
+            )
+
+    result = explore_identify(
+        port,
+        output,
+        beliefs_path,
+        sensor=sensor,
+        session=session or datetime.date.today().isoformat(),
+        options=opt,
+        baud=baud,
+        on_presentation=show,
+    )
+    d = result.summary()
+    if as_json:
+        echo_json({**d, "rows": result.presentations})
+    else:
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+    if result.stopped == "interrupted":
+        sys.exit(130)
+    if result.stopped not in ("done", "refused"):
+        sys.exit(1)
+
+
+@click.command("session")
+@click.argument("session_file", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "--beliefs",
+    "beliefs_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False),
+    help="The beliefs the live session ran with.",
+)
+@click.option(
+    "--atol",
+    type=click.FloatRange(min=0),
+    default=1e-9,
+    show_default=True,
+    help="Tolerance on each posterior.",
+)
+@json_option
+def session(session_file: str, beliefs_path: str, atol: float, as_json: bool) -> None:
+    """Re-run a live session's decisions offline; exit 1 if any differs (one line each).
+
+    \b
+    tacticli replay session day3-live.mcap --beliefs memory.beliefs.npz
+    """
+    from tacticli.live.audit import audit_session
+
+    checked, problems = audit_session(session_file, beliefs_path, atol=atol)
+    if as_json:
+        echo_json({"decisions": checked, "differences": problems})
+    else:
+        for p in problems:
+            click.echo(p)
+        click.echo(f"{checked} decisions checked, {len(problems)} differ", err=True)
+    if problems:
+        sys.exit(1)
+    if not checked:
+        raise InputError("no decisions", path=session_file, field="/tacticli/decision")

@@ -1,0 +1,444 @@
+"""Live identification (Xu 2013 online) over a serial port with a TSF command channel.
+
+Per presentation: the :class:`~tacticli.replay.session.Identifier` (the same policy code as
+``replay identify``) picks a movement; the host sends "perform movement" (PROTOCOL.md, type
+0x30, with the presentation's index) and records the trial the bridge streams exactly as
+``acquire serial --trigger event`` does (the same :class:`~tacticli.rig.serial.Acquisition`:
+frames written as they arrive, flushed about once a second); the trial is encoded with the
+encoder saved in the beliefs, from its frames on the device clock (the times ``publish_time``
+keeps), and the posterior updated; until the threshold or the budget; then the claim. Every
+step is one JSON record on ``/tacticli/decision`` (:data:`DECISION_SCHEMA`).
+
+A movement the bridge refuses or reports failed, or that sees no ``done`` within its duration
+plus ``timeout_s`` (then ``abort`` is sent and the trial kept, flagged incomplete), is recorded
+as such and counts against the budget; a presentation ends early when the policy asks again for
+a movement the rig refused (its posterior has not changed, so it would ask for ever). A
+presentation in which the rig refuses every movement (the world has no object left to present)
+ends the session; its decisions stay recorded.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacticli.errors import InputError
+from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Stream, Trial, split_pair
+from tacticli.replay.session import Identifier, policy_rng, top_scores
+from tacticli.rig import serial as acq
+from tacticli.rig import tsf
+
+DECISION_TOPIC = "/tacticli/decision"
+DECISION_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "tacticli.Decision",
+    "description": "One movement of a live identification: what the policy chose and why, "
+    "what the rig did, and the posterior before and after.",
+    "type": "object",
+    "required": [
+        "session",
+        "presentation",
+        "step",
+        "policy",
+        "seed",
+        "run",
+        "phase",
+        "threshold",
+        "budget",
+        "pair",
+        "movement",
+        "ranking",
+        "posterior_before",
+        "posterior_after",
+        "outcome",
+        "trial_id",
+        "claim",
+    ],
+    "properties": {
+        "session": {"type": "string"},
+        "presentation": {"type": "integer", "minimum": 0},
+        "step": {"type": "integer", "minimum": 0},
+        "policy": {"enum": ["bayes", "random", "fixed", "infogain", "per_second"]},
+        "seed": {"type": "integer"},
+        "run": {"type": "integer", "minimum": 0},
+        "phase": {"enum": ["test", "correct"]},
+        "threshold": {"type": "number"},
+        "budget": {"type": "integer", "minimum": 1},
+        "n_info_samples": {"type": "integer"},
+        "durations_s": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
+        "pair": {"type": "string"},
+        "movement": {"type": "object"},
+        "ranking": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["pair", "score"],
+                "properties": {"pair": {"type": "string"}, "score": {"type": ["number", "null"]}},
+            },
+        },
+        "posterior_before": {"type": "object", "additionalProperties": {"type": "number"}},
+        "posterior_after": {"type": "object", "additionalProperties": {"type": "number"}},
+        "outcome": {"enum": ["done", "failed", "refused", "timeout"]},
+        "reason": {"type": "string"},
+        "rig": {"type": ["object", "null"]},
+        "trial_id": {"type": ["string", "null"]},
+        "claim": {"type": ["string", "null"]},
+        "confident": {"type": "boolean"},
+        "answer": {"type": ["string", "null"]},
+        "overhead_ms": {"type": "number"},
+    },
+}
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """How a live identification runs (``replay identify``'s names and defaults)."""
+
+    policy: str = "bayes"
+    threshold: float = 0.98
+    budget: int = 10
+    seed: int = 0
+    run: int = 0
+    phase: str = "test"
+    n_info_samples: int = 64
+    presentations: int | None = None
+    timeout_s: float = 10.0
+
+
+@dataclass
+class LiveResult:
+    """What a live session did: one row per presentation, and why it stopped."""
+
+    path: str
+    presentations: list[dict[str, Any]] = field(default_factory=list)
+    stopped: str = "done"
+    reason: str = ""
+    trials: int = 0
+    overhead_ms: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        p = self.presentations
+        known = [r for r in p if r.get("truth") is not None]
+        return {
+            "path": self.path,
+            "presentations": len(p),
+            "trials": self.trials,
+            "movements": float(np.mean([r["n_movements"] for r in p])) if p else None,
+            "accuracy": float(np.mean([r["claim"] == r["truth"] for r in known]))
+            if known
+            else None,
+            "confident": sum(r["confident"] for r in p),
+            "wrong_confident": sum(r["confident"] and r["claim"] != r["truth"] for r in known),
+            "stopped": self.stopped,
+            "reason": self.reason,
+            "overhead_ms_median": float(np.median(self.overhead_ms)) if self.overhead_ms else None,
+        }
+
+
+class _Refused(Exception):
+    def __init__(self, status: int, text: str) -> None:
+        self.status, self.text = status, text
+
+
+class _Timeout(Exception):
+    pass
+
+
+class _Done(Exception):
+    pass
+
+
+def movements_of(meta: Mapping[str, Any], pairs: Sequence[str]) -> dict[str, Movement]:
+    """Each pair's movement (kind, parameters, duration): from the encoder saved in the beliefs
+    where it recorded them, else the movement id as its kind (``press``, ``slide``, ...)."""
+    specs = dict((meta.get("encoder") or {}).get("movements") or {})
+    dur = dict(meta.get("durations_s") or {})
+    out = {}
+    for p in pairs:
+        mov, _ = split_pair(p)
+        d = dur.get(p, dur.get(mov))
+        duration = float(d) if isinstance(d, int | float) and np.isfinite(d) else 0.0
+        if specs.get(p):
+            spec = json.loads(specs[p][0])
+            out[p] = Movement(mov, spec.get("kind", "other"), spec.get("params", {}), duration)
+        else:
+            out[p] = Movement(mov, mov, {}, duration)
+    return out
+
+
+def trial_from_frames(
+    header: Trial, frames: Sequence[tsf.Frame], clock: tsf.ClockMap, disp_key: str = "disp_mm"
+) -> Trial:
+    """The trial as recorded, in memory, timed on the device clock (what ``publish_time``
+    holds): receive times bunch frames that came in one read, device times do not."""
+    by: dict[str, list[tsf.Frame]] = {}
+    for f in frames:
+        by.setdefault(acq.stream_name(f.type, f.sensor), []).append(f)
+    streams = {}
+    for name, fs in by.items():
+        t = np.array([clock.to_host(f.device_us) for f in fs], np.int64)
+        v = np.array([f.value for f in fs])
+        if name.startswith("biotac"):
+            fields = {
+                "electrodes": v[:, :19],
+                "pdc": v[:, 19],
+                "tac": v[:, 20],
+                "tdc": v[:, 21],
+                "pac": v[:, 22:44],
+            }
+        elif name.startswith("cyskin"):
+            fields = {"taxels": v}
+        else:
+            fields = {disp_key: v.astype(float)}
+        streams[name] = Stream(t, fields, device_t_ns=t)
+    from dataclasses import replace
+
+    return replace(header, streams=streams)
+
+
+class CommandChannel:
+    """The host's side of PROTOCOL.md's command channel on an open port."""
+
+    def __init__(self, port: Any) -> None:
+        self.port = port
+        self.rid = 0
+        self.seq = 0
+
+    def send(self, code: int, text: str = "") -> int:
+        self.rid = (self.rid + 1) & 0xFFFF
+        payload = tsf.encode_command(self.rid, code, text)
+        self.port.write(tsf.encode_frame(tsf.COMMAND, 0, self.seq, 0, payload))
+        self.port.flush()
+        self.seq += 1
+        return self.rid
+
+
+def explore_identify(
+    port: str | Any,
+    output: str | Path,
+    beliefs_path: str | Path,
+    *,
+    sensor: str,
+    session: str,
+    options: LiveOptions | None = None,
+    baud: int = 921600,
+    status: Callable[[str], Any] | None = None,
+    on_presentation: Callable[[dict[str, Any]], Any] | None = None,
+) -> LiveResult:
+    """Identify objects live on the rig at ``port`` (module docstring); the session goes to
+    ``output`` (MCAP: trials and ``/tacticli/decision``)."""
+    from tacticli.beliefs import read_beliefs
+    from tacticli.encode import encoder_from_dict
+    from tacticli.store import SessionWriter
+
+    opt = options or LiveOptions()
+    beliefs, meta = read_beliefs(beliefs_path)
+    if not meta.get("encoder"):
+        raise InputError(
+            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
+            path=beliefs_path,
+            field="meta.encoder",
+        )
+    try:
+        encoder = encoder_from_dict(meta["encoder"])
+    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
+        raise InputError(
+            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
+        ) from None
+    durations = dict(meta.get("durations_s") or {})
+    ident = Identifier(
+        beliefs,
+        policy=opt.policy,
+        rng=policy_rng(opt.seed, opt.run, opt.phase),
+        threshold=opt.threshold,
+        budget=opt.budget,
+        durations_s=durations,
+        n_info_samples=opt.n_info_samples,
+    )
+    moves = movements_of(meta, ident.movements)
+    ser = acq.open_port(port, baud) if isinstance(port, str) else port
+    reader = acq.PortReader(ser, acq.make_parser("tsf"))
+    md = {
+        "sensor": sensor,
+        "source": f"serial:{port if isinstance(port, str) else getattr(port, 'port', 'port')}",
+        "trigger": "event",
+        "live": "identify",
+        "beliefs": str(beliefs_path),
+        "policy": opt.policy,
+        "seed": str(opt.seed),
+    }
+    writer = SessionWriter(output, metadata=md)
+    rec = acq.Acquisition(reader, writer, [], sensor=sensor, session=session, status=status,
+                          trigger=acq.Trigger("event"), source=md["source"])  # fmt: skip
+    chan = CommandChannel(ser)
+    result = LiveResult(path=str(output))
+    replies: dict[int, list[tuple[int, str]]] = {}
+    state: dict[str, Any] = {"rid": None, "deadline": None}
+
+    def on_reply(f: tsf.Frame) -> None:
+        if f.type != tsf.REPLY:
+            return
+        rid, st, text = f.value
+        replies.setdefault(rid, []).append((st, text))
+        if rid == state["rid"]:
+            if st in (tsf.REFUSED, tsf.FAILED):
+                raise _Refused(st, text)
+            if st == tsf.DONE and state.get("wait_done"):
+                raise _Done
+
+    def on_tick() -> None:
+        if state["deadline"] is not None and time.monotonic() > state["deadline"]:
+            raise _Timeout
+
+    rec.on_reply, rec.on_tick = on_reply, on_tick
+    reader.start()
+    n_trial = 0
+    cls = ident.classes
+    try:
+        presentation = 0
+        while opt.presentations is None or presentation < opt.presentations:
+            ident.begin()
+            row: dict[str, Any] = {
+                "presentation": presentation,
+                "movements": [],
+                "outcomes": [],
+                "truth": None,
+            }
+            refused: set[str] = set()
+            t_last = None
+            while not ident.done:
+                before = ident.posterior
+                choice = ident.choose()
+                mov = moves[choice.pair]
+                _, morph = split_pair(choice.pair)
+                cmd = {
+                    "movement": mov.id,
+                    "kind": mov.kind,
+                    "params": dict(mov.params),
+                    "morphology": morph,
+                    "presentation": presentation,
+                }
+                state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
+                overhead = None if t_last is None else (time.perf_counter() - t_last) * 1e3
+                state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
+                n_trial += 1
+                trial_id = f"{session}-{n_trial:03d}"
+                spec = acq.TrialSpec("unknown", mov, Morphology(morph or NO_MORPHOLOGY))
+                outcome, reason, rig = "done", "", None
+                rec.collect = []
+                try:
+                    rec._record(spec, trial_id)
+                    state["wait_done"] = True
+                    if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
+                        raise _Done
+                    for f in rec._frames():
+                        rec._idle(f)
+                except _Done:
+                    rig = next((_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None)
+                except _Refused as r:
+                    outcome = "refused" if r.status == tsf.REFUSED else "failed"
+                    reason = r.text
+                except _Timeout:
+                    outcome, reason = "timeout", "no done within duration + timeout"
+                    chan.send(tsf.CMD_ABORT)
+                frames, rec.collect = rec.collect or [], None
+                state.update(rid=None, deadline=None, wait_done=False)
+                recorded = bool(rec.result.trials) and rec.result.trials[-1] == trial_id
+                if not recorded:
+                    n_trial -= 1
+                t_last = time.perf_counter()
+                if outcome == "done":
+                    header = Trial(trial_id, sensor, "unknown", mov, Morphology(morph),
+                                   session=session)  # fmt: skip
+                    trial = trial_from_frames(header, frames, rec.clock)
+                    x = encoder.transform([trial]).X[0]
+                    after = ident.observe(choice, x)
+                    result.trials += 1
+                else:
+                    ident.skip()
+                    after = ident.posterior
+                claim = ident.claim if ident.done else None
+                decision = {
+                    "session": session,
+                    "presentation": presentation,
+                    "step": ident.steps - 1,
+                    "policy": opt.policy,
+                    "seed": opt.seed,
+                    "run": opt.run,
+                    "phase": opt.phase,
+                    "threshold": opt.threshold,
+                    "budget": opt.budget,
+                    "n_info_samples": opt.n_info_samples,
+                    "durations_s": {k: _num(v) for k, v in durations.items()},
+                    "pair": choice.pair,
+                    "movement": mov.to_dict(),
+                    "ranking": top_scores(choice, ident.movements, opt.policy),
+                    "posterior_before": dict(zip(cls, before.tolist(), strict=True)),
+                    "posterior_after": dict(zip(cls, after.tolist(), strict=True)),
+                    "outcome": outcome,
+                    "reason": reason,
+                    "rig": rig,
+                    "trial_id": trial_id if recorded else None,
+                    "claim": claim,
+                    "confident": bool(claim is not None and ident.max_posterior >= opt.threshold),
+                    "answer": None,
+                }
+                if overhead is not None:
+                    decision["overhead_ms"] = overhead
+                    result.overhead_ms.append(overhead)
+                writer.write_record(
+                    DECISION_TOPIC, "tacticli.Decision", DECISION_SCHEMA, time.time_ns(), decision
+                )
+                row["movements"].append(choice.pair)
+                row["outcomes"].append(outcome)
+                if rig and row["truth"] is None:
+                    row["truth"] = rig.get("object")
+                if outcome == "refused":
+                    if choice.pair in refused:
+                        break  # asked again for what it refused: it would refuse for ever
+                    refused.add(choice.pair)
+            if all(o == "refused" for o in row["outcomes"]):
+                # the rig refused every movement: the world has nothing (more) to present
+                result.stopped, result.reason = "refused", reason
+                break
+            row.update(
+                claim=ident.claim,
+                n_movements=len(row["movements"]),
+                max_posterior=ident.max_posterior,
+                confident=ident.max_posterior >= opt.threshold,
+            )
+            result.presentations.append(row)
+            if on_presentation is not None:
+                on_presentation(row)
+            presentation += 1
+    except acq._End as end:
+        result.stopped = end.reason
+    except KeyboardInterrupt:
+        result.stopped = "interrupted"
+    finally:
+        reader.stop()
+        reader.join(timeout=2.0)
+        writer.close()
+        if isinstance(port, str):
+            with contextlib.suppress(Exception):
+                ser.close()
+    return result
+
+
+def _json(text: str) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        return {"text": text}
+    return doc if isinstance(doc, dict) else {"text": text}
+
+
+def _num(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and np.isfinite(v) else None
