@@ -177,9 +177,9 @@ def _trials_of(ctx: RunContext, step: Step) -> list[Trial]:
     if isinstance(value, Trials):
         return list(value.trials)
     if isinstance(value, Path):
-        from tacticli.store import read_trials
+        from tacticli.store.cache import read_cached
 
-        return read_trials(value)
+        return read_cached(value)
     raise RecipeError(
         f"{step.mark}: {step.id}.input: expected trials (an acquire/import step "
         f"or an MCAP file), got a {type(value).__name__} step"
@@ -434,7 +434,7 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
         density=ctx.param(step, "density"),
         half_life=ctx.param(step, "half_life"),
     )
-    durations = {p: d for p in beliefs.pairs_.tolist() if (d := table.duration_of(p)) is not None}
+    durations = table.durations(beliefs.pairs_.tolist())
     path = _out(ctx, step)
     if path is not None:
         write_beliefs(
