@@ -94,7 +94,19 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--labels",
     default=None,
-    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'.",
+    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'; {name:d} "
+    "matches digits, {name:a} letters ('{object}{trial:d}.csv').",
+)
+@click.option(
+    "--labels-regex",
+    default=None,
+    help="A Python regex with named groups as labels, e.g. '(?P<object>[a-z]+)(?P<trial>[0-9]+)'.",
+)
+@click.option(
+    "--labels-csv",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A mapping file: a 'file' column (path relative to it, or a file name), then labels.",
 )
 @click.option(
     "--columns",
@@ -128,6 +140,8 @@ def csv_(
     output: Path,
     sensor: str,
     labels: str | None,
+    labels_regex: str | None,
+    labels_csv: Path | None,
     columns: str | None,
     object_: str | None,
     movement: str | None,
@@ -158,6 +172,8 @@ def csv_(
         progress=progress,
         sensor=sensor,
         labels=labels,
+        labels_regex=labels_regex,
+        labels_csv=labels_csv,
         columns=columns,
         object=object_,
         movement=movement,

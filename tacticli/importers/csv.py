@@ -22,7 +22,11 @@ Indexed columns are ordered by their number. Sensor values must be integers (the
 counts) and are stored exactly; times are converted to integer ns exactly (decimal arithmetic).
 
 Labels come from the path: ``--labels '{object}/{object}_{trial}_bio.csv'`` matches the end of
-each path; every ``{name}`` becomes a label, ``*`` matches anything within one folder level.
+each path; every ``{name}`` becomes a label, ``*`` matches anything within one folder level;
+``{name:d}`` matches digits and ``{name:a}`` letters (``{object}{trial:d}.csv`` reads
+``mug12.csv``). ``--labels-regex`` takes a Python regex with named groups instead, and
+``--labels-csv`` a mapping file (a ``file`` column, then one column per label) for names that
+follow no pattern.
 ``{object}``, ``{movement}``, ``{morphology}``, ``{session}`` fill the trial's own fields
 (``{object}`` is also kept as the ``object`` label) and ``{trial}`` only names the trial.
 The trial id is the file's path relative to the glob's fixed prefix, without its suffix.
@@ -35,6 +39,7 @@ CySkin 50 Hz unless ``--rate-hz``).
 
 from __future__ import annotations
 
+import csv as stdcsv
 import glob
 import os
 import re
@@ -100,30 +105,115 @@ _EXPECTED = {
 
 
 # -- labels from paths ---------------------------------------------------------------------------
+_PLACEHOLDER = re.compile(r"(\{[A-Za-z_][A-Za-z0-9_]*(?::[da])?\}|\*)")
+_KIND = {"": "[^/]+", "d": "[0-9]+", "a": "[A-Za-z]+"}
+
+
 def label_regex(pattern: str) -> re.Pattern[str]:
-    """``{object}/{object}_{trial}_bio.csv`` -> a regex matching the end of a path."""
+    """``{object}/{object}_{trial}_bio.csv`` -> a regex matching the end of a path.
+
+    ``{name}`` matches within one folder level (as much as it can), ``{name:d}`` digits only,
+    ``{name:a}`` letters only; a ``{name}`` directly followed by another field matches as little
+    as it can, so ``{object}{trial:d}.csv`` reads ``mug12.csv`` as object ``mug``, trial ``12``.
+    """
     out, seen = [], set()
-    for tok in re.split(r"(\{[A-Za-z_][A-Za-z0-9_]*\}|\*)", pattern.replace(os.sep, "/")):
+    toks = [t for t in _PLACEHOLDER.split(pattern.replace(os.sep, "/")) if t]
+    for i, tok in enumerate(toks):
         if tok == "*":
             out.append("[^/]*")
-        elif tok.startswith("{") and tok.endswith("}"):
-            name = tok[1:-1]
-            out.append(f"(?P={name})" if name in seen else f"(?P<{name}>[^/]+)")
+        elif _PLACEHOLDER.fullmatch(tok):
+            name, _, kind = tok[1:-1].partition(":")
+            nxt = toks[i + 1] if i + 1 < len(toks) else ""
+            body = _KIND[kind]
+            if not kind and nxt.startswith("{"):
+                body += "?"
+            out.append(f"(?P={name})" if name in seen else f"(?P<{name}>{body})")
             seen.add(name)
         else:
+            if "{" in tok or "}" in tok:
+                raise InputError(
+                    f"bad field in the labels pattern near {tok!r}: use {{name}}, {{name:d}} "
+                    "(digits) or {name:a} (letters)",
+                    field="--labels",
+                )
             out.append(re.escape(tok))
     return re.compile("(?:^|/)" + "".join(out) + "$")
 
 
+def user_regex(text: str) -> re.Pattern[str]:
+    """``--labels-regex``: a Python regex whose named groups are labels, searched in the path."""
+    try:
+        rx = re.compile(text)
+    except re.error as exc:
+        raise InputError(f"not a regular expression ({exc})", field="--labels-regex") from exc
+    if not rx.groupindex:
+        raise InputError(
+            "the regex names no group; write e.g. '(?P<object>[a-z]+)(?P<trial>[0-9]+)[.]csv$'",
+            field="--labels-regex",
+        )
+    return rx
+
+
 def path_labels(
-    path: str | os.PathLike[str], regex: re.Pattern[str], pattern: str
+    path: str | os.PathLike[str], regex: re.Pattern[str], pattern: str, option: str = "--labels"
 ) -> dict[str, str]:
     m = regex.search(Path(path).as_posix())
     if m is None:
         raise FormatError(
-            f"path does not match the labels pattern {pattern!r}", path=path, field="--labels"
+            f"path does not match the labels pattern {pattern!r}", path=path, field=option
         )
-    return m.groupdict()
+    return {k: v for k, v in m.groupdict().items() if v is not None}
+
+
+def read_labels_csv(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """``--labels-csv``: a mapping file with a ``file`` column (a path relative to the mapping
+    file's folder, or a bare file name) and one column per label."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("no such file", path=p, field="--labels-csv")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            rows = list(stdcsv.reader(fh))
+    except (UnicodeDecodeError, stdcsv.Error) as exc:
+        raise FormatError(
+            f"not a readable UTF-8 CSV ({exc})", path=p, field="--labels-csv"
+        ) from exc
+    if not rows:
+        raise FormatError("empty file (expected a header with a 'file' column)", path=p)
+    header = [h.strip() for h in rows[0]]
+    body = [r for r in rows[1:] if any(c.strip() for c in r)]
+    for n, r in enumerate(body):
+        if len(r) != len(header):
+            raise FormatError(
+                f"line {n + 2} has {len(r)} values, the header has {len(header)}", path=p
+            )
+    cols = {h: [r[k] for r in body] for k, h in enumerate(header)}
+    if "file" not in cols:
+        raise FormatError("expected a 'file' column naming each CSV", path=p, field="file")
+    out: dict[str, dict[str, str]] = {}
+    for i, f in enumerate(cols["file"]):
+        key = f.strip().replace(os.sep, "/")
+        if not key:
+            raise FormatError(f"line {i + 2}: empty file name", path=p, field="file")
+        if key in out:
+            raise FormatError(f"line {i + 2}: {key} is listed twice", path=p, field="file")
+        out[key] = {k: v[i].strip() for k, v in cols.items() if k != "file" and v[i].strip()}
+    return out
+
+
+def mapped_labels(
+    path: Path, table: Mapping[str, dict[str, str]], base: Path, source: str
+) -> dict[str, str]:
+    """The ``--labels-csv`` row of ``path``: by its path relative to the mapping file's
+    folder, else by its file name."""
+    try:
+        rel = path.resolve().relative_to(base.resolve()).as_posix()
+    except ValueError:
+        rel = None
+    for key in (rel, path.name):
+        if key is not None and key in table:
+            return dict(table[key])
+    raise FormatError(f"{path.name} is not listed in the labels file", path=source, field="file")
 
 
 # -- column plans ------------------------------------------------------------------------------
@@ -403,6 +493,8 @@ def read_csv_trials(
     *,
     sensor: str,
     labels: str | None = None,
+    labels_regex: str | None = None,
+    labels_csv: str | os.PathLike[str] | None = None,
     columns: str | Mapping[str, Sequence[str]] | None = None,
     object: str | None = None,
     movement: str | None = None,
@@ -430,13 +522,28 @@ def read_csv_trials(
     )
     found, root = csv_files(pattern)
     files = list(found if files is None else files)
-    regex = label_regex(labels) if labels else None
-    if object is None and (regex is None or "object" not in regex.groupindex):
-        raise InputError("expected {object} in the labels pattern, or --object", field="--labels")
+    if sum(x is not None for x in (labels, labels_regex, labels_csv)) > 1:
+        raise InputError("give one of --labels, --labels-regex and --labels-csv", field="--labels")
+    option = "--labels-regex" if labels_regex else "--labels"
+    regex = label_regex(labels) if labels else user_regex(labels_regex) if labels_regex else None
+    table = read_labels_csv(labels_csv) if labels_csv is not None else None
+    has_object = (regex is not None and "object" in regex.groupindex) or (
+        table is not None and all("object" in v for v in table.values())
+    )
+    if object is None and not has_object:
+        raise InputError(
+            "expected {object} in the labels pattern (or an object column), or --object",
+            field=option if table is None else "--labels-csv",
+        )
 
     prev_end: int | None = None
     for path in files:
-        got = path_labels(path, regex, labels or "") if regex is not None else {}
+        if table is not None:
+            got = mapped_labels(path, table, Path(labels_csv).parent, str(labels_csv))
+        elif regex is not None:
+            got = path_labels(path, regex, labels or labels_regex or "", option)
+        else:
+            got = {}
         obj = got.get("object") or object or ""
         mov = got.get("movement") or movement or "unknown"
         mor = got.get("morphology") or morphology or NO_MORPHOLOGY
