@@ -44,7 +44,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.special import xlogy
 
 from tacticli import _kernels
 from tacticli.errors import InputError
@@ -480,6 +479,8 @@ def expected_information_gain(
         raise InputError(
             f"expected a ({len(pairs)}, {K}) prior, one row per pair, got {p.shape}", field="prior"
         )
+    from scipy.special import xlogy  # on use: scipy.special is slow to import
+
     out = np.empty(len(pairs))
     for i, pair in enumerate(pairs):
         pi = p if p.ndim == 1 else p[i]

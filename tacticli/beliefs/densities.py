@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.special import gammaln
 
 from tacticli.errors import InputError
 
@@ -54,6 +53,8 @@ def log_density(maha: np.ndarray, logdet: np.ndarray, d: int, nu: np.ndarray | N
     Gaussian when ``nu`` is None, else Student-t with ``nu`` degrees of freedom."""
     if nu is None:
         return -0.5 * (d * _LOG_2PI + logdet + maha)
+    from scipy.special import gammaln  # on use: scipy.special costs `rank --help` 0.4 s
+
     return (
         gammaln(0.5 * (nu + d))
         - gammaln(0.5 * nu)

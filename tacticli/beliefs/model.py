@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 
 from tacticli.beliefs._grouping import _Batch, _batches, _split_by, _view
 from tacticli.beliefs.covariance import COVARIANCES, estimate
@@ -476,6 +475,8 @@ class PairBeliefs:
                     field="log_prior",
                 )
             ll = ll + lp
+        from scipy.special import logsumexp  # on use: scipy.special is slow to import
+
         return ll - logsumexp(ll, axis=1, keepdims=True)
 
     def predict_proba(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:

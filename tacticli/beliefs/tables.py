@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 
 from tacticli.beliefs._grouping import _split_by
 from tacticli.beliefs.model import PairBeliefs
@@ -100,6 +99,8 @@ def classify_table(
     else:
         ids = np.asarray(table.trial_id).astype(str).tolist()
         pairs_of = [[p] for p in pair.tolist()]
+    from scipy.special import logsumexp  # on use: scipy.special is slow to import
+
     lp = ll - logsumexp(ll, axis=1, keepdims=True)
     post = np.exp(lp)
     best = np.argmax(lp, axis=1)

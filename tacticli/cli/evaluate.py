@@ -10,7 +10,6 @@ import numpy as np
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
-from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer
 from tacticli.errors import InputError
 from tacticli.evaluate import PROTOCOL, best_pair_accuracy, n_combinations
 from tacticli.features import META_COLUMNS, FeatureTable
@@ -19,6 +18,8 @@ from tacticli.features import META_COLUMNS, FeatureTable
 def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any:
     if name is None:
         return None
+    from tacticli.encode import BioTacFeatures, PairLDA, PairPCA, PairStandardizer
+
     if name == "pca":
         return PairPCA(n_components=components, baseline=baseline)
     if name == "lda":

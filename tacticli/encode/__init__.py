@@ -11,22 +11,39 @@ rebuilds it so new trials encode the same way.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tacticli.encode.base import PairEncoder, PairMap, flatten_trials, trial_frames
-from tacticli.encode.biotac import BioTacFeatures
-from tacticli.encode.lda import PairLDA
 from tacticli.encode.pca import PairPCA
 from tacticli.encode.standard import PairStandardizer
 from tacticli.errors import FormatError, InputError
 
-ENCODERS: dict[str, type] = {
-    "pca": PairPCA,
-    "biotac": BioTacFeatures,
-    "lda": PairLDA,
-    "standard": PairStandardizer,
+if TYPE_CHECKING:
+    from tacticli.encode.biotac import BioTacFeatures
+    from tacticli.encode.lda import PairLDA
+
+# imported on use: scipy.signal and sklearn's LDA cost `encode pca` half a second
+_LAZY = {"BioTacFeatures": "tacticli.encode.biotac", "PairLDA": "tacticli.encode.lda"}
+_CLASS_OF = {
+    "pca": "PairPCA",
+    "biotac": "BioTacFeatures",
+    "lda": "PairLDA",
+    "standard": "PairStandardizer",
 }
+ENCODERS = tuple(_CLASS_OF)  # the kinds, in the order the CLI lists them
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _encoder_class(kind: str) -> type:
+    name = _CLASS_OF[kind]
+    return globals().get(name) or __getattr__(name)
 
 
 def make_encoder(method: str, **options: Any) -> PairEncoder | BioTacFeatures:
@@ -57,7 +74,7 @@ def make_encoder(method: str, **options: Any) -> PairEncoder | BioTacFeatures:
                 f"{electrodes!r}",
                 field="electrodes",
             ) from None
-    return ENCODERS[method](**kw)
+    return _encoder_class(method)(**kw)
 
 
 def encoder_from_dict(d: Mapping[str, Any]) -> PairEncoder | BioTacFeatures:
@@ -67,7 +84,7 @@ def encoder_from_dict(d: Mapping[str, Any]) -> PairEncoder | BioTacFeatures:
         raise FormatError(
             f"unknown encoder kind {kind!r} (known: {', '.join(ENCODERS)})", field="encoder"
         )
-    return ENCODERS[kind].from_dict(d)
+    return _encoder_class(kind).from_dict(d)
 
 
 __all__ = [
