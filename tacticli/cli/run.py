@@ -8,6 +8,7 @@ import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.recipes import load_recipe, plan, run_recipe
+from tacticli.recipes.runner import folder_lock
 
 
 @click.command()
@@ -46,10 +47,11 @@ def run(
     echo = (lambda _msg: None) if as_json else (lambda msg: click.echo(msg, err=True))
     with contextlib.ExitStack() as stack:
         sink = None
+        r.output.mkdir(parents=True, exist_ok=True)
+        stack.enter_context(folder_lock(r.output))  # before the recording is opened
         if r.rrd:
             from tacticli.viz import Sink
 
-            r.output.mkdir(parents=True, exist_ok=True)
             sink = stack.enter_context(Sink(r.output / r.rrd, command="run"))
         report = run_recipe(
             r,
@@ -57,6 +59,7 @@ def run(
             sink=sink,
             echo=echo,
             progress=None if as_json else _bar,
+            lock=False,
         )
     if as_json:
         echo_json(report)

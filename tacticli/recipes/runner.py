@@ -74,16 +74,18 @@ def run_recipe(
     sink: Any = None,
     echo: Callable[[str], None] = print,
     progress: Progress | None = None,
+    lock: bool = True,
 ) -> dict[str, Any]:
     """Run every step in order; returns the report (also written as report.json/report.md).
 
     ``echo`` gets one line per step as it starts (``running``) and ends (``done`` or
     ``cached``, with seconds); ``progress(length, label)`` is the caller's progress bar for the
-    steps that have one (a context manager whose value has ``update(n)``).
+    steps that have one (a context manager whose value has ``update(n)``). ``lock=False``: the
+    caller already holds :func:`folder_lock` (to open the recording under it).
     """
     out = recipe.output
     out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out):
+    with folder_lock(out) if lock else contextlib.nullcontext():
         write_atomic(out / "recipe.yaml", lambda fh: fh.write(recipe.text), binary=False)
         ctx = RunContext(recipe=recipe, sink=sink, echo=echo, progress=progress or no_progress)
         cache_dir = out / CACHE_DIR

@@ -174,14 +174,19 @@ def test_cached_results_equal_the_computed_ones(small) -> None:
 
 
 def test_a_second_run_on_the_same_folder_fails_clearly(small) -> None:
+    """Fails before it touches anything there, the recording included."""
     p, out = small
+    p.write_text(p.read_text().replace("steps:\n", "rrd: small.rrd\nsteps:\n", 1))
     out.mkdir()
+    (out / "small.rrd").write_bytes(b"the first run's recording")
     with folder_lock(out):
         with pytest.raises(RecipeError, match="another `tacticli run` is using this output folder"):
             run(p)
         res = CliRunner().invoke(cli, ["run", str(p)])
         assert res.exit_code == 2 and "Traceback" not in res.output
         assert f"pid {os.getpid()}" in res.output
+        assert sorted(f.name for f in out.iterdir()) == [".lock", "small.rrd"]
+        assert (out / "small.rrd").read_bytes() == b"the first run's recording"
     assert cached(run(p)) == [False] * 4  # the lock went with its holder
 
 
