@@ -12,7 +12,7 @@ A step is served from the cache only when all of this holds, else it reruns:
 
 Entries hold data, never code: one ``.npz`` (read with ``allow_pickle=False``) with the arrays
 of the step's result and a JSON tree of everything else. Objects in the tree are rebuilt only
-from a fixed table of tacticli's record classes (:func:`_classes`); nothing in an entry names
+from a fixed table of tacticli's record classes (:data:`_RECORDS`); nothing in an entry names
 code to import or call.
 """
 
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
 import io
 import json
 import re
@@ -116,36 +117,42 @@ def step_key(ctx: RunContext, step: Step) -> str:
 # ------------------------------------------------------------------------------ result codec
 
 
-def _classes() -> dict[str, type]:
-    """The only classes an entry may rebuild: tacticli's frozen records and step results."""
-    from tacticli import evaluate, explore, records, replay
-    from tacticli.beliefs import PairBeliefs
-    from tacticli.features import FeatureTable
-    from tacticli.recipes import steps
+# the only classes an entry may rebuild: tacticli's frozen records and step results, each
+# imported only when an entry holds one (a cached acquire step need not import scikit-learn)
+_RECORDS: dict[str, str] = {
+    **dict.fromkeys(("Trial", "Stream", "Movement", "Morphology"), "tacticli.records"),
+    "FeatureTable": "tacticli.features",
+    "PairBeliefs": "tacticli.beliefs",
+    "RankedPair": "tacticli.explore",
+    **dict.fromkeys(("Evaluation", "PairScore"), "tacticli.evaluate"),
+    **dict.fromkeys(
+        ("CooptResult", "CooptRun", "CooptData", "Presentation", "IdentifyResult", "IdentifyRun"),
+        "tacticli.replay",
+    ),
+    "IdentifyData": "tacticli.replay",
+    **dict.fromkeys(
+        ("Trials", "Table", "Beliefs", "Ranking", "Classification", "Evaluations", "Replays"),
+        "tacticli.recipes.steps",
+    ),
+}
 
-    table: dict[str, type] = {}
-    for module, names in (
-        (records, ("Trial", "Stream", "Movement", "Morphology")),
-        (explore, ("RankedPair",)),
-        (evaluate, ("Evaluation", "PairScore")),
-        (replay, ("CooptResult", "CooptRun", "CooptData", "Presentation")),
-        (replay, ("IdentifyResult", "IdentifyRun", "IdentifyData")),
-        (steps, ("Trials", "Table", "Beliefs", "Ranking", "Classification", "Evaluations")),
-        (steps, ("Replays",)),
-    ):
-        for n in names:
-            cls = getattr(module, n, None)
-            if isinstance(cls, type):
-                table[n] = cls
-    table["FeatureTable"] = FeatureTable
-    table["PairBeliefs"] = PairBeliefs
-    return table
+
+def _record_class(name: str) -> type | None:
+    module = _RECORDS.get(name)
+    if module is None:
+        return None
+    cls = getattr(importlib.import_module(module), name, None)  # a fixed table, not the entry
+    return cls if isinstance(cls, type) else None
+
+
+def _name_of(obj: Any) -> str | None:
+    name = type(obj).__name__
+    return name if _record_class(name) is type(obj) else None
 
 
 class _Encoder:
     def __init__(self) -> None:
         self.arrays: dict[str, np.ndarray] = {}
-        self.classes = {cls: name for name, cls in _classes().items()}
 
     def array(self, a: np.ndarray) -> dict[str, Any]:
         key = f"a{len(self.arrays)}"
@@ -174,7 +181,7 @@ class _Encoder:
             return [self(v) for v in obj]
         if isinstance(obj, Mapping):
             return {"__items": [[self(k), self(v)] for k, v in obj.items()]}
-        name = self.classes.get(type(obj))
+        name = _name_of(obj)
         if name == "PairBeliefs":
             return {"__beliefs": self(obj.to_dict())}
         if name is not None and dataclasses.is_dataclass(obj):
@@ -191,7 +198,15 @@ class _Encoder:
 class _Decoder:
     def __init__(self, arrays: Mapping[str, np.ndarray]) -> None:
         self.arrays = arrays
-        self.classes = _classes()
+        self.classes: dict[str, type | None] = {}
+
+    def cls(self, name: str) -> type:
+        if name not in self.classes:
+            self.classes[name] = _record_class(name)
+        cls = self.classes[name]
+        if cls is None:
+            raise ValueError(f"unknown record {name!r}")
+        return cls
 
     def __call__(self, obj: Any) -> Any:
         if isinstance(obj, list):
@@ -206,11 +221,9 @@ class _Decoder:
         if "__items" in obj:
             return {_hashable(self(k)): self(v) for k, v in obj["__items"]}
         if "__beliefs" in obj:
-            return self.classes["PairBeliefs"].from_dict(self(obj["__beliefs"]))
+            return self.cls("PairBeliefs").from_dict(self(obj["__beliefs"]))  # type: ignore[attr-defined]
         if "__record" in obj:
-            cls = self.classes.get(str(obj["__record"]))
-            if cls is None:
-                raise ValueError(f"unknown record {obj['__record']!r}")
+            cls = self.cls(str(obj["__record"]))
             return cls(**{str(k): self(v) for k, v in dict(obj["fields"]).items()})
         raise ValueError("unknown node")
 

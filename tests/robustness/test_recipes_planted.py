@@ -183,3 +183,21 @@ def test_a_private_fallback_folder_is_used_when_the_cache_is_unwritable(kernels:
     assert folder == kernels / "tmp" / f"tacticli-{os.getuid()}"
     assert oct(folder.stat().st_mode & 0o777) == "0o700"
     assert oct((folder / "__pycache__").stat().st_mode & 0o777) == "0o700"
+
+
+def test_numba_reads_its_cache_only_from_the_checked_folder(kernels: Path, monkeypatch) -> None:
+    """``$NUMBA_CACHE_DIR`` (or numba's user-wide cache) is a folder tacticli has not checked:
+    the kernels' disk cache is pinned to the private ``__pycache__`` beside their source."""
+    from numba.core import config
+
+    elsewhere = kernels / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.setattr(config, "CACHE_DIR", str(elsewhere))
+    mod = _kernels._module(3, True)
+    own = Path(mod.__file__).parent / "__pycache__"
+    for fn in (mod.pair_bc, mod.own_det, mod.pack, mod.pack_means):
+        assert Path(fn._cache._cache_path) == own
+    monkeypatch.setattr(config, "CACHE_LOCATOR_CLASSES", "UserWideCacheLocator")
+    _kernels._module.cache_clear()
+    mod = _kernels._module(3, True)  # locators replaced by the user: no disk cache at all
+    assert not hasattr(mod.pair_bc._cache, "_cache_path")
