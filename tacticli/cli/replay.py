@@ -27,7 +27,9 @@ from tacticli.replay import (
     prepare_identify,
     replay_coopt,
     replay_identify,
+    replay_identify_folds,
 )
+from tacticli.replay.folds import pooled_identify
 
 
 def _parallel_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -361,13 +363,20 @@ def coopt(
     type=click.Choice(IDENTIFY_POLICIES),
     help="Policy to replay; repeatable (default: bayes, random and fixed).",
 )
-@click.option("--train-session", required=True, help="Session whose trials form the memory.")
+@click.option("--train-session", default=None, help="Session whose trials form the memory.")
 @click.option(
     "--correct-session",
     default=None,
     help="Session of the supervised correction (omit to skip it).",
 )
-@click.option("--test-session", required=True, help="Session of the validation (no learning).")
+@click.option("--test-session", default=None, help="Session of the validation (no learning).")
+@click.option(
+    "--folds",
+    type=click.IntRange(2),
+    default=None,
+    help="One session is enough: stratified k-fold over each object's trials, memory from the "
+    "other folds (instead of sessions).",
+)
 @click.option("--task", default=None, help="Identify a task's classes instead of the objects.")
 @click.option(
     "--threshold",
@@ -386,9 +395,9 @@ def coopt(
 @click.option(
     "--n-train",
     type=click.IntRange(1),
-    default=5,
-    show_default=True,
-    help="Training trials per object and movement.",
+    default=None,
+    help="Training trials per object and movement (default 5; with --folds all of the other "
+    "folds').",
 )
 @click.option(
     "--correct-presentations",
@@ -400,9 +409,9 @@ def coopt(
 @click.option(
     "--test-presentations",
     type=click.IntRange(1),
-    default=10,
-    show_default=True,
-    help="Validation presentations per object.",
+    default=None,
+    help="Validation presentations per object (default 10; with --folds per fold, the object's "
+    "test trials under a movement).",
 )
 @click.option(
     "--learn",
@@ -443,15 +452,16 @@ def coopt(
 def identify(
     table: str,
     policies: tuple[str, ...],
-    train_session: str,
+    train_session: str | None,
     correct_session: str | None,
-    test_session: str,
+    test_session: str | None,
+    folds: int | None,
     task: str | None,
     threshold: float,
     budget: int,
-    n_train: int,
+    n_train: int | None,
     correct_presentations: int,
-    test_presentations: int,
+    test_presentations: int | None,
     learn: str,
     half_life: float | None,
     no_uncorrected: bool,
@@ -473,42 +483,63 @@ def identify(
     Memory from the training session; supervised correction on a later session (only the chosen
     movements' trials join memory); validation without learning, also on the uncorrected memory.
     With 5 training trials a plug-in Gaussian is overconfident under drift: --density student
-    (posterior predictive) is what reaches 99 % on the simulated rig.
+    (posterior predictive) is what reaches 99 % on the simulated rig. One session is enough:
+    --folds K replays by stratified k-fold over each object's trials instead of sessions.
 
     \b
     tacticli replay identify xu.features.parquet --policy bayes --policy random \\
         --threshold 0.98 --train-session day1 --correct-session day2 --test-session day3
     tacticli replay identify xu.features.parquet --train-session day1 --test-session day3 \\
         --backend dask --scheduler tcp://scheduler.example:8786
+    tacticli replay identify phac2-hold.features.parquet --folds 5 --json
     """
     _check_output(output)
     check_settings(jobs, backend, scheduler)
     policies = policies or ("bayes", "random", "fixed")
-    sessions = [train_session, test_session] + ([correct_session] if correct_session else [])
-    data = prepare_identify(
-        read_table(table), sessions=sessions, task=task, covariance=covariance, density=density
-    )
-    with progress(None, length=len(policies) * seeds, label="identify") as bar:
-        run = runner(jobs, backend, scheduler, on_result=lambda _r: bar.update(1))
-        result = replay_identify(
-            data,
-            policies=policies,
-            n_seeds=seeds,
-            train_session=train_session,
-            test_session=test_session,
-            correct_session=correct_session,
-            seed=seed,
-            runner=run,
-            n_train=n_train,
-            correct_presentations=correct_presentations,
-            test_presentations=test_presentations,
-            threshold=threshold,
-            budget=budget,
-            learn=learn,
-            half_life=half_life,
-            compare_uncorrected=not no_uncorrected,
-            n_info_samples=info_samples,
+    features = read_table(table)
+    _check_protocol(features, train_session, test_session, correct_session, folds)
+    common = {
+        "policies": policies,
+        "n_seeds": seeds,
+        "seed": seed,
+        "threshold": threshold,
+        "budget": budget,
+        "n_info_samples": info_samples,
+    }
+    # the data is checked before the progress bar opens: an error is then one line
+    if folds is not None:
+        data = pooled_identify(features, task=task, covariance=covariance, density=density)
+    else:
+        sessions = [train_session, test_session, *([correct_session] if correct_session else [])]
+        data = prepare_identify(
+            features, sessions=sessions, task=task, covariance=covariance, density=density
         )
+    with progress(None, length=len(policies) * seeds * (folds or 1), label="identify") as bar:
+        run = runner(jobs, backend, scheduler, on_result=lambda _r: bar.update(1))
+        if folds is not None:
+            result = replay_identify_folds(
+                data,
+                folds=folds,
+                n_train=n_train,
+                test_presentations=test_presentations,
+                runner=run,
+                **common,
+            )
+        else:
+            result = replay_identify(
+                data,
+                train_session=train_session,
+                test_session=test_session,
+                correct_session=correct_session,
+                runner=run,
+                n_train=5 if n_train is None else n_train,
+                correct_presentations=correct_presentations,
+                test_presentations=10 if test_presentations is None else test_presentations,
+                learn=learn,
+                half_life=half_life,
+                compare_uncorrected=not no_uncorrected,
+                **common,
+            )
     viz.log("identify", "tacticli.viz.replay:log_identify", result)
     written = []
     if output:
@@ -525,6 +556,7 @@ def identify(
                 {
                     "protocol": "identify",
                     "source": table,
+                    **({"folds": folds} if folds else {}),
                     "summary": list(result.summary),
                     "written": [str(p) for p in written],
                 }
@@ -536,28 +568,67 @@ def identify(
             {
                 "policy": s["policy"],
                 "arm": s["arm"],
-                "seeds": s["seeds"],
+                "runs": s["seeds"],
                 "accuracy [95% CI]": (
                     f"{s['accuracy']:.1%} [{s['accuracy_lo']:.1%}, {s['accuracy_hi']:.1%}]"
                 ),
                 "movements [95% CI]": _ci(s, "movements", "movements_lo", "movements_hi", 2),
                 "seconds": round(s["seconds"], 1),
-                "wrong >= threshold": f"{s['wrong_confident']}/{s['confident']}",
+                f"wrong >= {threshold:g} [95% CI]": _wrong(s),
+                "ECE": f"{s['ece']:.3f}",
+                "Brier": f"{s['brier']:.3f}",
             }
             for s in result.summary
         ]
     )
+    where = (
+        f"{folds}-fold over each object's trials ({seeds} seeds per fold)"
+        if folds
+        else f"validation on session {test_session}"
+    )
     click.echo(
-        f"validation on session {test_session}; intervals: 95% percentile bootstrap over seeds"
+        f"{where}; intervals: 95% percentile bootstrap over runs, Wilson for the wrong-claim rate"
     )
     for p in written:
         click.echo(f"wrote {p}")
 
 
-def _add_session() -> None:
-    from tacticli.cli.explore import session
+def _wrong(s: dict[str, Any]) -> str:
+    if not s["confident"]:
+        return "0/0"
+    return (
+        f"{s['wrong_confident']}/{s['confident']} = {s['wrong_confident_rate']:.1%} "
+        f"[{s['wrong_confident_lo']:.1%}, {s['wrong_confident_hi']:.1%}]"
+    )
 
-    replay.add_command(session)
 
-
-_add_session()
+def _check_protocol(
+    table: Any,
+    train: str | None,
+    test: str | None,
+    correct: str | None,
+    folds: int | None,
+) -> None:
+    """Sessions or folds, and a message that says which when neither is given."""
+    sessions = sorted(set(table.session.tolist()))
+    if folds is not None:
+        if train or test or correct:
+            raise InputError(
+                "--folds pools the sessions: give sessions or --folds, not both", field="--folds"
+            )
+        return
+    if train and test:
+        return
+    if len(sessions) == 1:
+        raise InputError(
+            f"the table has one session ({sessions[0]}): replay it by k-fold over its trials "
+            "with --folds 5",
+            path=table.source or None,
+            field="--folds",
+        )
+    raise InputError(
+        f"give --train-session and --test-session (sessions: {', '.join(sessions)}), or "
+        "--folds K for k-fold over trials",
+        path=table.source or None,
+        field="--train-session" if not train else "--test-session",
+    )

@@ -306,7 +306,8 @@ def check_data(data: Any) -> Data:
 
 
 def labels_for(data: Data, task: str | None, y: Any | None) -> np.ndarray | None:
-    """(N,) class labels from ``y`` or from the trials' / table's ``task`` labels."""
+    """(N,) class labels from ``y`` or from the trials' / table's ``task`` labels; the task
+    ``object`` is each trial's object unless a label says otherwise."""
     n = len(data)
     if y is not None:
         y = np.asarray(y, dtype=object)
@@ -317,7 +318,10 @@ def labels_for(data: Data, task: str | None, y: Any | None) -> np.ndarray | None
         return y
     if task is None:
         return None
-    lab = rows_of(data).labels.get(task)
+    rows = rows_of(data)
+    lab = rows.labels.get(task)
+    if lab is None and task == "object":  # identification: the classes are the objects
+        lab = rows.object
     if lab is None:
         raise InputError(f"no trial has a label for task {task!r}", field="task")
     return np.asarray(lab, dtype=object)

@@ -3,7 +3,9 @@ Xu's identification. Pure: a :class:`~tacticli.features.FeatureTable` and seeds 
 
 - :mod:`tacticli.replay.coopt` — Scimeca's co-optimisation (:func:`replay_coopt`);
 - :mod:`tacticli.replay.identify` — Xu's identification (:func:`replay_identify`);
-- :mod:`tacticli.replay.statistics` — interval estimates of the summaries;
+- :mod:`tacticli.replay.folds` — identification by k-fold when there is one session
+  (:func:`replay_identify_folds`);
+- :mod:`tacticli.replay.statistics` — interval estimates and calibration metrics;
 - :mod:`tacticli.replay.common` — runners, seeds, JSON output.
 
 Each submodule's docstring states its protocol exactly.
@@ -31,6 +33,7 @@ from tacticli.replay.coopt import (
     replay_coopt,
     summarize_coopt,
 )
+from tacticli.replay.folds import replay_identify_folds
 from tacticli.replay.identify import (
     IDENTIFY_POLICIES,
     LEARN,
@@ -44,7 +47,12 @@ from tacticli.replay.identify import (
     replay_identify,
     summarize_identify,
 )
-from tacticli.replay.statistics import mean_interval, ratio_interval
+from tacticli.replay.statistics import (
+    claim_calibration,
+    mean_interval,
+    ratio_interval,
+    wilson_interval,
+)
 
 __all__ = [
     "COOPT_POLICIES",
@@ -60,6 +68,7 @@ __all__ = [
     "Presentation",
     "Runner",
     "check_iterations",
+    "claim_calibration",
     "coopt_run",
     "identify_run",
     "jsonable",
@@ -70,8 +79,10 @@ __all__ = [
     "ratio_interval",
     "replay_coopt",
     "replay_identify",
+    "replay_identify_folds",
     "sequential",
     "spawn_seeds",
     "summarize_coopt",
     "summarize_identify",
+    "wilson_interval",
 ]

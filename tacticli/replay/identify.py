@@ -50,7 +50,7 @@ from tacticli.replay.common import (
     sequential,
     spawn_seeds,
 )
-from tacticli.replay.statistics import mean_interval
+from tacticli.replay.statistics import claim_calibration, mean_interval
 
 IDENTIFY_POLICIES = ("bayes", "random", "fixed", "infogain", "per_second")
 LEARN = ("all", "wrong")
@@ -62,7 +62,7 @@ class IdentifyData:
 
     ``movements`` are the table's pairs and ``movement`` (N,) each row's index into them;
     ``classes`` the objects (or a task's classes) and ``object_class`` (O,) each object's class
-    index; ``rows[(session, o, m)]`` row indices;
+    index; ``rows[(session, o, m)]`` row indices; ``obj`` (N,) each row's object index;
     ``durations`` (M,) seconds per movement (median of its trials' ``duration_s``, NaN if none).
     """
 
@@ -79,6 +79,7 @@ class IdentifyData:
     task: str | None = None
     covariance: str = "full"
     density: str = "gaussian"
+    obj: np.ndarray | None = None
 
 
 def prepare_identify(
@@ -160,6 +161,7 @@ def prepare_identify(
         task=task,
         covariance=covariance,
         density=density,
+        obj=obj,
     )
 
 
@@ -321,6 +323,7 @@ class IdentifyRun:
     seed: int
     presentations: tuple[Presentation, ...]
     memory: Mapping[str, Mapping[str, Mapping[str, list[float]]]] = field(default_factory=dict)
+    fold: int | None = None  # k-fold replays (:mod:`tacticli.replay.folds`): the test fold
 
     def of(self, arm: str, phase: str) -> list[Presentation]:
         return [p for p in self.presentations if p.arm == arm and p.phase == phase]
@@ -526,10 +529,11 @@ class IdentifyResult:
 
     def presentation_rows(self) -> list[dict[str, Any]]:
         return [
-            {"policy": r.policy, "seed": r.seed, **p.as_dict()}
+            {"policy": r.policy, "seed": r.seed, **({} if r.fold is None else {"fold": r.fold}),
+             **p.as_dict()}
             for r in self.runs
             for p in r.presentations
-        ]
+        ]  # fmt: skip
 
     def as_dict(self, runs: bool = True) -> dict[str, Any]:
         d = self.data
@@ -554,6 +558,7 @@ class IdentifyResult:
                 {
                     "policy": r.policy,
                     "seed": r.seed,
+                    **({} if r.fold is None else {"fold": r.fold}),
                     "phases": {
                         f"{a}/{ph}": phase_metrics(r.of(a, ph), d.classes)
                         for a, ph in dict.fromkeys((p.arm, p.phase) for p in r.presentations)
@@ -568,7 +573,9 @@ def summarize_identify(
     data: IdentifyData, runs: Sequence[IdentifyRun], policies: Sequence[str]
 ) -> list[dict[str, Any]]:
     """Rows per (policy, arm) on the validation phase: per-seed metrics averaged, 95 % intervals,
-    and the confusion matrix pooled over seeds."""
+    and, pooled over seeds, the confusion matrix and the calibration of the final posteriors
+    (:func:`tacticli.replay.statistics.claim_calibration`: the wrong-claim rate at the
+    threshold with its Wilson interval, ECE, Brier score)."""
     rows = []
     for pol in policies:
         rs = [r for r in runs if r.policy == pol]
@@ -580,6 +587,7 @@ def summarize_identify(
             sec = mean_interval([m["seconds"] for m in per])
             allp = [p for r in rs for p in r.of(arm, "test")]
             pooled = phase_metrics(allp, data.classes)
+            cal = _calibration(allp, data.classes)
             corr = [
                 phase_metrics(r.of(arm, "correct"), data.classes)
                 for r in rs
@@ -603,6 +611,10 @@ def summarize_identify(
                     "confident": pooled["confident"],
                     "wrong_confident": pooled["wrong_confident"],
                     "wrong_confident_rate": pooled["wrong_confident_rate"],
+                    "wrong_confident_lo": cal["wrong_claim_lo"],
+                    "wrong_confident_hi": cal["wrong_claim_hi"],
+                    "ece": cal["ece"],
+                    "brier": cal["brier"],
                     "correction_accuracy": float(np.mean([m["accuracy"] for m in corr]))
                     if corr
                     else float("nan"),
@@ -611,6 +623,17 @@ def summarize_identify(
                 }
             )
     return rows
+
+
+def _calibration(presentations: Sequence[Presentation], classes: Sequence[str]) -> dict[str, Any]:
+    """Calibration of the presentations' final posteriors; a claim is a stop at the threshold."""
+    ci = {c: i for i, c in enumerate(classes)}
+    post = np.array([p.posteriors[-1] for p in presentations]).reshape(-1, len(classes))
+    return claim_calibration(
+        post,
+        [ci[p.truth] for p in presentations],
+        claimed=[p.confident for p in presentations],
+    )
 
 
 def replay_identify(
