@@ -1,4 +1,4 @@
-"""Best-pair accuracy (DESIGN §6; Scimeca et al. 2020, Table I).
+"""Best-pair accuracy (DESIGN §6; Scimeca et al. 2020, Table I) and k-fold accuracy over trials.
 
 Protocol, per task and per (movement, morphology) pair:
 
@@ -19,6 +19,19 @@ protocol (min-max scaling and components from training trials). With a features 
 encoding is whatever made the table; if its saved encoder was fit on trials that are held out
 here, the result says so (``encoding_saw_test``): unsupervised, that is a mild optimism; for a
 supervised encoder of the same task (LDA) the test labels leaked.
+
+K-fold over trials (:func:`kfold_accuracy`; DESIGN §6 "One session"), for the task ``object``
+(holding objects out is meaningless when the classes are the objects) or any task on request:
+
+1. The trials of every (pair, class) are shuffled once with ``numpy.random.default_rng(seed)``
+   and dealt round-robin to folds 0..K-1 (stratified by pair and class).
+2. Fold f: beliefs (and, with trials, a clone of the encoder) are fitted on the other folds'
+   trials and give every trial of fold f its posterior (uniform prior) and claim (the arg-max).
+3. A pair's accuracy is the mean over folds; its calibration pools the K folds' posteriors: the
+   wrong-claim rate of the claims at max posterior >= ``threshold`` with its 95 % Wilson interval,
+   the expected calibration error and the Brier score (:mod:`tacticli.replay.statistics`).
+   For a task other than ``object`` every object is in training and test folds alike: this
+   measures recognising new trials of known objects, not generalising to new objects.
 """
 
 from __future__ import annotations
@@ -55,9 +68,10 @@ class PairScore:
     n_test: float
     n_train: float
     per_combination: tuple[float, ...]
+    calibration: Mapping[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "pair": self.pair,
             "accuracy": self.accuracy,
             "std": self.std,
@@ -65,6 +79,9 @@ class PairScore:
             "n_train": self.n_train,
             "per_combination": list(self.per_combination),
         }
+        if self.calibration is not None:
+            out["calibration"] = dict(self.calibration)
+        return out
 
 
 @dataclass(frozen=True)
@@ -82,6 +99,9 @@ class Evaluation:
     covariance: str
     density: str
     notes: tuple[str, ...] = field(default_factory=tuple)
+    protocol: str = PROTOCOL
+    folds: int | None = None
+    threshold: float | None = None
 
     @property
     def best(self) -> PairScore:
@@ -98,7 +118,8 @@ class Evaluation:
     def as_dict(self) -> dict[str, Any]:
         return {
             "task": self.task,
-            "protocol": PROTOCOL,
+            "protocol": self.protocol,
+            **({"folds": self.folds, "threshold": self.threshold} if self.folds else {}),
             "classes": list(self.classes),
             "objects": {k: list(v) for k, v in self.objects.items()},
             "n_combinations": len(self.combinations),
@@ -313,4 +334,158 @@ def best_pair_accuracy(
         covariance=covariance,
         density=density,
         notes=tuple(notes),
+    )
+
+
+KFOLD_PROTOCOL = (
+    "k-fold over trials (DESIGN §6, one session): the trials of every pair and class dealt to K "
+    "stratified folds; each fold's beliefs (and encoder) fitted on the other folds; accuracy "
+    "averaged over folds, calibration pooled"
+)
+
+
+def assign_kfold(pairs: np.ndarray, y: np.ndarray, folds: int, seed: int, task: str) -> np.ndarray:
+    """(N,) fold of every labelled row, -1 for unlabelled ones (module docstring)."""
+    if folds < 2:
+        raise InputError(f"expected at least 2 folds, got {folds}", field="folds")
+    rng = np.random.default_rng(seed)
+    fold = np.full(len(y), -1)
+    labelled = np.array([bool(v) for v in y])
+    for p in sorted(set(pairs[labelled].tolist())):
+        for c in sorted(set(y[labelled & (pairs == p)].tolist())):
+            r = np.flatnonzero(labelled & (pairs == p) & (y == c))
+            if len(r) < folds:
+                raise InputError(
+                    f"class {c!r} of task {task!r} has {len(r)} trial(s) of pair {p}; {folds} "
+                    f"folds need at least {folds} (use fewer folds)",
+                    field="folds",
+                )
+            fold[rng.permutation(r)] = np.arange(len(r)) % folds
+    return fold
+
+
+def kfold_accuracy(
+    data: FeatureTable | Sequence[Trial],
+    task: str,
+    *,
+    folds: int = 5,
+    encoder: Any | None = None,
+    covariance: str = "full",
+    density: str = "gaussian",
+    seed: int = 0,
+    threshold: float = 0.98,
+    progress: Callable[[int], None] | None = None,
+) -> Evaluation:
+    """Every pair on ``task`` by stratified k-fold over trials (module docstring). ``data`` and
+    ``encoder`` as in :func:`best_pair_accuracy`; ``progress(1)`` once per fold."""
+    # the statistics live with the replays' (replay imports this module: import here)
+    from tacticli.replay.statistics import claim_calibration
+
+    if not 0.0 < threshold <= 1.0:
+        raise InputError(f"expected a threshold in (0, 1], got {threshold}", field="threshold")
+    if isinstance(data, FeatureTable):
+        if encoder is not None:
+            raise InputError(
+                "a features table is already encoded: give trials to re-encode per fold",
+                field="encoder",
+            )
+        table, prepared = data, None
+        objects, pairs, y = table.object, table.pair, np.asarray(table.y_for(task), dtype=object)
+        saw, notes = _saw_test(table, task)
+        encoding = f"table ({table.encoder.get('kind')})" if table.encoder else "table"
+    else:
+        trials = list(data)
+        if encoder is None:
+            raise InputError("trials need an encoder to be evaluated (e.g. pca)", field="encoder")
+        if not trials:
+            raise InputError("no trials to evaluate")
+        objects = np.array([t.object for t in trials], dtype=object)
+        pairs = np.array([t.pair for t in trials], dtype=object)
+        y = np.array(
+            [t.object if task == "object" else t.labels.get(task, "") for t in trials],
+            dtype=object,
+        )
+        saw, notes = False, []
+        kind = getattr(encoder, "kind", type(encoder).__name__)
+        prepared = clone(encoder).prepare(trials) if hasattr(encoder, "prepare") else trials
+        if isinstance(prepared, FeatureTable):
+            table, prepared = prepared, None
+            encoding = f"{kind} (learns nothing from the trials: computed once)"
+        else:
+            table, encoding = None, f"{kind} fit inside each fold on its training trials"
+    if not any(y):
+        raise InputError(f"no trial has a label for task {task!r}", field=task)
+    fold = assign_kfold(pairs, y, folds, seed, task)
+    labelled = fold >= 0
+    classes = tuple(sorted(set(y[labelled].tolist())))
+    if len(classes) < 2:
+        raise InputError(
+            f"task {task!r} needs at least 2 classes, found {list(classes)}", field=task
+        )
+    ci = {c: i for i, c in enumerate(classes)}
+    pair_names = sorted(set(pairs[labelled].tolist()))
+    post = np.zeros((len(y), len(classes)))
+    n_train: dict[str, list[int]] = {p: [] for p in pair_names}
+    with threadpool_limits(limits=1, user_api="blas"):
+        for f in range(folds):
+            train, test = labelled & (fold != f), fold == f
+            if table is not None:
+                Xtr, Xte = table.X[train], table.X[test]
+            else:
+                enc = clone(encoder)
+                tr = _take(prepared, np.flatnonzero(train))
+                Xtr = enc.fit(tr).transform(tr).X
+                Xte = enc.transform(_take(prepared, np.flatnonzero(test))).X
+            beliefs = PairBeliefs(covariance=covariance, density=density, classes=list(classes))
+            beliefs.fit(Xtr, y[train], pairs[train])
+            idx = np.flatnonzero(test)
+            order = [list(beliefs.classes_).index(c) for c in classes]
+            for p in pair_names:
+                m = pairs[idx] == p
+                post[idx[m]] = beliefs.predict_proba(Xte[m], p)[:, order]
+                n_train[p].append(int(np.sum(pairs[train] == p)))
+            if progress is not None:
+                progress(1)
+    truth = np.array([ci.get(v, -1) for v in y])
+    scores = []
+    for p in pair_names:
+        rows = np.flatnonzero(labelled & (pairs == p))
+        correct = post[rows].argmax(axis=1) == truth[rows]
+        per = [float(correct[fold[rows] == f].mean()) for f in range(folds)]
+        scores.append(
+            PairScore(
+                pair=p,
+                accuracy=float(np.mean(per)),
+                std=float(np.std(per)),
+                n_test=len(rows) / folds,
+                n_train=float(np.mean(n_train[p])),
+                per_combination=tuple(per),
+                calibration=claim_calibration(post[rows], truth[rows], threshold),
+            )
+        )
+    scores.sort(key=lambda s: (-s.accuracy, s.pair))
+    by_class: dict[str, list[str]] = {}
+    for o, c in sorted(set(zip(objects[labelled].tolist(), y[labelled].tolist(), strict=True))):
+        by_class.setdefault(c, []).append(o)
+    if task != "object":
+        notes = [
+            *notes,
+            "k-fold over trials: every object is in training and test folds alike (this "
+            "measures new trials of known objects, not new objects)",
+        ]
+    return Evaluation(
+        task=task,
+        classes=classes,
+        objects={c: tuple(v) for c, v in by_class.items()},
+        combinations=(),
+        n_combinations_total=0,
+        scores=tuple(scores),
+        encoding=encoding,
+        encoding_saw_test=saw,
+        covariance=covariance,
+        density=density,
+        notes=tuple(notes),
+        protocol=KFOLD_PROTOCOL,
+        folds=folds,
+        threshold=threshold,
     )

@@ -87,8 +87,8 @@ def classify_table(
         X = W
     ll = beliefs.log_likelihood(X, pair)
     true = None
-    if task is not None and task in getattr(table, "labels", {}):
-        true = np.asarray(table.y_for(task)).astype(str)
+    if task is not None and (task in getattr(table, "labels", {}) or task == "object"):
+        true = np.asarray(table.y_for(task)).astype(str)  # the task object: each row's object
     if per_object:
         groups = _split_by(np.asarray(table.object).astype(str))
         ids = [g for g, _ in groups]

@@ -11,8 +11,9 @@ from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
-from tacticli.evaluate import PROTOCOL, best_pair_accuracy, n_combinations
+from tacticli.evaluate import best_pair_accuracy, kfold_accuracy, n_combinations
 from tacticli.features import META_COLUMNS, FeatureTable
+from tacticli.replay.common import jsonable
 
 
 def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any:
@@ -74,7 +75,27 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
     default=None,
     help="Evaluate a random subset of the held-out combinations.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --max-combinations.")
+@click.option(
+    "--folds",
+    type=click.IntRange(2),
+    default=None,
+    help="Stratified k-fold over trials instead of holding objects out (the task object "
+    "always uses it: 5 folds unless given).",
+)
+@click.option(
+    "--threshold",
+    type=click.FloatRange(0, 1, min_open=True),
+    default=0.98,
+    show_default=True,
+    help="With k-fold: the posterior at which a claim counts (wrong-claim rate).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seed for --max-combinations and the folds.",
+)
 @filter_options
 @json_option
 @viz_options
@@ -87,6 +108,8 @@ def evaluate(
     covariance: str,
     density: str,
     max_combinations: int | None,
+    folds: int | None,
+    threshold: float,
     seed: int,
     as_json: bool,
     viz: VizTarget,
@@ -94,11 +117,14 @@ def evaluate(
 ) -> None:
     """Best-pair accuracy: train on all but one object per class, test on the held-out objects.
 
-    Every combination of held-out objects (one per class) is evaluated and averaged.
+    Every combination of held-out objects (one per class) is evaluated and averaged. The task
+    object (identification) and --folds K use stratified k-fold over trials instead, and report
+    calibration: the wrong-claim rate at --threshold with its 95% Wilson interval, ECE, Brier.
 
     \b
     tacticli evaluate scimeca.features.parquet --task texture
     tacticli evaluate scimeca-exp1.mcap --encoder pca --task texture --json   # PCA fit per split
+    tacticli evaluate phac2-hold.features.parquet --task object --folds 5 --json
     """
     if is_table(source) and encoder is not None:
         raise InputError(
@@ -121,6 +147,23 @@ def evaluate(
         raise InputError("no task labels to evaluate", path=source)
     results = []
     for task in tasks:
+        k = folds or (5 if task == "object" else None)
+        if k is not None:
+            with progress(None, length=k, label=task) as bar:
+                results.append(
+                    kfold_accuracy(
+                        data,
+                        task,
+                        folds=k,
+                        encoder=_encoder(encoder, components, task, baseline),
+                        covariance=covariance,
+                        density=density,
+                        seed=seed,
+                        threshold=threshold,
+                        progress=bar.update,
+                    )
+                )
+            continue
         rng = np.random.default_rng(seed)
         with progress(None, length=n_combinations(data, task, max_combinations), label=task) as bar:
             results.append(
@@ -137,7 +180,16 @@ def evaluate(
             )
     viz.log("evaluate", "tacticli.viz.beliefs:log_evaluations", results)
     if as_json:
-        echo_json({"source": source, "protocol": PROTOCOL, "tasks": [r.as_dict() for r in results]})
+        protocols = list(dict.fromkeys(r.protocol for r in results))
+        echo_json(
+            jsonable(
+                {
+                    "source": source,
+                    "protocol": protocols[0] if len(protocols) == 1 else protocols,
+                    "tasks": [r.as_dict() for r in results],
+                }
+            )
+        )
         return
     for i, r in enumerate(results):
         if i:
@@ -146,23 +198,36 @@ def evaluate(
             f"task {r.task}: classes "
             + ", ".join(f"{c} ({len(o)} objects)" for c, o in r.objects.items())
         )
-        echo_table(
-            [
-                {
-                    "pair": s.pair,
-                    "accuracy": s.accuracy,
-                    "std": s.std,
-                    "n_test": s.n_test,
-                    "n_train": s.n_train,
-                }
-                for s in r.scores
-            ]
+        echo_table([_row(s, r.threshold) for s in r.scores])
+        how = (
+            f"{r.folds}-fold over trials"
+            if r.folds
+            else f"{len(r.combinations)} of {r.n_combinations_total} held-out combinations"
         )
         click.echo(
             f"best {r.best.pair} {r.best.accuracy:.1%}, mean over {len(r.scores)} pairs "
-            f"{r.mean_accuracy:.1%} (chance {r.chance:.0%}); {len(r.combinations)} of "
-            f"{r.n_combinations_total} held-out combinations; "
-            f"encoding: {r.encoding}"
+            f"{r.mean_accuracy:.1%} (chance {r.chance:.0%}); {how}; encoding: {r.encoding}"
         )
         for note in r.notes:
             click.echo(f"note: {note}")
+
+
+def _row(s: Any, threshold: float | None) -> dict[str, Any]:
+    row = {
+        "pair": s.pair,
+        "accuracy": s.accuracy,
+        "std": s.std,
+        "n_test": s.n_test,
+        "n_train": s.n_train,
+    }
+    c = s.calibration
+    if c is not None:
+        row[f"wrong >= {threshold:g} [95% CI]"] = (
+            f"{c['wrong_claims']}/{c['claims']} = {c['wrong_claim_rate']:.1%} "
+            f"[{c['wrong_claim_lo']:.1%}, {c['wrong_claim_hi']:.1%}]"
+            if c["claims"]
+            else "0/0"
+        )
+        row["ECE"] = f"{c['ece']:.3f}"
+        row["Brier"] = f"{c['brier']:.3f}"
+    return row
