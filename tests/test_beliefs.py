@@ -62,23 +62,35 @@ def test_full_diag_pooled_match_numpy():
     np.testing.assert_array_equal(b.counts_, 12)
 
 
-def test_shrunk_matches_sklearn_ledoit_wolf():
+def _pooled_variances(X, y, pairs, pair):
+    """(d,) the pooled within-class variance of each feature of ``pair``: its units."""
+    blocks = [_rows(X, y, pairs, pair, c) for c in CLASSES]
+    scatter = sum(((z - z.mean(axis=0)) ** 2).sum(axis=0) for z in blocks)
+    return scatter / (sum(len(z) for z in blocks) - len(blocks))
+
+
+def test_shrunk_matches_sklearn_ledoit_wolf_in_the_pairs_units():
     X, y, pairs = _table(n=7)
+    X[:, 1] *= 1e4  # units must not matter: sklearn on the standardised features is the reference
     b = PairBeliefs(covariance="shrunk", reg=0.0).fit(X, y, pairs)
     for pair in ("a1@0mm", "t@none"):
+        sd = np.sqrt(_pooled_variances(X, y, pairs, pair))
         for k, cls in enumerate(CLASSES):
             Z = _rows(X, y, pairs, pair, cls)
             n = len(Z)
-            lw = LedoitWolf().fit(Z)
-            assert lw.shrinkage_ == pytest.approx(ledoit_wolf_shrinkage(Z))
+            lw = LedoitWolf().fit(Z / sd)
+            assert lw.shrinkage_ == pytest.approx(ledoit_wolf_shrinkage(Z / sd))
             # sklearn shrinks the MLE covariance; the beliefs shrink the ddof=1 one
             np.testing.assert_allclose(
-                b.covariance_of(pair)[k], lw.covariance_ * n / (n - 1), rtol=1e-9
+                b.covariance_of(pair)[k], sd[:, None] * lw.covariance_ * sd * n / (n - 1), rtol=1e-9
             )
     fixed = PairBeliefs(covariance="shrunk", shrinkage=0.3, reg=0.0).fit(X, y, pairs)
     S = np.cov(_rows(X, y, pairs, "t@none", "soft").T)
+    v = _pooled_variances(X, y, pairs, "t@none")
     np.testing.assert_allclose(
-        fixed.covariance_of("t@none")[1], 0.7 * S + 0.3 * np.trace(S) / 4 * np.eye(4), rtol=1e-10
+        fixed.covariance_of("t@none")[1],
+        0.7 * S + 0.3 * np.mean(np.diag(S) / v) * np.diag(v),
+        rtol=1e-10,
     )
 
 
@@ -225,8 +237,9 @@ def test_empty_and_single_sample_classes():
     np.testing.assert_allclose(b.mean("p@none")[1], X[6])
     # no sample: the pair's grand mean and total covariance, a broad belief
     np.testing.assert_allclose(b.mean("p@none")[2], X.mean(axis=0), rtol=1e-12)
-    scale = np.trace(np.cov(X.T)) / 2
-    np.testing.assert_allclose(covs[2], np.cov(X.T) + 1e-6 * scale * np.eye(2), rtol=1e-12)
+    # the ridge: 1e-6 of each feature's pooled within-class variance (the one class with spread)
+    ridge = 1e-6 * np.diag(np.var(X[:6], axis=0, ddof=1))
+    np.testing.assert_allclose(covs[2], np.cov(X.T) + ridge, rtol=1e-12)
     assert np.all(np.isfinite(b.log_likelihood(X, "p@none")))
     # two samples in 2-D: singular sample covariance, the ridge keeps it positive definite
     two = PairBeliefs(covariance="full").fit(X[:2].repeat(1, 0), ["hard", "hard"], "q@none")
@@ -242,7 +255,18 @@ def test_posterior_predict_and_prior():
     b = PairBeliefs(covariance="shrunk").fit(X, y, pairs)
     lp = b.log_posterior(X, pairs)
     np.testing.assert_allclose(np.exp(lp).sum(axis=1), 1.0, rtol=1e-12)
-    ll = b.log_likelihood(X, pairs)
+    raw = b.log_likelihood(X, pairs)
+    np.testing.assert_allclose(
+        b.log_posterior(X, pairs, calibrated=False),
+        raw - np.log(np.exp(raw).sum(axis=1, keepdims=True)),
+        rtol=1e-9,
+        atol=1e-9,
+    )
+    # calibrated: each pair's log-likelihoods divided by its temperature
+    temp = np.asarray([b.temperature_[p] for p in pairs])
+    assert np.all(temp >= 1.0)
+    ll = b.log_likelihood(X, pairs, calibrated=True)
+    np.testing.assert_allclose(ll, raw / temp[:, None], rtol=1e-12)
     np.testing.assert_allclose(
         lp, ll - np.log(np.exp(ll).sum(axis=1, keepdims=True)), rtol=1e-9, atol=1e-9
     )
@@ -257,7 +281,7 @@ def test_posterior_predict_and_prior():
     # sequential evidence: chaining posteriors equals summing log-likelihoods
     x1, x2 = X[pairs == "a1@0mm"][:1], X[pairs == "t@none"][:1]
     chain = b.log_posterior(x2, "t@none", b.log_posterior(x1, "a1@0mm")[0])
-    tot = b.log_likelihood(x1, "a1@0mm") + b.log_likelihood(x2, "t@none")
+    tot = b.log_likelihood(x1, "a1@0mm", True) + b.log_likelihood(x2, "t@none", True)
     np.testing.assert_allclose(chain, tot - np.log(np.exp(tot).sum()), atol=1e-12)
 
 

@@ -299,9 +299,9 @@ def test_npz_with_missing_or_misshaped_members(good_npz):
     )
     _raises(_rewrite(path, members, W_2=members["W_2"][:1]), "W_2", r"expected shape \(2, 3\)")
     _raises(_rewrite(path, members, n_1=members["n_1"].astype(float)), "n_1", "int64")
-    nan = members["T4_4"].copy()
+    nan = members["Q4_4"].copy()
     nan[0, 1] = np.nan
-    _raises(_rewrite(path, members, T4_4=nan), "T4_4", "finite")
+    _raises(_rewrite(path, members, Q4_4=nan), "Q4_4", "finite")
     objects = path.with_name("objects.npz")
     np.savez(objects, **{**members, "shift_1": np.array([None], dtype=object)})
     _raises(objects, "shift_1", "unreadable member")

@@ -126,7 +126,10 @@ def test_kept_beliefs_are_the_class_means_of_the_gathered_trials():
             np.testing.assert_allclose(
                 b["means"][k], t.X[rows & (t.labels["kind"] == c)].mean(axis=0)
             )
-            ridge = 1e-6 * np.var(t.X[rows], ddof=1)  # PairBeliefs' reg x the pair's total variance
+            # PairBeliefs' reg x the feature's pooled within-class variance
+            groups = [t.X[rows & (t.labels["kind"] == c)] for c in data.classes]
+            ss = sum(((g - g.mean(axis=0)) ** 2).sum() for g in groups)
+            ridge = 1e-6 * ss / (rows.sum() - len(groups))
             cov = np.cov(t.X[rows & (t.labels["kind"] == c)].T) + ridge
             np.testing.assert_allclose(np.ravel(b["covariances"][k]), cov, rtol=1e-12)
     assert coopt_run(data, "random", spawn_seeds(2, 1)[0]).beliefs is None

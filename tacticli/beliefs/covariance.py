@@ -13,14 +13,17 @@ import numpy as np
 
 from tacticli.beliefs.densities import factors, student_predictive
 
-COVARIANCES = ("full", "diag", "pooled", "shrunk")
+COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")
 
 
-def estimate(params: Any, n, W, W2, shift, S1, S2, T3, T4) -> dict[str, np.ndarray]:
+def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarray]:
     """Means, covariances and density factors for a batch of pairs (R, K, ...).
 
     ``params`` carries the model's parameters (``covariance``, ``shrinkage``, ``reg``,
     ``density``, ``prior_kappa``, ``prior_dof``), as :class:`~tacticli.beliefs.PairBeliefs` does.
+    Every step is equivariant under a per-feature affine change of units: the ridge, the
+    shrinkage target and the Cholesky factors work in the pair's standardised units (each feature
+    divided by its own pooled within-class standard deviation).
     """
     R, K, d = S1.shape
     eye = np.eye(d)
@@ -56,9 +59,8 @@ def estimate(params: Any, n, W, W2, shift, S1, S2, T3, T4) -> dict[str, np.ndarr
     )
     total = 0.5 * (total + np.swapaxes(total, -1, -2))
     base = np.where(pooled_ok[:, None, None], pooled, total)  # (R, d, d)
-    scale = np.trace(total, axis1=-2, axis2=-1) / d
-    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
-    ridge = (params.reg * scale)[:, None, None, None] * eye
+    var = feature_variances(base, total)  # (R, d) the pair's units
+    ridge = params.reg * var[:, None, :, None] * eye
 
     empty = ~has
     mean = np.where(empty[..., None], mean_t[:, None, :], mean)
@@ -77,43 +79,64 @@ def estimate(params: Any, n, W, W2, shift, S1, S2, T3, T4) -> dict[str, np.ndarr
             if params.covariance == "diag":
                 c = c * eye
             elif params.covariance == "shrunk":
-                s = shrinkage(params.shrinkage, W, W2, delta, S2, T3, T4, M2, valid)
-                mu_t = np.trace(c, axis1=-2, axis2=-1) / d
+                inv_sd = 1.0 / np.sqrt(var)[:, None, :]  # (R, 1, d)
+                s = shrinkage(params.shrinkage, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd)
+                c_std = c * inv_sd[..., :, None] * inv_sd[..., None, :]
+                mu_t = np.trace(c_std, axis1=-2, axis2=-1) / d
+                target = mu_t[..., None, None] * (var[:, None, :, None] * eye)
                 c = np.where(
                     valid[..., None, None],
-                    (1.0 - s)[..., None, None] * c + (s * mu_t)[..., None, None] * eye,
+                    (1.0 - s)[..., None, None] * c + s[..., None, None] * target,
                     c,
                 )
         c = np.where(empty[..., None, None], total[:, None], c)
         fac = c + ridge
         cov_out = fac
-    linv, logdet = factors(fac)
+    linv, logdet = factors(fac, var[:, None, :])
     return {"means": mean, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
 
 
-def shrinkage(fixed: float | None, W, W2, delta, S2, T3, T4, M2, valid) -> np.ndarray:
-    """Ledoit-Wolf intensity per (pair, class), weighted form of sklearn's estimator
-    (``fixed``: a given intensity instead)."""
+def feature_variances(base: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """(R, d) the variance that sets each feature's units: the diagonal of ``base`` (the pooled
+    within-class covariance, else the total), else of ``total`` (a feature constant within every
+    class), else 1 for a feature constant in the whole pair (it separates nothing)."""
+    v = np.diagonal(base, axis1=-2, axis2=-1)
+    vt = np.diagonal(total, axis1=-2, axis2=-1)
+    v = np.where(np.isfinite(v) & (v > 0), v, vt)
+    return np.where(np.isfinite(v) & (v > 0), v, 1.0)
+
+
+def shrinkage(fixed: float | None, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd) -> np.ndarray:
+    """Ledoit-Wolf intensity per (pair, class), sklearn's estimator (weighted) applied to the
+    features divided by their standard deviations ``1 / inv_sd`` (R, 1, d); ``fixed``: a given
+    intensity instead."""
     if fixed is not None:
         return np.full(W.shape, float(fixed))
     d = delta.shape[-1]
     Wsafe = np.where(valid, W, 1.0)
-    e = np.einsum("...i,...i->...", delta, delta)
-    trS2 = np.trace(S2, axis1=-2, axis2=-1)
-    # Σw|x-μ|⁴ from moments about the shift c, with δ = μ - c
-    z4 = (
-        T4
-        - 4.0 * np.einsum("...i,...i->...", delta, T3)
-        + 4.0 * np.einsum("...i,...ij,...j->...", delta, S2, delta)
-        + 2.0 * e * trS2
-        - 3.0 * W * e * e
+    a = inv_sd * inv_sd  # (R, 1, d) 1 / variance
+    # Σw (x_i-μ_i)²(x_j-μ_j)² from moments about the shift c, with δ = μ - c
+    P = np.diagonal(S2, axis1=-2, axis2=-1)
+    di, dj = delta[..., :, None], delta[..., None, :]
+    Q = (
+        Q4
+        - 2.0 * Q3 * dj
+        - 2.0 * np.swapaxes(Q3, -1, -2) * di
+        + P[..., :, None] * dj * dj
+        + P[..., None, :] * di * di
+        + 4.0 * di * dj * S2
+        - 2.0 * S1[..., :, None] * di * dj * dj
+        - 2.0 * S1[..., None, :] * di * di * dj
+        + W[..., None, None] * di * di * dj * dj
     )
-    S = M2 / Wsafe[..., None, None]  # weighted MLE covariance, as sklearn uses
+    z4 = np.einsum("...i,...ij,...j->...", a, Q, a)
+    S = M2 / Wsafe[..., None, None] * inv_sd[..., :, None] * inv_sd[..., None, :]
     n_eff = np.where(valid, W * W / np.where(valid, W2, 1.0), 1.0)
     fro2 = np.einsum("...ij,...ij->...", S, S)
-    mu = np.trace(S, axis1=-2, axis2=-1) / d
+    tr = np.trace(S, axis1=-2, axis2=-1)
+    mu = tr / d
     beta = (z4 / Wsafe - fro2) / (d * n_eff)
-    dlt = (fro2 - 2.0 * mu * np.trace(S, axis1=-2, axis2=-1) + d * mu * mu) / d
+    dlt = (fro2 - 2.0 * mu * tr + d * mu * mu) / d
     beta = np.minimum(beta, dlt)
     s = np.where(dlt > 0, beta / np.where(dlt > 0, dlt, 1.0), 0.0)
     return np.where(valid, np.clip(s, 0.0, 1.0), 0.0)

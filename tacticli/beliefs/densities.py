@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -41,23 +42,67 @@ def student_predictive(params: Any, W, has, shift, delta, mean_t, M2, base, ridg
     return mu, shape, shape * (dof / (dof - 2.0))[..., None, None], dof
 
 
-def factors(fac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(inverse Cholesky factor, log-determinant) of SPD matrices (..., d, d)."""
-    L = np.linalg.cholesky(fac)
-    linv = np.linalg.inv(L)
+def factors(fac: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(inverse Cholesky factor, log-determinant) of SPD matrices ``fac`` (..., d, d), factored
+    in the units where each feature has variance 1 (``var`` (..., d) its variance): features
+    whose units differ by 1e12 then factor as accurately as features in one unit."""
+    sd = np.sqrt(var)
+    inv = 1.0 / sd
+    L = np.linalg.cholesky(fac * inv[..., :, None] * inv[..., None, :])
+    linv = np.linalg.inv(L) * inv[..., None, :]
     logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(axis=-1)
-    return linv, logdet
+    return linv, logdet + np.log(var).sum(axis=-1)
 
 
 def log_density(maha: np.ndarray, logdet: np.ndarray, d: int, nu: np.ndarray | None) -> np.ndarray:
     """log density from squared Mahalanobis distances and log-determinants of the shape matrix:
-    Gaussian when ``nu`` is None, else Student-t with ``nu`` degrees of freedom."""
+    Gaussian where ``nu`` is None or infinite, else Student-t with ``nu`` degrees of freedom."""
+    gauss = -0.5 * (d * _LOG_2PI + logdet + maha)
     if nu is None:
-        return -0.5 * (d * _LOG_2PI + logdet + maha)
-    return (
+        return gauss
+    finite = np.isfinite(nu)
+    if not finite.any():
+        return gauss
+    nu = np.where(finite, nu, 1.0)
+    t = (
         gammaln(0.5 * (nu + d))
         - gammaln(0.5 * nu)
         - 0.5 * d * np.log(nu * np.pi)
         - 0.5 * logdet
         - 0.5 * (nu + d) * np.log1p(maha / nu)
     )
+    return np.where(finite, t, gauss) if not finite.all() else t
+
+
+def rows_log_density(
+    Z: np.ndarray, rr: np.ndarray, der: Mapping[str, np.ndarray], chunk: int = 1 << 20
+) -> np.ndarray:
+    """(N, K) log densities of rows ``Z`` (N, d) under every class of their pair rows ``rr``
+    (N,) of the derived densities ``der`` (means, linv, logdet, dof), ``chunk`` gathered factor
+    entries at a time."""
+    N, d = Z.shape
+    K = der["logdet"].shape[1]
+    out = np.empty((N, K))
+    rows, inv, cnt = np.unique(rr, return_inverse=True, return_counts=True)
+    if 8 * len(rows) <= N:  # many rows per pair: one matrix product per pair
+        order = np.argsort(inv, kind="stable")
+        ends = np.cumsum(cnt)
+        for j, r in enumerate(rows.tolist()):
+            sel = order[ends[j] - cnt[j] : ends[j]]
+            linv = der["linv"][r]  # (K, d, d)
+            z = (
+                np.matmul(linv, Z[sel].T)
+                - np.einsum("kij,kj->ki", linv, der["means"][r])[..., None]
+            )
+            maha = np.einsum("kin,kin->nk", z, z)
+            out[sel] = log_density(maha, der["logdet"][r][None], d, der["dof"][r][None])
+        return out
+    step = max(1, chunk // (K * d * d))  # rows per chunk of gathered factors
+    for s0 in range(0, N, step):
+        sl = slice(s0, s0 + step)
+        r = rr[sl]
+        diff = Z[sl, None, :] - der["means"][r]
+        z = np.einsum("nkij,nkj->nki", der["linv"][r], diff)
+        maha = np.einsum("nki,nki->nk", z, z)
+        out[sl] = log_density(maha, der["logdet"][r], d, der["dof"][r])
+    return out

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.beliefs.model import PairBeliefs
-from tacticli.beliefs.statistics import _STATS, _Group
+from tacticli.beliefs.model import VERSION, PairBeliefs
+from tacticli.beliefs.statistics import _STATS, _STATS_V1, _Group
 from tacticli.errors import FormatError, InputError
 from tacticli.fileio import write_atomic
 
@@ -131,11 +131,14 @@ def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.nda
         "meta": meta,
         "beliefs": {
             "type": "PairBeliefs",
-            "version": 1,
+            "version": VERSION,
             "params": beliefs.get_params(),
             "classes": beliefs.classes_.tolist(),
             "n_features_in": int(beliefs.n_features_in_),
-            "pairs": [{"pair": p, "columns": beliefs._columns[p].tolist()} for p in order],
+            "pairs": [
+                {"pair": p, "columns": beliefs._columns[p].tolist(), **beliefs._learned(p)}
+                for p in order
+            ],
         },
     }
     # UTF-8 bytes: a numpy str array would take 4 bytes per character
@@ -227,9 +230,10 @@ def _parse_npz(fh: Any, path: Any) -> dict[str, Any]:
         by_d: dict[int, list[int]] = {}  # rows of each d-dimensional member: pairs in order
         for i, d in enumerate(dims):
             by_d.setdefault(d, []).append(i)
+        names = _STATS if _version(data) >= 2 else _STATS_V1
         for d, idx in by_d.items():
             empty = _Group(d, k)  # shapes and dtypes of the statistics
-            for name in _STATS:
+            for name in names:
                 want = getattr(empty, name)
                 a = _npz_member(
                     z,
@@ -265,3 +269,8 @@ def _npz_member(
     if a.dtype.kind == "f" and not np.isfinite(a).all():
         raise FormatError("expected finite values, got NaN or inf", path=path, field=name)
     return a
+
+
+def _version(data: Any) -> int:
+    v = data.get("version", 1) if isinstance(data, dict) else 1
+    return v if isinstance(v, int) else 1

@@ -11,11 +11,14 @@ from scipy.special import logsumexp
 
 from tacticli.beliefs._grouping import _Batch, _batches, _split_by, _view
 from tacticli.beliefs.covariance import COVARIANCES, estimate
-from tacticli.beliefs.densities import DENSITIES, log_density
-from tacticli.beliefs.statistics import _STATS, _Group, add_rows
+from tacticli.beliefs.densities import DENSITIES, rows_log_density
+from tacticli.beliefs.selection import CALIBRATIONS, candidates, select, spec
+from tacticli.beliefs.statistics import _STATS, _STATS_V1, _Group, add_rows
 from tacticli.errors import InputError, NotFittedError
 
 _LL_CHUNK = 1 << 20  # gathered factor entries per log_likelihood chunk (8 MB)
+VERSION = 2  # 2: fourth moments Q3/Q4, per-pair choice and temperature
+_LABELS = ("full", "diag", "pooled", "shrunk", "student", "student-diag")
 
 
 @dataclass(frozen=True)
@@ -37,10 +40,17 @@ class BeliefGroup:
 class PairBeliefs:
     """Class-conditional densities per (movement, morphology) pair; see the module docstring.
 
-    Parameters: ``covariance`` in {"full", "diag", "pooled", "shrunk"}; ``shrinkage`` None
-    (Ledoit-Wolf) or a float in [0, 1] (only for "shrunk"); ``reg`` ridge relative to the pair's
-    feature scale; ``density`` "gaussian" or "student"; ``classes`` the label set and its order
-    (default: sorted labels seen in ``fit``); ``prior_kappa`` and ``prior_dof`` the NIW prior.
+    Parameters: ``covariance`` in {"auto", "full", "diag", "pooled", "shrunk"} ("auto": chosen
+    per pair by cross-validation, :mod:`tacticli.beliefs.selection`); ``shrinkage`` None
+    (Ledoit-Wolf) or a float in [0, 1] (only for "shrunk"); ``reg`` ridge relative to each
+    feature's variance; ``density`` "gaussian" or "student" (with "auto": only Student-t
+    candidates); ``classes`` the label set and its order (default: sorted labels seen in
+    ``fit``); ``prior_kappa`` and ``prior_dof`` the NIW prior; ``calibration`` "temperature"
+    (a cross-validated temperature per pair, applied by :meth:`log_posterior`) or "none";
+    ``cv_folds`` the folds of both choices.
+
+    Learned per pair (``choice_``, ``temperature_``, ``cv_scores_``): fixed when the pair first
+    appears (in ``fit``, or in the ``partial_fit`` that brings it), from those trials only.
     """
 
     def __init__(
@@ -52,6 +62,8 @@ class PairBeliefs:
         classes: Sequence[Any] | None = None,
         prior_kappa: float = 0.1,
         prior_dof: float | None = None,
+        calibration: str = "temperature",
+        cv_folds: int = 5,
     ):
         self.covariance = covariance
         self.shrinkage = shrinkage
@@ -60,6 +72,8 @@ class PairBeliefs:
         self.classes = classes
         self.prior_kappa = prior_kappa
         self.prior_dof = prior_dof
+        self.calibration = calibration
+        self.cv_folds = cv_folds
 
     # ------------------------------------------------------------------ params
     def get_params(self, deep: bool = True) -> dict[str, Any]:
@@ -71,6 +85,8 @@ class PairBeliefs:
             "classes": None if self.classes is None else list(self.classes),
             "prior_kappa": self.prior_kappa,
             "prior_dof": self.prior_dof,
+            "calibration": self.calibration,
+            "cv_folds": self.cv_folds,
         }
 
     def _check_params(self) -> None:
@@ -80,7 +96,7 @@ class PairBeliefs:
             )
         if self.density not in DENSITIES:
             raise InputError(f"expected one of {DENSITIES}, got {self.density!r}", field="density")
-        if self.density == "student" and self.covariance not in ("full", "diag"):
+        if self.density == "student" and self.covariance not in ("auto", "full", "diag"):
             raise InputError(
                 "density='student' works with covariance 'full' or 'diag' (its NIW prior already "
                 f"shrinks towards the pooled covariance), got {self.covariance!r}",
@@ -94,6 +110,12 @@ class PairBeliefs:
             raise InputError(f"expected a finite value >= 0, got {self.reg!r}", field="reg")
         if not self.prior_kappa > 0:
             raise InputError(f"expected > 0, got {self.prior_kappa!r}", field="prior_kappa")
+        if self.calibration not in CALIBRATIONS:
+            raise InputError(
+                f"expected one of {CALIBRATIONS}, got {self.calibration!r}", field="calibration"
+            )
+        if not (isinstance(self.cv_folds, int | np.integer) and self.cv_folds >= 2):
+            raise InputError(f"expected an integer >= 2, got {self.cv_folds!r}", field="cv_folds")
 
     # ------------------------------------------------------------------ fitting
     def fit(self, X: Any, y: Any, pair: Any, sample_weight: Any | None = None) -> PairBeliefs:
@@ -116,6 +138,9 @@ class PairBeliefs:
         self._where: dict[str, tuple[int, int]] = {}
         self._groups: dict[int, _Group] = {}
         self._derived: dict[int, dict[str, np.ndarray]] = {}
+        self._choice: dict[str, str] = {}
+        self._beta: dict[str, float] = {}
+        self._scores: dict[str, dict[str, float]] = {}
         self._accumulate(X, y, pairs, w, sign=1.0)
         return self
 
@@ -168,7 +193,7 @@ class PairBeliefs:
             touched.setdefault(g, []).append(r)
         for g, rows in touched.items():
             grp = self._groups[g]
-            for name in ("W", "S1", "S2", "T3", "T4"):
+            for name in ("W", "S1", "S2", "Q3", "Q4"):
                 getattr(grp, name)[rows] *= factor
             grp.W2[rows] *= factor * factor
             self._refresh(g, np.asarray(rows))
@@ -266,7 +291,20 @@ class PairBeliefs:
         for d, b, Z in batches:  # every pair of one width in one pass
             r_all = b.repeat([self._where[p][1] for p in b.pairs])
             add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
+            fresh = b.repeat([p in new_cols for p in b.pairs]).astype(bool)
+            if fresh.any():
+                self._select(d, r_all[fresh], Z[fresh], k_all[b.rows][fresh], w[b.rows][fresh])
             self._refresh(d, np.unique(r_all))
+
+    def _select(self, d: int, r: np.ndarray, Z: np.ndarray, k: np.ndarray, w: np.ndarray) -> None:
+        """Density choice and temperature of new pairs (group rows ``r``) from their trials."""
+        grp = self._groups[d]
+        rows, local = np.unique(r, return_inverse=True)
+        stats = {name: getattr(grp, name)[rows] for name in _STATS}
+        chosen, beta, scores = select(stats, Z, local, k, w, self)
+        for j, row in enumerate(rows.tolist()):
+            p = grp.pairs[row]
+            self._choice[p], self._beta[p], self._scores[p] = chosen[j], float(beta[j]), scores[j]
 
     # ------------------------------------------------------------------ derived densities
     def _refresh(self, d: int, rows: np.ndarray) -> None:
@@ -282,22 +320,35 @@ class PairBeliefs:
                 "linv": np.zeros((P, K, d, d)),
                 "logdet": np.zeros((P, K)),
                 "dof": np.full((P, K), np.inf),
+                "beta": np.ones(P),
             }
             if old is not None:
                 n_old = old["means"].shape[0]
                 for key in der:
                     der[key][:n_old] = old[key]
             self._derived[d] = der
+        labels = np.asarray([self._choice_of(grp.pairs[i]) for i in rows.tolist()])
+        der["beta"][rows] = [self._beta.get(grp.pairs[i], 1.0) for i in rows.tolist()]
+        for lab in np.unique(labels).tolist():
+            self._estimate_rows(d, rows[labels == lab], spec(self, lab))
+
+    def _choice_of(self, pair: str) -> str:
+        if pair not in self._choice:  # statistics read from a file without a choice
+            (self._choice[pair],) = candidates(self) if self.covariance != "auto" else ("pooled",)
+        return self._choice[pair]
+
+    def _estimate_rows(self, d: int, rows: np.ndarray, params: Any) -> None:
+        grp, der = self._groups[d], self._derived[d]
         res = estimate(
-            self,
+            params,
             grp.n[rows],
             grp.W[rows],
             grp.W2[rows],
             grp.shift[rows],
             grp.S1[rows],
             grp.S2[rows],
-            grp.T3[rows],
-            grp.T4[rows],
+            grp.Q3[rows],
+            grp.Q4[rows],
         )
         for key, val in res.items():
             der[key][rows] = val
@@ -406,11 +457,12 @@ class PairBeliefs:
         full[:, self._columns[pair]] = x
         return full
 
-    def log_likelihood(self, X: Any, pair: Any) -> np.ndarray:
+    def log_likelihood(self, X: Any, pair: Any, calibrated: bool = False) -> np.ndarray:
         """(N, K) log densities log p(x_n | class k, pair_n).
 
         ``X`` is (N, D) table rows or (N, d_p) already-selected features of one pair; ``pair`` is
-        one id or (N,) ids.
+        one id or (N,) ids. ``calibrated``: multiplied by each pair's ``1 / temperature_`` (what
+        :meth:`log_posterior` adds up; sums over several trials stay calibrated per trial).
         """
         self._check_fitted()
         X = np.asarray(X, dtype=float)
@@ -432,15 +484,8 @@ class PairBeliefs:
             r_all = b.repeat([where[p][1] for p in b.pairs])
             Z = self._gather(X, d, b)
             der = self._derived[d]
-            step = max(1, _LL_CHUNK // (K * d * d))  # rows per chunk of gathered factors
-            for s0 in range(0, len(b.rows), step):
-                sl = slice(s0, s0 + step)
-                rr = r_all[sl]
-                diff = Z[sl, None, :] - der["means"][rr]
-                z = np.einsum("nkij,nkj->nki", der["linv"][rr], diff)
-                maha = np.einsum("nki,nki->nk", z, z)
-                nu = der["dof"][rr] if self.density == "student" else None
-                out[b.rows[sl]] = log_density(maha, der["logdet"][rr], d, nu)
+            ll = rows_log_density(Z, r_all, der, _LL_CHUNK)
+            out[b.rows] = der["beta"][r_all][:, None] * ll if calibrated else ll
         return out
 
     def _gather(self, X: np.ndarray, d: int, b: _Batch) -> np.ndarray:
@@ -462,12 +507,15 @@ class PairBeliefs:
             raise InputError(f"pair {p!r}: features in its columns must be finite", field="X")
         return Z
 
-    def log_posterior(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
+    def log_posterior(
+        self, X: Any, pair: Any, log_prior: Any | None = None, calibrated: bool = True
+    ) -> np.ndarray:
         """(N, K) log P(class | x, pair); ``log_prior`` (K,) or (N, K), default uniform.
 
-        Chain several movements by passing the previous log posterior as ``log_prior``.
+        Chain several movements by passing the previous log posterior as ``log_prior``. The
+        pair's calibration temperature applies unless ``calibrated=False``.
         """
-        ll = self.log_likelihood(X, pair)
+        ll = self.log_likelihood(X, pair, calibrated=calibrated)
         if log_prior is not None:
             lp = np.asarray(log_prior, dtype=float)
             if lp.shape not in ((ll.shape[1],), ll.shape):
@@ -478,9 +526,11 @@ class PairBeliefs:
             ll = ll + lp
         return ll - logsumexp(ll, axis=1, keepdims=True)
 
-    def predict_proba(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
+    def predict_proba(
+        self, X: Any, pair: Any, log_prior: Any | None = None, calibrated: bool = True
+    ) -> np.ndarray:
         """(N, K) posterior probabilities over ``classes_``."""
-        return np.exp(self.log_posterior(X, pair, log_prior))
+        return np.exp(self.log_posterior(X, pair, log_prior, calibrated))
 
     def predict(self, X: Any, pair: Any, log_prior: Any | None = None) -> np.ndarray:
         """(N,) most probable class labels."""
@@ -493,7 +543,7 @@ class PairBeliefs:
         L = np.linalg.inv(der["linv"][r])  # (K, d, d) lower factor of the shape matrix
         z = rng.standard_normal((L.shape[0], n, d))
         x = np.einsum("kij,knj->kni", L, z)
-        if self.density == "student":
+        if np.isfinite(der["dof"][r]).all():  # Student-t
             nu = der["dof"][r][:, None]
             x = x / np.sqrt(rng.chisquare(nu, size=(L.shape[0], n)) / nu)[..., None]
         return der["means"][r][:, None, :] + x
@@ -509,14 +559,23 @@ class PairBeliefs:
             entry: dict[str, Any] = {"pair": p, "columns": self._columns[p].tolist()}
             for name in _STATS:
                 entry[name] = getattr(grp, name)[r].tolist()
+            entry.update(self._learned(p))
             pairs.append(entry)
         return {
             "type": "PairBeliefs",
-            "version": 1,
+            "version": VERSION,
             "params": self.get_params(),
             "classes": self.classes_.tolist(),
             "n_features_in": int(self.n_features_in_),
             "pairs": pairs,
+        }
+
+    def _learned(self, p: str) -> dict[str, Any]:
+        """What fitting learned about pair ``p`` beyond its statistics (kept in files)."""
+        return {
+            "choice": self._choice_of(p),
+            "temperature": 1.0 / self._beta.get(p, 1.0),
+            "cv_scores": dict(self._scores.get(p, {})),
         }
 
     @classmethod
@@ -536,6 +595,9 @@ class PairBeliefs:
                 {},
                 {},
             )
+            self._choice, self._beta, self._scores = {}, {}, {}
+            version = int(data.get("version", 1))
+            names = _STATS if version >= 2 else _STATS_V1
             K = len(self.classes_)
             entries = [
                 (str(e["pair"]), np.asarray(e["columns"], dtype=int), e) for e in data["pairs"]
@@ -549,16 +611,54 @@ class PairBeliefs:
             for p, cols, entry in entries:
                 d, r = self._where[p]
                 grp = self._groups[d]
-                for name in _STATS:
+                for name in names:
                     arr = getattr(grp, name)
                     arr[r] = np.asarray(entry[name], dtype=arr.dtype).reshape(arr.shape[1:])
+                self._read_learned(p, entry)
                 self._columns[p] = cols
                 self._pairs.append(p)
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"malformed beliefs: {exc}", field="pairs") from None
+        lw = self.shrinkage is None and "shrunk" in [self._choice_of(p) for p in self._pairs]
+        if version < 2 and lw:
+            raise InputError(
+                "beliefs version 1 with Ledoit-Wolf shrinkage: the file lacks the fourth "
+                "moments that its unit-free intensity needs; fit the beliefs again",
+                field="version",
+            )
         for d, grp in self._groups.items():
             self._refresh(d, np.arange(len(grp.pairs)))
         return self
+
+    def _read_learned(self, p: str, entry: Mapping[str, Any]) -> None:
+        if "choice" not in entry:  # version 1: the parameters named the density
+            return
+        choice, temp = entry["choice"], float(entry["temperature"])
+        if (choice not in candidates(self) and self.covariance != "auto") or choice not in _LABELS:
+            raise ValueError(f"pair {p!r}: choice {choice!r} is not one of {candidates(self)}")
+        if not (np.isfinite(temp) and temp > 0):
+            raise ValueError(f"pair {p!r}: temperature must be > 0, got {temp!r}")
+        scores = {str(k): float(v) for k, v in dict(entry.get("cv_scores") or {}).items()}
+        self._choice[p], self._beta[p], self._scores[p] = str(choice), 1.0 / temp, scores
+
+    # ------------------------------------------------------------------ learned per pair
+    @property
+    def choice_(self) -> dict[str, str]:
+        """Per pair, the density used: "full", "diag", "pooled", "shrunk", "student", ..."""
+        self._check_fitted()
+        return {p: self._choice_of(p) for p in self._pairs}
+
+    @property
+    def temperature_(self) -> dict[str, float]:
+        """Per pair, the calibration temperature T (posteriors use log-likelihoods / T)."""
+        self._check_fitted()
+        return {p: 1.0 / self._beta.get(p, 1.0) for p in self._pairs}
+
+    @property
+    def cv_scores_(self) -> dict[str, dict[str, float]]:
+        """Per pair, {candidate: cross-validated mean log-probability of the true class}."""
+        self._check_fitted()
+        return {p: dict(self._scores.get(p, {})) for p in self._pairs}
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())

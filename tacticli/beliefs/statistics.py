@@ -2,7 +2,10 @@
 
 Per (pair, class): trial count ``n``, weight sums ``W = Σw`` and ``W2 = Σw²``, and weighted
 moments of ``u = x - c`` about a fixed shift ``c``: ``S1 = Σw u``, ``S2 = Σw u uᵀ``,
-``T3 = Σw |u|² u``, ``T4 = Σw |u|⁴``. All are sums, so adding and removing trials is exact.
+``Q3 = Σw (u∘u) uᵀ`` and ``Q4 = Σw (u∘u)(u∘u)ᵀ`` (elementwise squares; the fourth moments that
+the Ledoit-Wolf intensity needs in any per-feature units). All are sums, so adding and removing
+trials is exact. Files of version 1 held ``T3 = Σw |u|² u`` and ``T4 = Σw |u|⁴`` instead (the
+contractions of Q3 and Q4 in the raw units): they are read, the contractions are not used.
 """
 
 from __future__ import annotations
@@ -11,7 +14,9 @@ import numpy as np
 
 from tacticli.errors import InputError
 
-_STATS = ("n", "W", "W2", "shift", "S1", "S2", "T3", "T4")
+_STATS = ("n", "W", "W2", "shift", "S1", "S2", "Q3", "Q4")
+_STATS_V1 = _STATS[:6]  # version 1 files: their T3, T4 are not used
+_SUMS = ("W", "W2", "S1", "S2", "Q3", "Q4")  # weighted sums (zeroed with their class)
 
 
 class _Group:
@@ -26,8 +31,8 @@ class _Group:
         self.shift = np.zeros((0, k, d))
         self.S1 = np.zeros((0, k, d))
         self.S2 = np.zeros((0, k, d, d))
-        self.T3 = np.zeros((0, k, d))
-        self.T4 = np.zeros((0, k))
+        self.Q3 = np.zeros((0, k, d, d))
+        self.Q4 = np.zeros((0, k, d, d))
 
     def add_pairs(self, pairs: list[str]) -> int:
         """Append empty statistics for ``pairs``; returns the row of the first."""
@@ -65,7 +70,7 @@ def add_rows(
         mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
         grp.shift[rr[new], cls[new]] = mean
     u = Z - grp.shift[r, k]
-    uu = np.einsum("ni,ni->n", u, u)
+    uu = u * u
     sw = sign * w
     wu = sw[:, None] * u
     d = Z.shape[1]
@@ -75,8 +80,11 @@ def add_rows(
     grp.S1[rr, cls] += np.add.reduceat(wu, starts, axis=0)
     outer = (wu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
     grp.S2[rr, cls] += np.add.reduceat(outer, starts, axis=0).reshape(-1, d, d)
-    grp.T3[rr, cls] += np.add.reduceat(uu[:, None] * wu, starts, axis=0)
-    grp.T4[rr, cls] += np.add.reduceat(sw * uu * uu, starts)
+    wuu = sw[:, None] * uu
+    q3 = (wuu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
+    grp.Q3[rr, cls] += np.add.reduceat(q3, starts, axis=0).reshape(-1, d, d)
+    q4 = (wuu[:, :, None] * uu[:, None, :]).reshape(len(Z), d * d)
+    grp.Q4[rr, cls] += np.add.reduceat(q4, starts, axis=0).reshape(-1, d, d)
     rows = np.unique(rr)
     scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
     bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
@@ -86,5 +94,5 @@ def add_rows(
     empty = grp.n[rows] == 0
     if empty.any():  # exact zeros, not rounding residue, once a class has no trials left
         er, ec = np.nonzero(empty)
-        for name in ("W", "W2", "shift", "S1", "S2", "T3", "T4"):
+        for name in ("shift", *_SUMS):
             getattr(grp, name)[rows[er], ec] = 0.0

@@ -1,0 +1,177 @@
+"""Per-pair choice of the density (``covariance="auto"``) and its calibration temperature.
+
+Both are fitted on the training trials of the pair only, by stratified k-fold cross-validation
+within each class: trial j of class k (in the order given) goes to fold ``j mod F``. For each fold
+the pair's sufficient statistics lose that fold's trials (an exact downdate), every candidate
+density is estimated from what is left, and the held-out trials are scored under every class.
+That gives, per candidate, cross-validated log-likelihoods ``L`` (N, K) of the training trials.
+
+Temperature. The posterior a candidate would claim for a held-out trial is ``softmax(β L_n)``;
+``β = 1/T`` is chosen per pair by maximising the weighted cross-validated log-probability of the
+true classes, ``Σ_n w_n log softmax(β L_n)[y_n]`` (concave in β), over β in [1e-3, 1]: the
+temperature only ever softens (T ≥ 1), since a model fitted on (F-1)/F of the trials cannot
+show that the full model could be sharper. ``calibration="none"`` keeps β = 1.
+
+Score and choice. A candidate's score is that mean log-probability of the true class per trial
+at its own β (the cross-validated log-loss of the calibrated posterior, negated); ``auto`` picks
+the best score, ties going to the simpler model (pooled, shrunk, diag, student, full).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.special import log_softmax
+
+from tacticli.beliefs.covariance import estimate
+from tacticli.beliefs.densities import rows_log_density
+from tacticli.beliefs.statistics import _STATS, _Group, add_rows
+
+CANDIDATES = ("full", "diag", "pooled", "shrunk", "student")
+STUDENT_CANDIDATES = ("student", "student-diag")
+_PREFERENCE = ("pooled", "shrunk", "diag", "student-diag", "student", "full")
+_SPEC = {
+    "full": ("full", "gaussian"),
+    "diag": ("diag", "gaussian"),
+    "pooled": ("pooled", "gaussian"),
+    "shrunk": ("shrunk", "gaussian"),
+    "student": ("full", "student"),
+    "student-diag": ("diag", "student"),
+}
+BETA_MIN = 1e-3
+CALIBRATIONS = ("temperature", "none")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One concrete density: what :func:`tacticli.beliefs.covariance.estimate` reads."""
+
+    covariance: str
+    density: str
+    shrinkage: float | None
+    reg: float
+    prior_kappa: float
+    prior_dof: float | None
+
+
+def label_of(covariance: str, density: str) -> str:
+    """The candidate name of a concrete (covariance, density)."""
+    if density == "student":
+        return "student" if covariance == "full" else "student-diag"
+    return covariance
+
+
+def spec(params: Any, label: str) -> Spec:
+    cov, dens = _SPEC[label]
+    return Spec(cov, dens, params.shrinkage, params.reg, params.prior_kappa, params.prior_dof)
+
+
+def candidates(params: Any) -> tuple[str, ...]:
+    """The candidates ``params`` allow: all for ``auto``, else the one it names."""
+    if params.covariance == "auto":
+        return STUDENT_CANDIDATES if params.density == "student" else CANDIDATES
+    return (label_of(params.covariance, params.density),)
+
+
+def fold_ids(r: np.ndarray, k: np.ndarray, n_folds: int) -> np.ndarray:
+    """(N,) fold of each trial: its rank within its (pair row ``r``, class ``k``), mod
+    ``n_folds``."""
+    key = r.astype(np.int64) * (int(k.max(initial=0)) + 1) + k
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.r_[0, np.flatnonzero(np.diff(ks)) + 1]
+    rank = np.arange(len(ks)) - np.repeat(start, np.diff(np.r_[start, len(ks)]))
+    out = np.empty(len(key), np.int64)
+    out[order] = rank % n_folds
+    return out
+
+
+def cross_validate(
+    stats: dict[str, np.ndarray],
+    Z: np.ndarray,
+    r: np.ndarray,
+    k: np.ndarray,
+    w: np.ndarray,
+    params: Any,
+    labels: tuple[str, ...],
+    n_folds: int,
+) -> dict[str, np.ndarray]:
+    """Cross-validated log-likelihoods ``{label: (N, K)}`` of trials ``Z`` (N, d).
+
+    ``stats``: the statistics of R pairs (arrays (R, K, ...)) that include exactly these trials;
+    ``r`` (N,) a trial's pair row, ``k`` its class index, ``w`` its weight.
+    """
+    R, K, d = stats["S1"].shape
+    folds = fold_ids(r, k, n_folds)
+    out = {lab: np.zeros((len(Z), K)) for lab in labels}
+    for f in range(n_folds):
+        te = np.flatnonzero(folds == f)
+        if te.size == 0:
+            continue
+        tmp = _Group(d, K)
+        tmp.add_pairs([""] * R)
+        for name in _STATS:
+            getattr(tmp, name)[:] = stats[name]
+        add_rows(tmp, r[te], Z[te], k[te], w[te], -1.0)
+        args = [getattr(tmp, name) for name in _STATS]
+        for lab in labels:
+            est = estimate(spec(params, lab), *args)
+            out[lab][te] = rows_log_density(Z[te], r[te], est)
+    return out
+
+
+def fit_temperature(
+    L: np.ndarray, r: np.ndarray, k: np.ndarray, w: np.ndarray, R: int, calibrate: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(β (R,), score (R,)): per pair row the inverse temperature in [BETA_MIN, 1] maximising
+    ``Σ w log softmax(β L)[k]`` over its trials, and that maximum per unit weight."""
+    N = len(L)
+    rows = np.arange(N)
+    Wr = np.bincount(r, weights=w, minlength=R)
+
+    def grad(beta_rows: np.ndarray) -> np.ndarray:
+        lp = log_softmax(beta_rows[:, None] * L, axis=1)
+        # d/dβ log softmax(βL)[k] = L_k - E_p[L]
+        g = L[rows, k] - np.einsum("nk,nk->n", np.exp(lp), L)
+        return np.bincount(r, weights=w * g, minlength=R)
+
+    beta = np.ones(R)
+    if calibrate and N:
+        lo, hi = np.full(R, np.log(BETA_MIN)), np.zeros(R)
+        g1 = grad(beta[r])
+        soften = g1 < 0  # the log-probability still rises as β falls below 1
+        for _ in range(40):  # bisection in log β on the (monotone) derivative
+            mid = 0.5 * (lo + hi)
+            gm = grad(np.exp(mid)[r])
+            lo, hi = np.where(gm > 0, mid, lo), np.where(gm > 0, hi, mid)
+        beta = np.where(soften, np.exp(0.5 * (lo + hi)), 1.0)
+    lp = log_softmax(beta[r][:, None] * L, axis=1)[rows, k]
+    score = np.bincount(r, weights=w * lp, minlength=R) / np.where(Wr > 0, Wr, 1.0)
+    return beta, score
+
+
+def select(
+    stats: dict[str, np.ndarray],
+    Z: np.ndarray,
+    r: np.ndarray,
+    k: np.ndarray,
+    w: np.ndarray,
+    params: Any,
+) -> tuple[list[str], np.ndarray, list[dict[str, float]]]:
+    """Per pair row: (chosen label, β, {label: score}) from its training trials (module doc)."""
+    R = stats["S1"].shape[0]
+    labels = candidates(params)
+    calibrate = params.calibration == "temperature"
+    if len(labels) == 1 and not calibrate:
+        return [labels[0]] * R, np.ones(R), [{} for _ in range(R)]
+    L = cross_validate(stats, Z, r, k, w, params, labels, int(params.cv_folds))
+    fitted = {lab: fit_temperature(L[lab], r, k, w, R, calibrate) for lab in labels}
+    order = [lab for lab in _PREFERENCE if lab in labels]
+    scores = np.stack([fitted[lab][1] for lab in order])  # (C, R)
+    best = np.argmax(scores, axis=0)  # first maximum: the simpler model on ties
+    chosen = [order[int(i)] for i in best]
+    beta = np.asarray([fitted[c][0][j] for j, c in enumerate(chosen)])
+    table = [{lab: float(fitted[lab][1][j]) for lab in labels} for j in range(R)]
+    return chosen, beta, table
