@@ -211,7 +211,7 @@ def best_pair_accuracy(
     task: str,
     *,
     encoder: Any | None = None,
-    covariance: str = "full",
+    covariance: str = "auto",
     density: str = "gaussian",
     max_combinations: int | None = None,
     rng: np.random.Generator | None = None,

@@ -91,7 +91,7 @@ def test_combinations_enumerate_one_object_per_class():
 
 def test_matches_brute_force_gaussian_classifier():
     tab = synthetic_table(np.random.default_rng(0))
-    ev = best_pair_accuracy(tab, "stiffness")
+    ev = best_pair_accuracy(tab, "stiffness", covariance="full")  # the classifier brute_force is
     assert len(ev.combinations) == ev.n_combinations_total == 9
     by_pair = {s.pair: s for s in ev.scores}
     for pair in ("good@none", "poor@none"):
@@ -120,7 +120,7 @@ def test_protocol_errors():
 def test_real_scimeca_pca_inside_each_split(scimeca):
     """Faithful protocol on the paper's data; one pair re-checked by sklearn PCA + scipy."""
     results = {
-        task: best_pair_accuracy(scimeca, task, encoder=PairPCA())
+        task: best_pair_accuracy(scimeca, task, encoder=PairPCA(), covariance="full")
         for task in ("geometry", "texture", "stiffness")
     }
     for task, ev in results.items():

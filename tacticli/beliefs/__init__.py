@@ -60,10 +60,13 @@ from tacticli.beliefs.covariance import COVARIANCES
 from tacticli.beliefs.densities import DENSITIES
 from tacticli.beliefs.formats import BELIEFS_FORMAT, read_beliefs, read_prior, write_beliefs
 from tacticli.beliefs.model import BeliefGroup, PairBeliefs
+from tacticli.beliefs.selection import CALIBRATIONS, CANDIDATES
 from tacticli.beliefs.tables import classify_table, fit_table, session_weights
 
 __all__ = [
     "BELIEFS_FORMAT",
+    "CALIBRATIONS",
+    "CANDIDATES",
     "COVARIANCES",
     "DENSITIES",
     "BeliefGroup",

@@ -142,7 +142,7 @@ def fit_temperature(
         lo, hi = np.full(R, np.log(BETA_MIN)), np.zeros(R)
         g1 = grad(beta[r])
         soften = g1 < 0  # the log-probability still rises as β falls below 1
-        for _ in range(40):  # bisection in log β on the (monotone) derivative
+        for _ in range(64):  # bisection in log β on the (monotone) derivative, to rounding
             mid = 0.5 * (lo + hi)
             gm = grad(np.exp(mid)[r])
             lo, hi = np.where(gm > 0, mid, lo), np.where(gm > 0, hi, mid)

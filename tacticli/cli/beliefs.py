@@ -8,6 +8,7 @@ import click
 import numpy as np
 
 from tacticli.beliefs import (
+    CALIBRATIONS,
     COVARIANCES,
     DENSITIES,
     classify_table,
@@ -64,16 +65,26 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
 @click.option(
     "--covariance",
     type=click.Choice(COVARIANCES),
-    default="full",
+    default="auto",
     show_default=True,
-    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
+    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
+    "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",
 )
 @click.option(
     "--density",
     type=click.Choice(DENSITIES),
     default="gaussian",
     show_default=True,
-    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
+    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials; "
+    "with --covariance auto: Student-t candidates only).",
+)
+@click.option(
+    "--calibration",
+    type=click.Choice(CALIBRATIONS),
+    default="temperature",
+    show_default=True,
+    help="temperature: per pair a cross-validated temperature on the log-likelihoods, so that "
+    "claims at posterior p are right about p of the time; none: the raw posteriors.",
 )
 @click.option(
     "--shrinkage",
@@ -103,6 +114,7 @@ def fit(
     output: str,
     covariance: str,
     density: str,
+    calibration: str,
     shrinkage: float | None,
     reg: float,
     half_life: float | None,
@@ -123,6 +135,7 @@ def fit(
         half_life=half_life,
         covariance=covariance,
         density=density,
+        calibration=calibration,
         shrinkage=shrinkage,
         reg=reg,
     )
@@ -132,6 +145,7 @@ def fit(
     )
     viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
+    choice, temp, scores = beliefs.choice_, beliefs.temperature_, beliefs.cv_scores_
     rows = [
         {
             "pair": p,
@@ -139,6 +153,10 @@ def fit(
             "trials": int(c.sum()),
             "classes": int((c > 0).sum()),
             "min_per_class": int(c.min()),
+            "density": choice[p],
+            "temperature": temp[p],
+            "cv_log_p": scores[p].get(choice[p]),
+            "cv_scores": scores[p],
         }
         for p, d, c in zip(beliefs.pairs_.tolist(), beliefs.n_features_, counts, strict=True)
     ]
@@ -147,8 +165,20 @@ def fit(
             {"output": output, "task": task, "classes": beliefs.classes_.tolist(), "pairs": rows}
         )
         return
-    echo_table(rows)
-    click.echo(f"\n{len(rows)} pairs, classes {', '.join(map(str, beliefs.classes_))} -> {output}")
+    cols = ["pair", "dims", "trials", "classes", "min_per_class", "density", "temperature"]
+    cols += ["cv_log_p"] if any(r["cv_log_p"] is not None for r in rows) else []
+    if covariance == "auto":  # every candidate's score beside the chosen one
+        cands = list(next(iter(scores.values()), {}))
+        for r in rows:
+            r.update({f"cv_{c}": r["cv_scores"].get(c) for c in cands})
+        cols += [f"cv_{c}" for c in cands]
+    echo_table(rows, cols)
+    if "cv_log_p" in cols:
+        click.echo(
+            "\ncv_*: cross-validated mean log-probability of the true class per training trial "
+            f"(higher is better; chance is {-np.log(len(beliefs.classes_)):.3g})"
+        )
+    click.echo(f"{len(rows)} pairs, classes {', '.join(map(str, beliefs.classes_))} -> {output}")
 
 
 @click.command()

@@ -55,10 +55,11 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 )
 @click.option(
     "--covariance",
-    type=click.Choice(["full", "diag", "pooled", "shrunk"]),
-    default="full",
+    type=click.Choice(["auto", "full", "diag", "pooled", "shrunk"]),
+    default="auto",
     show_default=True,
-    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
+    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
+    "auto (per pair by cross-validation on each fold's training trials).",
 )
 @click.option(
     "--density",

@@ -87,9 +87,10 @@ def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "--covariance",
         type=click.Choice(COVARIANCES),
-        default="full",
+        default="auto",
         show_default=True,
-        help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
+        help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), "
+        "or auto (per pair by cross-validation on the memory's own trials).",
     )(f)
     return f
 

@@ -456,7 +456,9 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("str", required=True),
-            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "covariance": Option(
+                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
+            ),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "half_life": Option("float", None, min=0),
             **_COMMON,
@@ -569,7 +571,9 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("list[str]", required=True),
-            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "covariance": Option(
+                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
+            ),
         },
         run=_run_evaluate,
     )
@@ -655,7 +659,9 @@ step_kind(
             "policy": Option("list[str]", ["bayes", "random"], choices=_POLICIES),
             "seeds": Option("int", 10, min=1),
             "seed": Option("int", 0, min=0),
-            "covariance": Option("str", "full", choices=("full", "diag", "pooled", "shrunk")),
+            "covariance": Option(
+                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
+            ),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "jobs": Option("int", 1, min=1),
             **_COMMON,
