@@ -7,7 +7,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from scipy.special import gammaln
 
 from tacticli.errors import InputError
 
@@ -63,6 +62,8 @@ def log_density(maha: np.ndarray, logdet: np.ndarray, d: int, nu: np.ndarray | N
     finite = np.isfinite(nu)
     if not finite.any():
         return gauss
+    from scipy.special import gammaln  # on use: scipy.special costs `rank --help` 0.4 s
+
     nu = np.where(finite, nu, 1.0)
     t = (
         gammaln(0.5 * (nu + d))

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import log_softmax
 
 from tacticli.beliefs.covariance import estimate
 from tacticli.beliefs.densities import rows_log_density
@@ -127,6 +126,7 @@ def fit_temperature(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(β (R,), score (R,)): per pair row the inverse temperature in [BETA_MIN, 1] maximising
     ``Σ w log softmax(β L)[k]`` over its trials, and that maximum per unit weight."""
+    from scipy.special import log_softmax  # on use: scipy.special is slow to import
     N = len(L)
     rows = np.arange(N)
     Wr = np.bincount(r, weights=w, minlength=R)
