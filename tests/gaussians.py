@@ -38,7 +38,9 @@ def information_gain_loop(beliefs, pairs, prior, rng, n_samples: int, return_err
         with np.errstate(divide="ignore"):
             log_prior = np.log(pi)
         x = beliefs.sample(pair, n_samples, rng)  # (K, n, d)
-        lp = beliefs.log_posterior(x.reshape(K * n_samples, -1), pair, log_prior)
+        # the fitted densities, without the calibration temperature: the information gain is
+        # the mutual information of the density model (tacticli.explore)
+        lp = beliefs.log_posterior(x.reshape(K * n_samples, -1), pair, log_prior, calibrated=False)
         h = -np.sum(xlogy(np.exp(lp), np.exp(lp)), axis=1).reshape(K, n_samples)
         out[i] = -np.sum(xlogy(pi, pi)) - np.sum(pi * h.mean(axis=1))
         se[i] = np.sqrt(np.sum(pi**2 * h.var(axis=1, ddof=1)) / n_samples)

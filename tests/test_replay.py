@@ -142,7 +142,7 @@ def test_accuracy_of_an_exhausted_pair_is_the_full_data_best_pair_accuracy():
         shift = {"p0": 1.0, "p1": 2.5, "p2": 0.3}[p] * (LABELS[o] == "B")
         rows += [(o, p, "0", [shift + rng.normal(), rng.normal()]) for _ in range(4)]
     t = table(rows, LABELS)
-    ev = {s.pair: s.accuracy for s in best_pair_accuracy(t, "kind").scores}
+    ev = {s.pair: s.accuracy for s in best_pair_accuracy(t, "kind", covariance="full").scores}
     data = prepare_coopt(t, "kind")
     run = coopt_run(data, "systematic", spawn_seeds(0, 1)[0], sweep="sorted")
     last = {p: a for p, a in zip(run.chosen, run.accuracy, strict=True)}
@@ -410,7 +410,7 @@ def test_real_scimeca_bayes_finds_the_best_pair_before_systematic(scimeca_table,
         iterations=20,
         tolerance=tolerance,
     )
-    ev = best_pair_accuracy(scimeca_table, task)
+    ev = best_pair_accuracy(scimeca_table, task, covariance=res.data.covariance)
     assert set(res.data.best_pairs) == {
         s.pair for s in ev.scores if s.accuracy >= ev.best.accuracy - tolerance - 1e-9
     }

@@ -28,7 +28,8 @@ class BeliefGroup:
     ``means``: (P_g, K, d); ``covariances``: (P_g, K, d, d); ``counts``: (P_g, K) trials.
     The density factors the log-likelihoods use: ``linv`` (P_g, K, d, d) inverse lower Cholesky
     factor of each shape matrix, ``logdet`` (P_g, K) its log-determinant, ``dof`` (P_g, K)
-    Student-t degrees of freedom (inf for Gaussian beliefs).
+    Student-t degrees of freedom (inf for Gaussian beliefs). ``beta`` (P_g,) each pair's inverse
+    calibration temperature (calibrated log-likelihoods are ``beta`` x the densities').
     """
 
     n_features: int
@@ -40,6 +41,7 @@ class BeliefGroup:
     linv: np.ndarray | None = None
     logdet: np.ndarray | None = None
     dof: np.ndarray | None = None
+    beta: np.ndarray | None = None
 
 
 class PairBeliefs:
@@ -455,6 +457,7 @@ class PairBeliefs:
                     linv=_view(der["linv"], copy),
                     logdet=_view(der["logdet"], copy),
                     dof=_view(der["dof"], copy),
+                    beta=_view(der["beta"], copy),
                 )
             )
         return out

@@ -127,6 +127,7 @@ def fit_temperature(
     """(β (R,), score (R,)): per pair row the inverse temperature in [BETA_MIN, 1] maximising
     ``Σ w log softmax(β L)[k]`` over its trials, and that maximum per unit weight."""
     from scipy.special import log_softmax  # on use: scipy.special is slow to import
+
     N = len(L)
     rows = np.arange(N)
     Wr = np.bincount(r, weights=w, minlength=R)
