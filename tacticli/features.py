@@ -227,6 +227,36 @@ class FeatureTable:
             sensor=self.sensor[m],
         )
 
+    def to_pandas(self) -> Any:
+        """A pandas DataFrame, one row per trial: the id columns, one column per task, and one
+        column per (pair, feature) named ``<pair>:<feature>`` (e.g. ``a0@3mm:pc1``,
+        ``press@none:compliance``), empty (NaN) on the rows of other pairs, so that each
+        column means one thing. Needs pandas (``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise InputError("to_pandas needs pandas: pip install pandas") from exc
+        cols: dict[str, Any] = {
+            "trial_id": self.trial_id,
+            "object": self.object,
+            "movement": self.movement,
+            "morphology": self.morphology,
+            "pair": self.pair,
+            "session": self.session,
+            "sensor": self.sensor,
+            "duration_s": self.duration_s,
+        }
+        for task in self.tasks:
+            cols[task if task not in cols else f"label:{task}"] = self.labels[task]
+        pair = self.pair
+        for p in self.pairs:
+            rows = pair == p
+            for j, name in enumerate(self.names_for(p)):
+                v = np.full(len(self), np.nan)
+                v[rows] = self.X[rows, j]
+                cols[f"{p}:{name}"] = v
+        return pd.DataFrame(cols)
+
     def summary(self) -> dict[str, Any]:
         """Counts for a CLI summary."""
         return {
