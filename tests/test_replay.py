@@ -126,7 +126,10 @@ def test_kept_beliefs_are_the_class_means_of_the_gathered_trials():
             np.testing.assert_allclose(
                 b["means"][k], t.X[rows & (t.labels["kind"] == c)].mean(axis=0)
             )
-            ridge = 1e-6 * np.var(t.X[rows], ddof=1)  # PairBeliefs' reg x the pair's total variance
+            # PairBeliefs' reg x the feature's pooled within-class variance
+            groups = [t.X[rows & (t.labels["kind"] == c)] for c in data.classes]
+            ss = sum(((g - g.mean(axis=0)) ** 2).sum() for g in groups)
+            ridge = 1e-6 * ss / (rows.sum() - len(groups))
             cov = np.cov(t.X[rows & (t.labels["kind"] == c)].T) + ridge
             np.testing.assert_allclose(np.ravel(b["covariances"][k]), cov, rtol=1e-12)
     assert coopt_run(data, "random", spawn_seeds(2, 1)[0]).beliefs is None
@@ -139,7 +142,7 @@ def test_accuracy_of_an_exhausted_pair_is_the_full_data_best_pair_accuracy():
         shift = {"p0": 1.0, "p1": 2.5, "p2": 0.3}[p] * (LABELS[o] == "B")
         rows += [(o, p, "0", [shift + rng.normal(), rng.normal()]) for _ in range(4)]
     t = table(rows, LABELS)
-    ev = {s.pair: s.accuracy for s in best_pair_accuracy(t, "kind").scores}
+    ev = {s.pair: s.accuracy for s in best_pair_accuracy(t, "kind", covariance="full").scores}
     data = prepare_coopt(t, "kind")
     run = coopt_run(data, "systematic", spawn_seeds(0, 1)[0], sweep="sorted")
     last = {p: a for p, a in zip(run.chosen, run.accuracy, strict=True)}
@@ -407,7 +410,7 @@ def test_real_scimeca_bayes_finds_the_best_pair_before_systematic(scimeca_table,
         iterations=20,
         tolerance=tolerance,
     )
-    ev = best_pair_accuracy(scimeca_table, task)
+    ev = best_pair_accuracy(scimeca_table, task, covariance=res.data.covariance)
     assert set(res.data.best_pairs) == {
         s.pair for s in ev.scores if s.accuracy >= ev.best.accuracy - tolerance - 1e-9
     }
