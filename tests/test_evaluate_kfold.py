@@ -11,11 +11,13 @@ from click.testing import CliRunner
 from scipy.special import softmax
 from scipy.stats import multivariate_normal
 
+from tacticli.beliefs import PairBeliefs
 from tacticli.cli.main import cli
 from tacticli.encode import PairPCA
 from tacticli.errors import InputError
 from tacticli.evaluate import KFOLD_PROTOCOL, assign_kfold, kfold_accuracy
 from tacticli.features import write_table
+from tacticli.replay import claim_calibration
 from tacticli.store import write_session
 from tests.encode.conftest import cyskin_trials
 from tests.test_evaluate import synthetic_table
@@ -47,13 +49,18 @@ def test_object_task_matches_an_independent_loop():
         ref, post, truth = brute_force(tab, "object", s.pair, fold, 5)
         np.testing.assert_allclose(s.per_combination, ref, atol=1e-12)
         assert s.n_test == 12 and s.n_train == 48  # 6 objects x 10 trials, 2 per fold
-        onehot = np.eye(6)[truth]
-        # (beliefs add a tiny ridge to the sample covariance: posteriors agree to ~1e-6)
-        brier = np.mean(((post - onehot) ** 2).sum(1))
-        assert s.calibration["brier"] == pytest.approx(brier, abs=1e-4)
-        claims = post.max(1) >= 0.98
-        assert s.calibration["claims"] == claims.sum()
-        assert s.calibration["wrong_claims"] == np.sum(claims & (post.argmax(1) != truth))
+        # calibration pools each fold's posteriors of the beliefs fitted on the other folds
+        # (the metrics themselves are checked by brute force in tests/test_replay_folds.py)
+        m = tab.rows(s.pair)
+        X, y = tab.X_for(s.pair), np.asarray(tab.object[m], object)
+        mine = np.zeros_like(post)
+        for f in range(5):
+            b = PairBeliefs(classes=sorted(set(y))).fit(X[fold[m] != f], y[fold[m] != f], s.pair)
+            mine[fold[m] == f] = b.predict_proba(X[fold[m] == f], s.pair)
+        want = claim_calibration(mine, truth, 0.98)
+        for key, value in want.items():
+            assert s.calibration[key] == pytest.approx(value, nan_ok=True, abs=1e-12), key
+        assert np.array_equal(mine.argmax(1), post.argmax(1))  # the scipy loop's claims
 
 
 def test_folds_are_stratified_by_pair_and_class_and_fixed_by_the_seed():
