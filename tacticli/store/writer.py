@@ -21,13 +21,16 @@ from mcap.writer import CompressionType, Writer
 from tacticli import __version__
 from tacticli.errors import InputError, StoreError
 from tacticli.records import Stream, Trial, dumps
-from tacticli.store import schemas
+from tacticli.store import bulk, schemas
 
 CHUNK_SIZE = 256 * 1024
 TRIAL_TOPIC = "/tacticli/trial"
 SESSION_METADATA = "tacticli.session"
 CHANNEL_METADATA = "tacticli.channel"
 PROFILE = "tacticli"
+# below this many frames a trial is written message by message: numpy's fixed cost per call
+# outweighs the Python work it saves (Scimeca's trials have 4 frames, PHAC's 3,000)
+_BULK_MIN_FRAMES = 48
 
 
 def topic_for(stream: str) -> tuple[str, str]:
@@ -89,6 +92,7 @@ class SessionWriter:
         self._open: dict[str, Any] | None = None
         self._counts: dict[str, int] = {}
         self._seq = 0
+        self._bulk_ok = True
         self.n_trials = 0
         self._closed = False
 
@@ -205,8 +209,13 @@ class SessionWriter:
         )
         row = np.concatenate([np.arange(len(trial.streams[n])) for n in names] or [[]])
         order = np.lexsort((row, which, t_all))
-        encoders = [_row_encoder(n, trial.streams[n]) for n in names]
         cids = [self._stream_channel(n)[0] for n in names]
+        if self._write_bulk(trial, names, cids, t_all, which, row, order):
+            end = max(end, int(t_all.max())) if len(t_all) else end
+            self._counts = {name: len(s) for name, s in trial.streams.items()}
+            self.end_trial(end)
+            return
+        encoders = [_row_encoder(n, trial.streams[n]) for n in names]
         devs = [
             (
                 np.asarray(s.device_t_ns) if s.device_t_ns is not None else np.asarray(s.t_ns)
@@ -221,6 +230,56 @@ class SessionWriter:
             end = max(end, t)
         self._counts = {name: len(s) for name, s in trial.streams.items()}
         self.end_trial(end)
+
+    def _write_bulk(
+        self,
+        trial: Trial,
+        names: list[str],
+        cids: list[int],
+        t_all: np.ndarray,
+        which: np.ndarray,
+        row: np.ndarray,
+        order: np.ndarray,
+    ) -> bool:
+        """All frames of a trial serialised in numpy and added chunk by chunk (the same bytes
+        as message by message, ten times faster); False, having written nothing, for input
+        the fast path does not take."""
+        streams = [trial.streams[n] for n in names]
+        devs = [np.asarray(s.device_t_ns if s.device_t_ns is not None else s.t_ns) for s in streams]
+        if len(t_all) < _BULK_MIN_FRAMES or not self._bulk_ok:
+            return False
+        if any(d.dtype.kind not in "iu" or d.ndim != 1 for d in devs):
+            return False
+        if t_all.dtype.kind not in "iu" or (len(t_all) and t_all.min() < 0):
+            return False
+        if any(len(d) and d.min() < 0 for d in devs):
+            return False
+        got = bulk.trial_payloads(
+            [topic_for(n)[1] for n in names],
+            trial.trial_id,
+            [_index_of(n) for n in names],
+            [d.astype(np.int64) for d in devs],
+            [s.fields for s in streams],
+        )
+        if got is None:
+            return False
+        payloads, sizes = got
+        k = which[order].astype(np.intp)
+        if not len(k):
+            return True
+        # streams' rows are stacked in stream order, so a frame's row is its stream's base + i
+        base = np.cumsum([0] + [len(d) for d in devs])[:-1]
+        at = base[k] + row[order].astype(np.intp)
+        seq = (self._seq + 1 + np.arange(len(k), dtype=np.int64)) & 0xFFFFFFFF
+        dev_all = np.concatenate(devs).astype(np.int64)[at]
+        data, rec = bulk.records(
+            payloads[at], sizes[at], np.asarray(cids)[k], seq, t_all[order], dev_all
+        )
+        if not bulk.add_records(self._mcap, data, rec, np.asarray(cids)[k], t_all[order]):
+            self._bulk_ok = False
+            return False
+        self._seq += len(k)
+        return True
 
     def flush(self) -> None:
         """Close the open chunk and push it to disk (bounds what a crash can lose)."""

@@ -1,0 +1,581 @@
+"""Every target of issue 14 in one table: ours beside the reference, the ratio, met or MISSED.
+
+Measured on the real datasets (Scimeca 2020 experiment_1 and PHAC-2 HOLD, imported into MCAP
+first) and on the paths the CLI takes. The machine is shared, so each figure is the median of
+runs alternated with its reference, and CLI commands are timed by the CPU seconds of their
+process (user + system), which other people's load inflates far less than wall time.
+
+    python benchmarks/run_all.py                 # every target, short runs (a few minutes)
+    python benchmarks/run_all.py --only read,cache
+    python benchmarks/run_all.py --full          # also replay coopt, 50 runs, vs the old code
+
+The Rust reference (benchmarks/mcap_ref, the ``mcap`` crate with prost) is built with cargo
+when cargo is on the PATH (the first build takes minutes); without it the write and read rows
+compare with the Python ``mcap`` Writer/reader and zstd alone instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from _harness import print_table
+
+ROOT = Path(__file__).resolve().parent.parent
+REF = Path(__file__).resolve().parent / "mcap_ref"
+OLD_COMMIT = "e0e5300"  # main when issue 14's work started: the "today" of the replay target
+
+
+# ------------------------------------------------------------------------------ helpers
+def env(**extra: str) -> dict[str, str]:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    e.setdefault("OPENBLAS_NUM_THREADS", "1")
+    e.setdefault("OMP_NUM_THREADS", "1")
+    e.update(extra)
+    return e
+
+
+def cpu_of(cmd: list[str], **kw: Any) -> float:
+    """CPU seconds (user + system) of a child process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def wall(fn: Callable[[], Any]) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def alternate(fns: list[Callable[[], float]], repeat: int) -> list[float]:
+    """Median of each measurement, the measurements run in turn ``repeat`` times."""
+    runs: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            runs[i].append(fn())
+    return [statistics.median(r) for r in runs]
+
+
+def row(
+    target: str,
+    what: str,
+    ours: float,
+    ref: float,
+    ref_name: str,
+    goal: str,
+    ok: bool,
+    unit: str = "s",
+    faster: bool = False,
+) -> dict[str, Any]:
+    """One table row; the ratio is ours / reference (``faster``: reference / ours)."""
+    ratio = (ref / ours if faster else ours / ref) if ref and ours else float("nan")
+    return {
+        "target": target,
+        "measure": what,
+        "ours": f"{ours:.4g} {unit}",
+        "reference": f"{ref:.4g} {unit} ({ref_name})" if ref_name else "",
+        "ratio": (f"{ratio:.2f}x" + (" faster" if faster else "")) if ref_name else "",
+        "goal": goal,
+        "": "met" if ok else "MISSED",
+    }
+
+
+def tacticli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "tacticli", *args]
+
+
+# ------------------------------------------------------------------------------ data
+class Data:
+    """The real datasets imported once into a temporary folder."""
+
+    def __init__(self, tmp: Path):
+        from tacticli.paths import datasets_dir
+
+        self.tmp = tmp
+        d = datasets_dir()
+        self.sci = tmp / "scimeca-exp1.mcap"
+        self.phac = tmp / "phac2-hold.mcap"
+        e = env(TACTICLI_CACHE=str(tmp / "import-cache"))
+        for kind, src, out in (
+            ("scimeca", d / "scimeca2020" / "experiment_1", self.sci),
+            ("phac", d / "phac2-hold", self.phac),
+        ):
+            subprocess.run(
+                tacticli("import", kind, str(src), "-o", str(out)),
+                check=True,
+                env=e,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+
+    @property
+    def files(self) -> list[tuple[str, Path]]:
+        return [("Scimeca exp1", self.sci), ("PHAC-2 HOLD", self.phac)]
+
+
+def rust_ref() -> Path | None:
+    """The reference binary, built if cargo is present; None without cargo."""
+    exe = REF / "target" / "release" / "mcap_ref"
+    if exe.exists():
+        return exe
+    if shutil.which("cargo") is None:
+        return None
+    print(
+        "building the Rust reference (benchmarks/mcap_ref, cargo build --release) ...",
+        file=sys.stderr,
+    )
+    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=REF, check=True)
+    return exe
+
+
+def rust_seconds(exe: Path, *args: str) -> float:
+    out = subprocess.run([str(exe), *args], check=True, capture_output=True, text=True).stdout
+    return float(json.loads(out)["seconds"])
+
+
+# ------------------------------------------------------------------------------ targets
+def t_write(data: Data, repeat: int) -> list[dict[str, Any]]:
+    from tacticli.store import read_trials, write_session
+
+    exe = rust_ref()
+    rows = []
+    for name, path in data.files:
+        trials = read_trials(path)
+        out = data.tmp / "w-ours.mcap"
+
+        def ours(out: Path = out, trials: list = trials) -> float:
+            return wall(lambda: write_session(out, trials))
+
+        n = sum(len(s) for t in trials for s in t.streams.values())
+        if exe is not None:
+
+            def ref(path: Path = path) -> float:
+                return rust_seconds(exe, "write", str(path), str(data.tmp / "w-ref.mcap"), "1")
+
+            o, r = alternate([ours, ref], repeat)
+            rows.append(
+                row("1 write", f"{name}: {n} frames", o, r, "Rust mcap", "<= 2x", o <= 2 * r)
+            )
+        plain = _plain_mcap_writer(path, data.tmp / "w-plain.mcap")
+        o, p = alternate([ours, plain], repeat)
+        rows.append(
+            row(
+                "1 write",
+                f"{name}: vs the Python mcap Writer, pre-serialised",
+                o,
+                p,
+                "mcap Writer",
+                "(context)",
+                True,
+            )
+        )
+    return rows
+
+
+def _plain_mcap_writer(src: Path, dst: Path) -> Callable[[], float]:
+    """The mcap library's Writer writing the same, already serialised, messages."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    with open(src, "rb") as f:
+        msgs = [
+            (s, c, m.log_time, m.publish_time, m.data, m.sequence)
+            for s, c, m in make_reader(f).iter_messages()
+        ]
+
+    def run() -> float:
+        t = time.perf_counter()
+        with open(dst, "wb") as fh:
+            w = Writer(fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+            w.start()
+            ids: dict[int, int] = {}
+            sids: dict[int, int] = {}
+            for s, c, log, pub, payload, seq in msgs:
+                if c.id not in ids:
+                    if s is not None and s.id not in sids:
+                        sids[s.id] = w.register_schema(s.name, s.encoding, s.data)
+                    ids[c.id] = w.register_channel(
+                        c.topic, c.message_encoding, sids.get(s.id, 0) if s else 0
+                    )
+                w.add_message(ids[c.id], log_time=log, publish_time=pub, data=payload, sequence=seq)
+            w.finish()
+        return time.perf_counter() - t
+
+    return run
+
+
+def t_read(data: Data, repeat: int) -> list[dict[str, Any]]:
+    from tacticli.store import read_trials
+
+    exe = rust_ref()
+    rows = []
+    for name, path in data.files:
+
+        def ours(path: Path = path) -> float:
+            return wall(lambda: read_trials(path))
+
+        if exe is None:
+            from mcap.reader import make_reader
+
+            def ref(path: Path = path) -> float:
+                t = time.perf_counter()
+                with open(path, "rb") as f:
+                    for _ in make_reader(f).iter_messages():
+                        pass
+                return time.perf_counter() - t
+
+            o, r = alternate([ours, ref], repeat)
+            rows.append(
+                row(
+                    "2 read",
+                    f"{name}: cold decode",
+                    o,
+                    r,
+                    "Python mcap reader, no decode",
+                    "(no cargo)",
+                    True,
+                )
+            )
+            continue
+
+        def ref(path: Path = path) -> float:
+            return rust_seconds(exe, "read", str(path), "1")
+
+        o, r = alternate([ours, ref], repeat)
+        rows.append(
+            row(
+                "2 read",
+                f"{name}: cold decode, CRCs checked",
+                o,
+                r,
+                "Rust mcap+prost",
+                "<= 2x",
+                o <= 2 * r,
+            )
+        )
+    return rows
+
+
+def t_cache(data: Data, repeat: int) -> list[dict[str, Any]]:
+    """`encode`/`evaluate`'s reading step (cli.encode.load_input): first run vs second."""
+    from tacticli.cli.encode import load_input
+
+    rows = []
+    for name, path in data.files:
+        firsts, seconds = [], []
+        for i in range(repeat):
+            os.environ["TACTICLI_CACHE"] = str(data.tmp / f"cache-{name}-{i}")
+            firsts.append(wall(lambda p=path: load_input(str(p), {})))
+            seconds.append(wall(lambda p=path: load_input(str(p), {})))
+        f, s = statistics.median(firsts), statistics.median(seconds)
+        rows.append(
+            row(
+                "3 cache",
+                f"{name}: second read (CLI path)",
+                s,
+                f,
+                "first read",
+                ">= 10x faster",
+                f >= 10 * s,
+                faster=True,
+            )
+        )
+    return rows
+
+
+def _fit_table(path: Path, pairs: int, classes: int = 8, per_class: int = 10) -> None:
+    from tacticli.features import FeatureTable, write_table
+
+    rng = np.random.default_rng(0)
+    n = pairs * classes * per_class
+    pair = np.repeat(np.arange(pairs), classes * per_class)
+    cls = np.tile(np.repeat(np.arange(classes), per_class), pairs)
+    write_table(
+        FeatureTable(
+            trial_id=[f"t{i}" for i in range(n)],
+            object=[f"o{c}" for c in cls],
+            movement=[f"a{p // 3}" for p in pair],
+            morphology=[f"{p % 3}mm" for p in pair],
+            X=rng.normal(size=(n, 2)) + 0.3 * cls[:, None],
+            labels={"texture": [f"c{c}" for c in cls]},
+            duration_s=np.full(n, 2.0),
+        ),
+        path,
+    )
+
+
+def t_fit(data: Data, repeat: int) -> list[dict[str, Any]]:
+    small, big = data.tmp / "fit27.parquet", data.tmp / "fit2700.parquet"
+    _fit_table(small, 27)
+    _fit_table(big, 2700)
+    e = env()
+    out = str(data.tmp / "b.json")
+
+    def run(table: Path) -> Callable[[], float]:
+        return lambda: cpu_of(tacticli("fit", str(table), "--task", "texture", "-o", out), env=e)
+
+    s, b = alternate([run(small), run(big)], repeat)
+    return [
+        row(
+            "4 fit",
+            "2,700 pairs x 8 classes (216k rows), CLI CPU",
+            b,
+            2.0,
+            "goal",
+            "< 2 s",
+            b < 2.0,
+        ),
+        row("4 fit", "27 -> 2,700 pairs, CLI CPU", b, s, "27 pairs", "<= 120x", b <= 120 * s),
+    ]
+
+
+def t_replay(data: Data, repeat: int, full: bool) -> list[dict[str, Any]]:
+    from tacticli.beliefs import PairBeliefs
+    from tacticli.encode.pca import PairPCA
+    from tacticli.store import read_trials
+
+    trials = read_trials(data.sci)
+    table = PairPCA().fit_transform(trials)
+    y = np.asarray(table.y_for("texture")).astype(str)
+    pair = np.asarray(table.pair).astype(str)
+    X = np.asarray(table.X)
+    first = np.zeros(len(y), bool)
+    for p in np.unique(pair):  # one trial per (pair, class) as the initial belief
+        for c in np.unique(y):
+            first[np.flatnonzero((pair == p) & (y == c))[0]] = True
+    rest = np.flatnonzero(~first & (pair == pair[0]))[:50]  # ~50 rows of one pair, as a replay adds
+    Xb, yb, pb = X[rest], y[rest], pair[rest]
+    model = PairBeliefs().fit(X[first], y[first], pair[first])
+    classes = list(model.classes_)
+    k = np.searchsorted(classes, yb)
+
+    def plain() -> None:  # the same statistics (n, W, W2, S1, S2, T3, T4) in plain numpy
+        u = Xb[:, :2] - Xb[:, :2].mean(axis=0)
+        onehot = np.eye(len(classes))[k]
+        uu = np.einsum("ni,ni->n", u, u)
+        (
+            onehot.sum(0),
+            onehot.sum(0),
+            onehot.sum(0),
+            onehot.T @ u,
+            np.einsum("nk,ni,nj->kij", onehot, u, u),
+            onehot.T @ (uu[:, None] * u),
+            onehot.T @ (uu * uu),
+        )
+
+    def loop(fn: Callable[[], Any], n: int = 200) -> float:
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t) / n
+
+    upd = lambda: loop(lambda: model.partial_fit(Xb, yb, pb))  # noqa: E731
+    ref = lambda: loop(plain)  # noqa: E731
+    o, r = alternate([upd, ref], repeat)
+    rows = [
+        row(
+            "5 replay",
+            f"partial_fit, {len(rest)} rows in 2-D",
+            o * 1e6,
+            r * 1e6,
+            "plain numpy update",
+            "<= 1.5x",
+            o <= 1.5 * r,
+            unit="us",
+        )
+    ]
+    if not full:
+        rows.append(
+            {
+                "target": "5 replay",
+                "measure": "coopt 50 runs vs the old code: --full",
+                "": "not run",
+            }
+        )
+        return rows
+    rows.append(_coopt_vs_old(data, table))
+    return rows
+
+
+def _coopt_vs_old(data: Data, table: Any) -> dict[str, Any]:
+    from tacticli.features import write_table
+
+    old = data.tmp / "old"
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", OLD_COMMIT, "tacticli"], check=True, capture_output=True
+    ).stdout
+    old.mkdir()
+    subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+    feats = data.tmp / "sci.parquet"
+    write_table(table, feats)
+    outs = {k: data.tmp / f"coopt-{k}.json" for k in ("new", "old")}
+
+    def run(which: str, runs_flag: str) -> float:
+        e = env(PYTHONPATH=str(old if which == "old" else ROOT))
+        return cpu_of(
+            tacticli(
+                "replay",
+                "coopt",
+                str(feats),
+                "--task",
+                "texture",
+                runs_flag,
+                "50",
+                "-o",
+                str(outs[which]),
+            ),
+            env=e,
+        )
+
+    n, o = alternate([lambda: run("new", "--runs"), lambda: run("old", "--seeds")], 1)
+    same = json.loads(outs["new"].read_text()).get("summary") == json.loads(
+        outs["old"].read_text()
+    ).get("summary")
+    return row(
+        "5 replay",
+        f"coopt texture, 50 runs, CPU (same summary: {same})",
+        n,
+        o,
+        f"code of {OLD_COMMIT}",
+        ">= 3x faster, same",
+        o >= 3 * n and same,
+    )
+
+
+def t_startup(data: Data, repeat: int) -> list[dict[str, Any]]:
+    e = env(TACTICLI_CACHE=str(data.tmp / "startup-cache"))
+    floor = lambda: cpu_of([sys.executable, "-c", "import numpy, click"], env=e)  # noqa: E731
+    rows = []
+    for args in (("encode", "pca", "--help"), ("rank", "--help")):
+        o, f = alternate([lambda a=args: cpu_of(tacticli(*a), env=e), floor], repeat)
+        rows.append(
+            row(
+                "6 start-up",
+                f"tacticli {' '.join(args)}, CPU",
+                o,
+                f,
+                "python -c 'import numpy, click'",
+                "< 0.2 s",
+                o < 0.2,
+            )
+        )
+    out = data.tmp / "startup.parquet"
+    cmd = [
+        sys.executable,
+        "-X",
+        "importtime",
+        "-m",
+        "tacticli",
+        "encode",
+        "pca",
+        str(data.sci),
+        "-o",
+        str(out),
+    ]
+    for label in ("first run", "cached"):
+        shares = []
+        for _ in range(repeat if label == "cached" else 1):
+            t = time.perf_counter()
+            err = subprocess.run(cmd, env=e, capture_output=True, text=True, check=True).stderr
+            total = time.perf_counter() - t
+            imports = sum(
+                int(m.group(1)) for m in re.finditer(r"import time:\s+\d+ \|\s+(\d+) \| \S", err)
+            )
+            shares.append(imports / 1e6 / total)
+        share = statistics.median(shares)
+        rows.append(
+            row(
+                "6 start-up",
+                f"encode pca Scimeca ({label}): share importing",
+                share * 100,
+                25.0,
+                "goal",
+                "< 25 %",
+                share < 0.25,
+                unit="%",
+            )
+        )
+    return rows
+
+
+def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
+    e = env(TACTICLI_CACHE=str(data.tmp / "rrd-cache"))
+    rows = []
+    rrd = data.tmp / "info.rrd"
+    for name, path in data.files:
+        w, p = alternate(
+            [
+                lambda p=path: cpu_of(tacticli("info", str(p), "--rrd", str(rrd)), env=e),
+                lambda p=path: cpu_of(tacticli("info", str(p)), env=e),
+            ],
+            repeat,
+        )
+        size, src = rrd.stat().st_size / 1e6, path.stat().st_size / 1e6
+        rows.append(
+            row(
+                "7 rrd",
+                f"{name}: info --rrd size",
+                size,
+                src,
+                "its MCAP",
+                "<= 2x",
+                size <= 2 * src,
+                unit="MB",
+            )
+        )
+        rows.append(row("7 rrd", f"{name}: info --rrd CPU", w, p, "info", "<= 1.2x", w <= 1.2 * p))
+    return rows
+
+
+TARGETS = {
+    "write": t_write,
+    "read": t_read,
+    "cache": t_cache,
+    "fit": t_fit,
+    "replay": t_replay,
+    "startup": t_startup,
+    "rrd": t_rrd,
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--only", default=",".join(TARGETS), help="comma-separated: " + ",".join(TARGETS)
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="alternated runs per figure")
+    ap.add_argument("--full", action="store_true", help="also replay coopt (50 runs) vs old code")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="tacticli-bench-"))
+    os.environ["TACTICLI_CACHE"] = str(tmp / "cache")
+    try:
+        data = Data(tmp)
+        rows: list[dict[str, Any]] = []
+        for name in args.only.split(","):
+            fn = TARGETS[name.strip()]
+            kw = {"full": args.full} if fn is t_replay else {}
+            print(f"measuring {name} ...", file=sys.stderr)
+            rows += fn(data, args.repeat, **kw)
+        print_table("Issue 14 targets (medians of alternated runs)", rows)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
