@@ -212,6 +212,7 @@ def load_recipe(
 
     # options, types, references
     earlier: set[str] = set()
+    written: dict[str, str] = {}
     for i, s0 in enumerate(steps):
         kind = STEP_KINDS[s0.kind]
         opts = kind.options_for(s0.params)
@@ -255,6 +256,15 @@ def load_recipe(
             if o.writes and (bad := output_problem(str(value))):
                 errors.add(mark, f"{where}.{name}", bad)
                 continue
+            if o.writes:
+                # two steps writing one file would each find it changed and rerun forever
+                key = os.path.normpath(str(value))
+                if key in written:
+                    errors.add(
+                        mark, f"{where}.{name}", f"{value!r} is also written by {written[key]}"
+                    )
+                    continue
+                written[key] = f"step {s.id!r} ({mark})"
             if o.type in ("step", "step|path") and isinstance(value, str):
                 if value in earlier:
                     continue

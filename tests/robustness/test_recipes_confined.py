@@ -146,3 +146,17 @@ def test_shipped_recipes_write_only_inside_their_folders(tmp_path: Path) -> None
         for s in r.steps:
             if "output" in s.params:
                 assert (r.output / s.params["output"]).resolve().is_relative_to(r.output.resolve())
+
+
+def test_two_steps_writing_one_file_is_an_error(tmp_path: Path) -> None:
+    text = (
+        "steps:\n  - acquire: {rig: cyskin, output: a.mcap}\n"
+        "  - acquire: {id: again, rig: cyskin, seed: 1, output: ./a.mcap}\n"
+    )
+    p = write(tmp_path, text)
+    with pytest.raises(RecipeError) as e:
+        load_recipe(p)
+    assert str(e.value).replace(str(p), "R") == (
+        "1 problem in recipe:\n  R:3:56: steps[1].acquire.output: './a.mcap' is also written by "
+        "step 'acquire' (R:2:36)"
+    )
