@@ -47,7 +47,9 @@ PROTOCOL = (
 @dataclass(frozen=True)
 class PairScore:
     """One pair's result: ``accuracy`` mean over combinations, ``std`` across them,
-    ``n_test`` / ``n_train`` trials per combination (mean), ``per_combination`` accuracies."""
+    ``n_test`` / ``n_train`` trials per combination (mean), ``per_combination`` accuracies,
+    ``calibration`` of the held-out posteriors pooled over combinations
+    (:func:`tacticli.beliefs.calibration.calibration_summary`)."""
 
     pair: str
     accuracy: float
@@ -55,6 +57,7 @@ class PairScore:
     n_test: float
     n_train: float
     per_combination: tuple[float, ...]
+    calibration: Mapping[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -64,6 +67,7 @@ class PairScore:
             "n_test": self.n_test,
             "n_train": self.n_train,
             "per_combination": list(self.per_combination),
+            "calibration": None if self.calibration is None else dict(self.calibration),
         }
 
 
@@ -202,6 +206,16 @@ def _saw_test(table: FeatureTable, task: str) -> tuple[bool | None, list[str]]:
     return saw, notes
 
 
+def _calibration(held: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> dict[str, Any]:
+    """Calibration of a pair's held-out posteriors, pooled over combinations."""
+    from tacticli.beliefs.calibration import calibration_summary
+
+    if not held:
+        return calibration_summary([], [])
+    post, truth, correct = (np.concatenate(v) for v in zip(*held, strict=True))
+    return calibration_summary(post.max(axis=1), correct, posterior=post, truth=truth)
+
+
 def _take(data: Any, idx: np.ndarray) -> Any:
     return data.take(idx) if hasattr(data, "take") else [data[i] for i in idx]
 
@@ -258,6 +272,7 @@ def best_pair_accuracy(
     acc: dict[str, list[float]] = {p: [] for p in pair_names}
     n_test: dict[str, list[int]] = {p: [] for p in pair_names}
     n_train: dict[str, list[int]] = {p: [] for p in pair_names}
+    held: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {p: [] for p in pair_names}
     # many small fits: single-threaded BLAS is faster (see tacticli.encode.base)
     with threadpool_limits(limits=1, user_api="blas"):
         for combo in combos:
@@ -275,12 +290,16 @@ def best_pair_accuracy(
             ptest = pairs[test]
             known = np.isin(ptest, beliefs.pairs_)
             pred = np.full(len(ptest), "", dtype=object)
+            post = np.full((len(ptest), len(classes)), 1.0 / len(classes))
             if known.any():
-                pred[known] = beliefs.predict(Xte[known], ptest[known])
+                post[known] = beliefs.predict_proba(Xte[known], ptest[known])
+                pred[known] = beliefs.classes_[np.argmax(post[known], axis=1)]
             correct = pred == y[test]
+            truth = np.searchsorted(beliefs.classes_, y[test].astype(str))
             for p in pair_names:
                 m = ptest == p
                 if m.any():
+                    held[p].append((post[m], truth[m], correct[m]))
                     acc[p].append(float(correct[m].mean()))
                     n_test[p].append(int(m.sum()))
                     n_train[p].append(int(np.sum(pairs[train] == p)))
@@ -294,6 +313,7 @@ def best_pair_accuracy(
             n_test=float(np.mean(n_test[p])),
             n_train=float(np.mean(n_train[p])),
             per_combination=tuple(acc[p]),
+            calibration=_calibration(held[p]),
         )
         for p in pair_names
         if acc[p]

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs._grouping import _split_by
+from tacticli.beliefs.calibration import calibration_summary
 from tacticli.beliefs.model import PairBeliefs
 from tacticli.errors import InputError
 
@@ -67,7 +68,9 @@ def classify_table(
     the log-likelihoods of all the object's trials add up, as in Xu's sequential identification).
 
     Returns JSON-ready ``{"classes", "rows": [{id, pairs, true, predicted, p, posterior}],
-    "accuracy"}`` (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
+    "accuracy", "calibration"}`` (posteriors with each pair's calibration temperature;
+    ``calibration``: :func:`~tacticli.beliefs.calibration.calibration_summary` of the labelled
+    rows) (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
     ``accuracy`` come from the table's ``task`` column when it has one.
     """
     beliefs._check_fitted()
@@ -85,7 +88,7 @@ def classify_table(
         c = min(X.shape[1], beliefs.n_features_in_)
         W[:, :c] = X[:, :c]
         X = W
-    ll = beliefs.log_likelihood(X, pair)
+    ll = beliefs.log_likelihood(X, pair, calibrated=True)
     true = None
     if task is not None and task in getattr(table, "labels", {}):
         true = np.asarray(table.y_for(task)).astype(str)
@@ -116,9 +119,25 @@ def classify_table(
         }
         for i in range(len(ids))
     ]
-    scored = [r for r in rows if r["true"] is not None]
-    acc = None if not scored else float(np.mean([r["true"] == r["predicted"] for r in scored]))
-    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc}
+    scored = [i for i, r in enumerate(rows) if r["true"] is not None]
+    acc = (
+        None
+        if not scored
+        else float(np.mean([rows[i]["true"] == rows[i]["predicted"] for i in scored]))
+    )
+    cal = None
+    if scored:
+        known = [i for i in scored if rows[i]["true"] in set(classes.tolist())]
+        index = {c: k for k, c in enumerate(classes.tolist())}
+        sp = post[scored]
+        ok = np.asarray([rows[i]["true"] == rows[i]["predicted"] for i in scored])
+        cal = calibration_summary(
+            sp.max(axis=1),
+            ok,
+            posterior=post[known] if len(known) == len(scored) else None,
+            truth=[index[rows[i]["true"]] for i in known] if len(known) == len(scored) else None,
+        )
+    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc, "calibration": cal}
 
 
 def _single(values: np.ndarray) -> str:

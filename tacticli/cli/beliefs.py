@@ -17,6 +17,7 @@ from tacticli.beliefs import (
     read_prior,
     write_beliefs,
 )
+from tacticli.beliefs.calibration import format_rate
 from tacticli.cli._common import echo_json, echo_table, json_option
 from tacticli.cli.encode import (
     encode_with,
@@ -323,6 +324,12 @@ def classify(
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
         click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
+        cal = result["calibration"]
+        brier = "" if cal["brier"] is None else f", Brier {cal['brier']:.3g}"
+        click.echo(
+            f"wrong claims at p >= {cal['threshold']:g}: {format_rate(cal)} (95 % CI); "
+            f"ECE {cal['ece']:.3g}{brier}"
+        )
 
 
 def _classify_input(

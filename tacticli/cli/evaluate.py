@@ -155,6 +155,7 @@ def evaluate(
                     "std": s.std,
                     "n_test": s.n_test,
                     "n_train": s.n_train,
+                    **_calibration_columns(s.calibration),
                 }
                 for s in r.scores
             ]
@@ -167,3 +168,16 @@ def evaluate(
         )
         for note in r.notes:
             click.echo(f"note: {note}")
+
+
+def _calibration_columns(cal: dict | None) -> dict[str, Any]:
+    """wrong claims at the threshold (rate, 95 % interval, claims), ECE and Brier score."""
+    from tacticli.beliefs.calibration import format_rate
+
+    if not cal:
+        return {}
+    return {
+        f"wrong@{cal['threshold']:g}": format_rate(cal),
+        "ECE": cal["ece"],
+        "Brier": cal["brier"],
+    }

@@ -27,6 +27,7 @@ import rerun as rr
 
 from tacticli.viz import Sink
 from tacticli.viz.blueprints import beliefs_view, entity, explore_view
+from tacticli.viz.calibration import log_reliability
 
 if TYPE_CHECKING:
     from tacticli.beliefs import PairBeliefs
@@ -342,6 +343,10 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
                 rrb.TextDocumentView(origin=entity("evaluate", ev.task, "table"), name="pairs"),
             )
         )
+        if ev.best.calibration:
+            root = entity("evaluate", ev.task, "calibration")
+            title = f"{ev.task}, best pair {ev.best.pair}"
+            views.append(log_reliability(sink, root, ev.best.calibration, title))
     sink.add_view("evaluate", rrb.Vertical(*views, name="evaluate"))
 
 
@@ -389,6 +394,11 @@ def log_classification(sink: Sink, result: dict[str, Any], task: str | None = No
         )
         scored = sum(r["true"] is not None for r in rows)  # as classify_table's accuracy
         text += f"\n\naccuracy {result['accuracy']:.4g} over {scored} labelled rows"
+        if result.get("calibration"):
+            cal_view = log_reliability(
+                sink, entity("classify", "calibration"), result["calibration"], "classify"
+            )
+            views.insert(-1 if len(views) > 1 else len(views), cal_view)
     sink.rec.log(
         entity("classify", "summary"),
         rr.TextDocument(text, media_type="text/markdown"),

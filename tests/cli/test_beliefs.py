@@ -77,7 +77,8 @@ def test_fit_rank_classify(table_path, tmp_path):
 
     res = _run("classify", out, table_path)
     assert res.exit_code == 0, res.output
-    assert "accuracy" in res.output.splitlines()[-1]
+    assert "accuracy" in res.output.splitlines()[-2]  # with the calibration beside it
+    assert "wrong claims at p >= 0.98" in res.output.splitlines()[-1]
     res = _run("classify", out, table_path, "--per-object", "--json")
     doc = json.loads(res.output)
     assert doc["accuracy"] == 1.0
@@ -220,3 +221,47 @@ def test_rank_takes_a_prior_file_in_every_documented_form(table_path, tmp_path):
         assert what in res.output and "Traceback" not in res.output
     res = runner.invoke(cli, ["rank", str(out), "--priors", str(f), "--prior", "hard=1"])
     assert res.exit_code == 2 and "not both" in res.output
+
+
+def test_fit_shows_the_auto_choice_and_classify_reports_calibration(table_path, tmp_path):
+    from tacticli.beliefs.calibration import calibration_summary
+    from tacticli.features import read_table
+    from tacticli.viz.blueprints import entity
+    from tacticli.viz.readback import read_rrd
+
+    out = tmp_path / "auto.npz"
+    res = _run("fit", table_path, "--task", "stiffness", "-o", out)  # defaults: auto, temperature
+    assert res.exit_code == 0, res.output
+    header = res.output.splitlines()[0].split()
+    assert header[:8] == ["pair", "dims", "trials", "classes", "min_per_class", "density",
+                          "temperature", "cv_log_p"]  # fmt: skip
+    assert {"cv_full", "cv_diag", "cv_pooled", "cv_shrunk", "cv_student"} <= set(header)
+    beliefs, _ = read_beliefs(out)
+    info = json.loads(_run("fit", table_path, "--task", "stiffness", "-o", out, "--json").output)
+    for p in info["pairs"]:
+        assert p["density"] == beliefs.choice_[p["pair"]]
+        assert p["temperature"] == pytest.approx(beliefs.temperature_[p["pair"]])
+        assert p["cv_log_p"] == max(p["cv_scores"].values())
+    rrd = tmp_path / "c.rrd"
+    res = _run("classify", out, table_path, "--rrd", rrd)
+    assert res.exit_code == 0, res.output
+    assert "wrong claims at p >= 0.98:" in res.output and "ECE" in res.output
+    got = json.loads(_run("classify", out, table_path, "--json").output)
+    # the summary is the calibration of the rows printed: recomputed from them
+    rows = got["rows"]
+    ref = calibration_summary(
+        [r["p"] for r in rows],
+        [r["true"] == r["predicted"] for r in rows],
+        posterior=[r["posterior"] for r in rows],
+        truth=[got["classes"].index(r["true"]) for r in rows],
+    )
+    rel = got["calibration"].pop("reliability")
+    assert rel == {k: pytest.approx(v) for k, v in ref.pop("reliability").items()}
+    assert got["calibration"] == pytest.approx(ref)
+    table = read_table(table_path)
+    post = beliefs.predict_proba(table.X, table.pair)
+    np.testing.assert_allclose([r["posterior"] for r in rows], post, rtol=1e-12)
+    logged = read_rrd(rrd)
+    bins = logged[entity("classify", "calibration") + "/bins"].static
+    pts = np.asarray(bins["Points2D:positions"])
+    np.testing.assert_allclose(pts, np.c_[rel["confidence"], rel["accuracy"]], rtol=1e-6)
