@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -40,7 +42,8 @@ def test_reliability_and_ece_match_sklearn_and_a_loop(seed, n_bins):
     np.testing.assert_allclose(r["accuracy"], prob_true, rtol=1e-12)
     np.testing.assert_allclose(r["confidence"], prob_pred, rtol=1e-12)
     ece = 0.0
-    for lo, hi in zip(np.linspace(0, 1, n_bins + 1)[:-1], np.linspace(0, 1, n_bins + 1)[1:]):
+    edges = np.linspace(0, 1, n_bins + 1)
+    for lo, hi in itertools.pairwise(edges):
         sel = (conf > lo) & (conf <= hi) if lo > 0 else (conf >= lo) & (conf <= hi)
         if sel.any():
             ece += sel.sum() / len(conf) * abs(correct[sel].mean() - conf[sel].mean())

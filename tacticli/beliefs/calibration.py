@@ -98,9 +98,9 @@ def calibration_summary(
     n_bins: int = 10,
 ) -> dict[str, Any]:
     """Everything reported beside an accuracy: ``n``, ``accuracy``, the wrong-claim rate at
-    ``threshold`` with its 95 % interval (keys prefixed ``wrong_``... as in
-    :func:`wrong_claim_rate`), ``ece``, ``brier`` (None without the full ``posterior`` and
-    ``truth``) and the ``reliability`` bins."""
+    ``threshold`` (``claims``, ``wrong_claims``, ``wrong_claim_rate`` with its 95 %
+    Clopper-Pearson interval ``wrong_claim_lo``, ``wrong_claim_hi``), ``ece``, ``brier``
+    (None without the full ``posterior`` and ``truth``) and the ``reliability`` bins."""
     c, ok = _conf_correct(confidence, correct)
     w = wrong_claim_rate(c, ok, threshold)
     return {
@@ -110,8 +110,8 @@ def calibration_summary(
         "claims": w["claims"],
         "wrong_claims": w["wrong"],
         "wrong_claim_rate": w["rate"],
-        "wrong_ci_low": w["ci_low"],
-        "wrong_ci_high": w["ci_high"],
+        "wrong_claim_lo": w["ci_low"],
+        "wrong_claim_hi": w["ci_high"],
         "ece": expected_calibration_error(c, ok, n_bins),
         "brier": None if posterior is None or truth is None else brier_score(posterior, truth),
         "reliability": reliability(c, ok, n_bins),
@@ -124,6 +124,6 @@ def format_rate(summary: dict[str, Any]) -> str:
         return f"no claim >= {summary['threshold']:g}"
     return (
         f"{100 * summary['wrong_claim_rate']:.1f} % "
-        f"[{100 * summary['wrong_ci_low']:.1f}, {100 * summary['wrong_ci_high']:.1f}] "
+        f"[{100 * summary['wrong_claim_lo']:.1f}, {100 * summary['wrong_claim_hi']:.1f}] "
         f"of {summary['claims']}"
     )
