@@ -352,6 +352,7 @@ def best_pair_accuracy(
         covariance=covariance,
         density=density,
         notes=tuple(notes),
+        threshold=0.98,  # the claim threshold of the pairs' calibration
     )
 
 

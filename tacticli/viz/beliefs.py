@@ -343,7 +343,7 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
                 rrb.TextDocumentView(origin=entity("evaluate", ev.task, "table"), name="pairs"),
             )
         )
-        if ev.best.calibration:
+        if ev.best.calibration and "reliability" in ev.best.calibration:
             root = entity("evaluate", ev.task, "calibration")
             title = f"{ev.task}, best pair {ev.best.pair}"
             views.append(log_reliability(sink, root, ev.best.calibration, title))
