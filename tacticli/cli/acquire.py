@@ -186,6 +186,10 @@ def sim_cyskin(
               help="Subset of press, slide, static.")  # fmt: skip
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
+@click.option("--format", "fmt", type=click.Choice(["mcap", "csv"]), default="mcap",
+              show_default=True,
+              help="csv: per-trial logs as BioTac CSV is published, in the folder -o "
+                   "(<object>/<object>_<session>-<movement>-<n>_bio.csv).")  # fmt: skip
 @json_option
 @viz_options
 def sim_biotac(
@@ -195,6 +199,7 @@ def sim_biotac(
     sessions: int,
     movements: str,
     seed: int,
+    fmt: str,
     as_json: bool,
     viz: VizTarget,
 ) -> None:
@@ -203,12 +208,24 @@ def sim_biotac(
     \b
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
+    tacticli acquire sim biotac -o logs/ --movements slide --format csv
     """
     from tacticli.sim import resolve_objects, xu_movements
 
     objs = resolve_objects(objects, "biotac")
     movs = xu_movements(movements.split(","), field="--movements")
     total = len(objs) * len(movs) * trials * sessions
+    if fmt == "csv":
+        from tacticli.importers.csvlogs import write_biotac_logs
+        from tacticli.sim import simulate_biotac
+
+        with progress(range(total), length=total, label="simulating biotac") as bar:
+            paths = write_biotac_logs(
+                simulate_biotac(objs, movs, trials, sessions, seed), output, lambda: bar.update(1)
+            )
+        rows = [{"folder": output, "sensor": "biotac", "objects": len(objs), "files": len(paths)}]
+        echo_json(rows) if as_json else echo_table(rows)
+        return
     _run(
         "biotac",
         total,

@@ -98,3 +98,37 @@ def test_a_ragged_row_through_the_cli_is_one_line(tmp_path, run):
     assert len(err) == 1
     assert "cube_01.csv: line 7: line 7 has 47 values, the header has 45" in err[0]
     assert "Traceback" not in r.output and not (tmp_path / "o.mcap").exists()
+
+
+def test_simulated_logs_in_the_published_layout_import_exactly(tmp_path, run, monkeypatch):
+    """``acquire sim biotac --format csv`` writes what the README's ``import csv`` reads back."""
+    from tacticli.sim import XU2013_OBJECTS, simulate_biotac, xu_movements
+
+    monkeypatch.chdir(tmp_path)
+    r = run("acquire", "sim", "biotac", "-o", "logs", "--movements", "slide", "--format", "csv",
+            "--trials", "2", "--sessions", "1", "--objects", "xu2013")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    first = sorted(Path("logs").glob("*/*_bio.csv"))[0].read_text().splitlines()
+    assert first[0].split(",")[:5] == ["timestamp", "tdc", "tac", "pdc", "pac1"]
+    assert all(line.endswith(",") for line in first[1:])  # a trailing comma on every row
+    labels = "{object}/{object}_{session}-{movement}-{trial}_bio.csv"
+    r = run("import", "csv", "logs/*/*_bio.csv", "--sensor", "biotac", "--labels", labels,
+            "-o", "x.mcap")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    got = {(t.object, t.session, t.movement.id, t.trial_id.rsplit("-", 1)[1][:2]): t
+           for t in read_trials("x.mcap")}  # fmt: skip
+    sims = list(simulate_biotac(list(XU2013_OBJECTS), xu_movements(["slide"]), 2, 1, 0))
+    assert len(got) == len(sims) == 2 * len(XU2013_OBJECTS)
+    seen: dict[str, int] = {}
+    for t in sims:
+        seen[t.object] = seen.get(t.object, 0) + 1
+        mine = got[(t.object, t.session, "slide", f"{seen[t.object]:02d}")]
+        a, b = t.streams["biotac/F0"], mine.streams["biotac/F0"]
+        for f in ("electrodes", "pdc", "tac", "tdc", "pac"):
+            assert np.array_equal(np.asarray(a[f]).reshape(b[f].shape), b[f]), f
+        want = a.device_t_ns if a.device_t_ns is not None else a.t_ns
+        assert np.array_equal(b.device_t_ns, want)
+    # and the README's command, as written, runs
+    r = run("import", "csv", "logs/*/*_bio.csv", "--sensor", "biotac",
+            "--labels", "{object}/{object}_{trial}_bio.csv", "-o", "y.mcap")  # fmt: skip
+    assert r.exit_code == 0, r.output
