@@ -104,3 +104,17 @@ def test_evaluate_reports_the_calibration_of_its_held_out_posteriors():
         assert got.keys() == ref.keys()
         for key, v in ref.items():
             assert got[key] == (v if v is None else pytest.approx(v, rel=1e-12)), key
+
+
+def test_recipe_reports_put_calibration_beside_accuracy():
+    from tacticli.evaluate import best_pair_accuracy
+    from tacticli.recipes.steps import Evaluations
+    from tests.test_evaluate import synthetic_table
+
+    ev = best_pair_accuracy(synthetic_table(np.random.default_rng(0)), "stiffness")
+    summary = Evaluations((ev,)).summary()
+    row = summary["results"][0]
+    assert row["wrong@0.98 [95% CI]"] == format_rate(ev.best.calibration)
+    assert row["ece"] == round(ev.best.calibration["ece"], 4)
+    rel = summary["tables"][f"reliability of {ev.best.pair} (stiffness)"]
+    assert [r["trials"] for r in rel] == ev.best.calibration["reliability"]["count"]

@@ -7,8 +7,9 @@ Pairs that share a dimension d are stacked into one :class:`BeliefGroup`, so eve
 (likelihoods, confusion matrices) is vectorised over pairs and classes.
 
 Modules: ``statistics`` (sufficient statistics), ``covariance`` (covariance choices),
-``densities`` (Student-t predictive, log densities), ``model`` (:class:`PairBeliefs`),
-``tables`` (features tables), ``formats`` (beliefs files, priors).
+``densities`` (Student-t predictive, log densities), ``selection`` (auto choice, temperature),
+``calibration`` (metrics), ``model`` (:class:`PairBeliefs`), ``tables`` (features tables),
+``formats`` (beliefs files, priors).
 
 Estimator (scikit-learn contract)::
 
@@ -23,7 +24,8 @@ Estimator (scikit-learn contract)::
 Sufficient statistics. Per (pair, class) the model keeps the trial count ``n``, the weight sum
 ``W = Σw``, ``W2 = Σw²`` and weighted moments of ``u = x - c`` about a fixed shift ``c`` (the mean
 of the first chunk that class received, for numerical stability): ``S1 = Σw u``, ``S2 = Σw u uᵀ``,
-``T3 = Σw |u|² u``, ``T4 = Σw |u|⁴`` (the last two only feed the Ledoit-Wolf shrinkage intensity).
+``Q3 = Σw (u∘u) uᵀ``, ``Q4 = Σw (u∘u)(u∘u)ᵀ`` (the last two only feed the Ledoit-Wolf intensity,
+which needs fourth moments in each pair's own units).
 They are sums, so ``partial_fit``, ``remove`` and ``decay`` are exact updates and agree with a
 batch ``fit`` to rounding.
 
@@ -33,16 +35,26 @@ covariance unchanged; with unit weights this is the usual ddof=1 sample covarian
 - mean ``μ = c + S1/W``; scatter ``M2 = S2 - W δδᵀ``; covariance ``M2 / (W - W2/W)``.
 - ``covariance="full"``: that covariance. ``"diag"``: its diagonal. ``"pooled"``: one covariance
   per pair, ``Σ_k M2_k / Σ_k (W_k - W2_k/W_k)`` (LDA-style, shared by all classes).
-  ``"shrunk"``: Ledoit-Wolf ``(1-s) Σ + s (tr Σ / d) I``, with ``s`` from the weighted
-  Ledoit-Wolf formula (identical to ``sklearn.covariance.ledoit_wolf_shrinkage`` for unit weights)
+  ``"shrunk"``: Ledoit-Wolf in the pair's units (below), with ``s`` from the weighted
+  Ledoit-Wolf formula (``sklearn.covariance.ledoit_wolf_shrinkage`` of the standardised features)
   or the float ``shrinkage``.
 - A class with one effective sample (n_eff = W²/W2 ≤ 1) has no spread estimate: it takes the
   pair's pooled covariance, or if no class of the pair has two samples, the pair's total covariance
   (all classes together), or if the pair has a single trial, the identity.
 - A class with zero samples in a pair takes a broad prior: the pair's grand mean and total
   covariance. Its density overlaps every class, so the pair cannot claim to separate it.
-- Every covariance gets a ridge ``reg * s_p * I``, ``s_p`` = mean variance of the pair's total
-  covariance, so near-singular covariances (2 samples in 2-D) stay positive definite.
+- Units never matter: each pair works in its own units, every feature divided by its pooled
+  within-class standard deviation (else total, else 1), computed from the statistics themselves
+  (so ``partial_fit`` stays exact and nothing extra is stored). In those units: every covariance
+  gets a ridge ``reg`` (i.e. ``reg × diag(variances)`` in the data's units, each feature
+  regularised by its own variance), Ledoit-Wolf shrinks towards (mean standardised variance) ×
+  I, and the Cholesky factors are taken. Any per-feature affine change of units leaves
+  posteriors, choices, temperatures, B̂ and U unchanged (to rounding).
+- ``covariance="auto"``: per pair the best of full, diag, pooled, shrunk and the Student-t
+  density by cross-validation on the pair's training trials (:mod:`.selection`); the choice and
+  every candidate's score are kept. ``calibration="temperature"``: per pair a cross-validated
+  temperature T >= 1; :meth:`PairBeliefs.log_posterior` divides log-likelihoods by it
+  (:mod:`.calibration` has the metrics: wrong-claim rate at τ, ECE, Brier, reliability).
 
 ``density="student"``: the Normal-inverse-Wishart posterior predictive (a multivariate Student-t),
 with empirical-Bayes prior hyperparameters per pair: ``μ0`` = the pair's grand mean, ``κ0 =

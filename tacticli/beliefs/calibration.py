@@ -120,10 +120,11 @@ def calibration_summary(
 
 def format_rate(summary: dict[str, Any]) -> str:
     """'1.2 % [0.3, 4.1] of 250' for tables: the wrong-claim rate at the threshold with its CI."""
-    if summary.get("wrong_claim_rate") is None:
-        return f"no claim >= {summary['threshold']:g}"
+    rate = summary.get("wrong_claim_rate")
+    if not summary.get("claims") or rate is None or rate != rate:  # none, or NaN: no claim
+        return f"no claim >= {summary.get('threshold', DEFAULT_THRESHOLD):g}"
     return (
-        f"{100 * summary['wrong_claim_rate']:.1f} % "
+        f"{100 * rate:.1f} % "
         f"[{100 * summary['wrong_claim_lo']:.1f}, {100 * summary['wrong_claim_hi']:.1f}] "
         f"of {summary['claims']}"
     )

@@ -110,13 +110,42 @@ class Classification:
             {"id": r["id"], "true": r["true"] or "", "predicted": r["predicted"], "p": r["p"]}
             for r in self.result["rows"]
         ]
+        tables = {f"classify ({self.task or 'classes'})": rows[:20]}
+        cal = self.result.get("calibration")
+        if cal:
+            tables["calibration (reliability, held-out confidence bins)"] = _reliability_rows(cal)
         return {
             "task": self.task,
             "rows": len(rows),
             "accuracy": self.result["accuracy"],
+            **_calibration_cells(cal),
             "file": self.path,
-            "tables": {f"classify ({self.task or 'classes'})": rows[:20]},
+            "tables": tables,
         }
+
+
+def _calibration_cells(cal: Any) -> dict[str, Any]:
+    """Beside an accuracy: wrong claims at the threshold (95 % interval), ECE, Brier."""
+    if not cal:
+        return {}
+    from tacticli.beliefs.calibration import format_rate
+
+    out = {f"wrong@{cal.get('threshold', 0.98):g} [95% CI]": format_rate(cal)}
+    for key in ("ece", "brier"):
+        if cal.get(key) is not None:
+            out[key] = round(float(cal[key]), 4)
+    return out
+
+
+def _reliability_rows(cal: Any) -> list[dict[str, Any]]:
+    r = cal["reliability"]
+    return [
+        {"confidence": f"{lo:.1f}-{hi:.1f}", "trials": n, "mean_confidence": round(c, 4),
+         "accuracy": round(a, 4)}
+        for lo, hi, n, c, a in zip(
+            r["bin_low"], r["bin_high"], r["count"], r["confidence"], r["accuracy"], strict=True
+        )
+    ]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -132,12 +161,18 @@ class Evaluations:
                 "mean_accuracy": round(e.mean_accuracy, 4),
                 "chance": round(e.chance, 4),
                 "combinations": len(e.combinations),
+                **_calibration_cells(e.best.calibration),
             }
             for e in self.evaluations
         ]
+        tables = {"best-pair accuracy (Table I protocol)": rows}
+        for e in self.evaluations:
+            if e.best.calibration and "reliability" in e.best.calibration:
+                name = f"reliability of {e.best.pair} ({e.task})"
+                tables[name] = _reliability_rows(e.best.calibration)
         return {
             "results": rows,
-            "tables": {"best-pair accuracy (Table I protocol)": rows},
+            "tables": tables,
             "details": [e.as_dict() for e in self.evaluations],
         }
 
