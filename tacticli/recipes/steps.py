@@ -650,16 +650,19 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
             )
             if ctx.param(step, k) is not None
         }
-        with ctx.progress(len(policies) * seeds, "identify") as bar:
+        folds = ctx.param(step, "folds")
+        with ctx.progress(len(policies) * seeds * (folds or 1), "identify") as bar:
             run = runner(jobs, on_result=lambda _r: bar.update(1))
             results.append(
-                replay_identify(
+                _identify_folds(ctx, step, table, folds, policies, seeds, run, kw)
+                if folds is not None
+                else replay_identify(
                     table,
                     policies=policies,
                     n_seeds=seeds,
-                    train_session=str(ctx.param(step, "train_session")),
+                    train_session=_session(ctx, step, "train_session"),
                     correct_session=_opt_str(ctx.param(step, "correct_session")),
-                    test_session=str(ctx.param(step, "test_session")),
+                    test_session=_session(ctx, step, "test_session"),
                     task=ctx.param(step, "task"),
                     seed=ctx.param(step, "seed"),
                     covariance=ctx.param(step, "covariance"),
@@ -676,6 +679,41 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
 
 def _opt_str(v: Any) -> str | None:
     return None if v is None else str(v)
+
+
+def _session(ctx: RunContext, step: Step, key: str) -> str:
+    v = ctx.param(step, key)
+    if v is None:
+        raise RecipeError(
+            f"{step.mark}: {step.id}.{key}: give train_session and test_session, or folds for "
+            "k-fold over trials"
+        )
+    return str(v)
+
+
+def _identify_folds(
+    ctx: RunContext, step: Step, table: Any, folds: int, policies: Any, seeds: int, run: Any,
+    kw: dict[str, Any],
+) -> Any:  # fmt: skip
+    """``replay`` with ``protocol: identify`` and ``folds``: k-fold over trials (one session)."""
+    from tacticli.replay import replay_identify_folds
+
+    for key in ("train_session", "test_session", "correct_session"):
+        if ctx.param(step, key) is not None:
+            raise RecipeError(f"{step.mark}: {step.id}.{key}: folds pools the sessions: drop it")
+    kw = {k: v for k, v in kw.items() if k not in ("correct_presentations", "half_life")}
+    return replay_identify_folds(
+        table,
+        policies=policies,
+        n_seeds=seeds,
+        folds=folds,
+        task=ctx.param(step, "task"),
+        seed=ctx.param(step, "seed"),
+        covariance=ctx.param(step, "covariance"),
+        density=ctx.param(step, "density"),
+        runner=run,
+        **kw,
+    )
 
 
 _POLICIES = ("bayes", "systematic", "random", "infogain", "fixed", "per_second")
@@ -706,9 +744,10 @@ step_kind(
                 },
                 "identify": {
                     "threshold": Option("float", 0.98, min=0, max=1),
-                    "train_session": Option("str", required=True),
+                    "train_session": Option("str", None),
                     "correct_session": Option("str", None),
-                    "test_session": Option("str", required=True),
+                    "test_session": Option("str", None),
+                    "folds": Option("int", None, min=2, help="k-fold over trials (one session)"),
                     "task": Option("str", None, help="a task's classes instead of the objects"),
                     "n_train": Option("int", None, min=1),
                     "budget": Option("int", None, min=1),
