@@ -12,12 +12,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-Sensor = Literal["cyskin", "biotac"]
-SENSORS: tuple[str, ...] = ("cyskin", "biotac")
+Sensor = Literal["cyskin", "biotac", "biotac-sp"]
+SENSORS: tuple[str, ...] = ("cyskin", "biotac", "biotac-sp")
 MovementKind = Literal["sinusoid", "press", "slide", "static", "hold", "other"]
 NO_MORPHOLOGY = "none"
 
 BIOTAC_N_ELECTRODES = 19
+BIOTAC_SP_N_ELECTRODES = 24
+BIOTAC_CHANNELS = ("electrodes", "pdc", "tac", "tdc", "pac")
 BIOTAC_N_PAC = 22
 BIOTAC_FRAME_HZ = 100.0
 CYSKIN_FRAME_HZ = 50.0

@@ -184,6 +184,8 @@ def sim_cyskin(
               help="Days; baselines and the room drift between them.")  # fmt: skip
 @click.option("--movements", default="press,slide,static", show_default=True,
               help="Subset of press, slide, static.")  # fmt: skip
+@click.option("--model", type=click.Choice(["biotac", "sp"]), default="biotac", show_default=True,
+              help="sp: a BioTac SP (24 electrodes, sensor biotac-sp).")  # fmt: skip
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @json_option
@@ -194,6 +196,7 @@ def sim_biotac(
     trials: int,
     sessions: int,
     movements: str,
+    model: str,
     seed: int,
     as_json: bool,
     viz: VizTarget,
@@ -203,6 +206,7 @@ def sim_biotac(
     \b
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
+    tacticli acquire sim biotac -o sp.mcap --model sp --trials 3 --sessions 1
     """
     from tacticli.sim import resolve_objects, xu_movements
 
@@ -220,6 +224,7 @@ def sim_biotac(
         repeats=trials,
         sessions=sessions,
         seed=seed,
+        model=model,
     )
 
 

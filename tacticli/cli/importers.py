@@ -88,8 +88,9 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--sensor",
     required=True,
-    type=click.Choice(["biotac", "cyskin"]),
-    help="Sensor that wrote the logs (sets the expected columns).",
+    type=click.Choice(["biotac", "biotac-sp", "cyskin"]),
+    help="Sensor that wrote the logs (sets the expected columns); biotac-sp: 24 electrodes, "
+    "every other channel optional, ff_/mf_/rf_/lf_/th_ prefixes for the fingers.",
 )
 @click.option(
     "--labels",

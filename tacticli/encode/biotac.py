@@ -66,7 +66,13 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from tacticli.encode.base import check_data, rows_of
 from tacticli.errors import InputError, NotFittedError
 from tacticli.features import FeatureTable, concat_features
-from tacticli.records import BIOTAC_FRAME_HZ, BIOTAC_N_ELECTRODES, Trial
+from tacticli.records import (
+    BIOTAC_CHANNELS,
+    BIOTAC_FRAME_HZ,
+    BIOTAC_N_ELECTRODES,
+    BIOTAC_SP_N_ELECTRODES,
+    Trial,
+)
 
 FEATURES: dict[str, str] = {
     "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes, onset to "
@@ -80,8 +86,10 @@ FEATURES: dict[str, str] = {
     "traction": "mean tangential / mean normal force over the span (needs a force_n field)",
     "pac_bands": "log10 PAC power per band: band_20_50, band_50_100, band_100_200, band_200_500",
     "pdc_delta": "PDC at compliance_s minus its pre-contact baseline, counts",
-    "electrodes_total": "sum of |ΔE| over all 19 electrodes at compliance_s, counts",
-    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta, counts",
+    "electrodes_total": "sum of |ΔE| over all electrodes (19; 24 on a BioTac SP) at "
+    "compliance_s, counts",
+    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta "
+    "(..e24_delta on a BioTac SP), counts",
 }
 RICH: tuple[str, ...] = (
     "texture",
@@ -95,6 +103,22 @@ RICH: tuple[str, ...] = (
     "electrodes_total",
     "electrode_deltas",
 )
+# BioTac channels each feature reads (a BioTac SP log may hold electrodes only): a feature whose
+# channel a trial lacks is refused naming both; "rich" keeps only the features a trial supports.
+NEEDS: dict[str, tuple[str, ...]] = {
+    "compliance": ("electrodes",),
+    "texture": ("pac",),
+    "roughness": ("pac",),
+    "fineness": ("pac",),
+    "traction": ("pac",),
+    "pac_bands": ("pac",),
+    "thermal": ("tac",),
+    "thermal_mean": ("tac",),
+    "tdc_delta": ("tdc",),
+    "pdc_delta": ("pdc",),
+    "electrodes_total": ("electrodes",),
+    "electrode_deltas": ("electrodes",),
+}
 QUANTISATION_VAR = 1.0 / 12.0  # counts²: the noise power of rounding to whole ADC counts
 VIBRATION = ("texture", "roughness", "fineness", "pac_bands", "traction")
 DEFAULT_FEATURES: dict[str, tuple[str, ...]] = {
@@ -119,28 +143,48 @@ class FingerSignals:
     tdc: np.ndarray
     pac: np.ndarray
     pac_hz: float
+    channels: tuple[str, ...] = BIOTAC_CHANNELS
+
+
+def channels_of(trial: Trial, key: str) -> tuple[str, ...]:
+    """The BioTac channels stream ``key`` of ``trial`` holds."""
+    return tuple(c for c in BIOTAC_CHANNELS if c in trial.streams[key].fields)
+
+
+def _pac_hz(trial: Trial, key: str) -> float:
+    """PAC sampling rate of a stream: frames per second times PAC samples per frame."""
+    s = trial.streams[key]
+    if "pac" not in s.fields or len(s) < 2:
+        return 0.0
+    dt = float(np.median(np.diff(np.asarray(s.t_ns, np.int64))))
+    width = np.asarray(s["pac"]).reshape(len(s), -1).shape[1]
+    return (1e9 / dt if dt > 0 else BIOTAC_FRAME_HZ) * width
 
 
 def finger_signals(trial: Trial, key: str) -> FingerSignals:
+    """One finger's signals; a channel the stream lacks is an empty array (``channels`` says
+    which are there)."""
     s = trial.streams[key]
-    missing = [f for f in ("electrodes", "pdc", "tac", "tdc", "pac") if f not in s.fields]
-    if missing:
-        raise InputError(
-            f"trial {trial.trial_id}: stream {key} lacks {', '.join(missing)}", field=key
-        )
     t = np.asarray(s.t_ns, dtype=np.int64)
-    pac = np.asarray(s["pac"], dtype=float)
+    have = channels_of(trial, key)
+    if not have:
+        raise InputError(f"trial {trial.trial_id}: stream {key} has no BioTac channel", field=key)
+    empty = np.empty(0)
+    pac = np.asarray(s["pac"], dtype=float) if "pac" in have else np.empty((len(t), 0))
     pac = pac.reshape(len(pac), -1)
     dt = np.diff(t)
     frame_hz = 1e9 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else BIOTAC_FRAME_HZ
     return FingerSignals(
         t_ns=t,
-        electrodes=np.asarray(s["electrodes"], dtype=float).reshape(len(t), -1),
-        pdc=np.asarray(s["pdc"], dtype=float).reshape(-1),
-        tac=np.asarray(s["tac"], dtype=float).reshape(-1),
-        tdc=np.asarray(s["tdc"], dtype=float).reshape(-1),
+        electrodes=np.asarray(s["electrodes"], dtype=float).reshape(len(t), -1)
+        if "electrodes" in have
+        else np.empty((len(t), 0)),
+        pdc=np.asarray(s["pdc"], dtype=float).reshape(-1) if "pdc" in have else empty,
+        tac=np.asarray(s["tac"], dtype=float).reshape(-1) if "tac" in have else empty,
+        tdc=np.asarray(s["tdc"], dtype=float).reshape(-1) if "tdc" in have else empty,
         pac=pac.reshape(-1),
-        pac_hz=frame_hz * pac.shape[1],
+        pac_hz=frame_hz * max(pac.shape[1], 1),
+        channels=have,
     )
 
 
@@ -301,10 +345,18 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
             return DEFAULT_FEATURES[kind]
         if isinstance(self.features, str) and self.features.strip() == "rich":
             extra = {"compliance", "traction"}
+            have = set(BIOTAC_CHANNELS)
             if trial is not None:
                 extra = {"compliance"} if displacement_mm(trial) is not None else set()
                 extra |= {"traction"} if force_n(trial) is not None else set()
-            return tuple(f for f in FEATURES if f in RICH or f in extra)
+                keys = self._fingers(trial)
+                have = {c for k in keys for c in channels_of(trial, k)}
+                top = max(hi for _, hi in [*self._bands(), tuple(self.band)])
+                if "pac" in have and min(_pac_hz(trial, k) for k in keys) <= 2 * top:
+                    have.discard("pac")  # e.g. a Shadow hand's 2 PAC samples a frame: 200 Hz
+            return tuple(
+                f for f in FEATURES if (f in RICH or f in extra) and set(NEEDS.get(f, ())) <= have
+            )
         feats = (
             [f.strip() for f in self.features.split(",")]
             if isinstance(self.features, str)
@@ -326,30 +378,56 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
             return groups_of(fitted, self._bands())
         return self.feature_list(trial.movement.kind, trial)
 
-    def _electrode_index(self) -> np.ndarray:
+    def _electrode_index(self, n: int = BIOTAC_SP_N_ELECTRODES) -> np.ndarray:
+        """0-based indices of the configured electrodes among ``n`` (19, or 24 on an SP)."""
         e = self.electrodes
         if isinstance(e, str):
             if e == "all":
-                return np.arange(BIOTAC_N_ELECTRODES)
+                return np.arange(n)
             e = [int(x) for x in e.replace("E", "").split(",")]
         idx = np.asarray(list(e), dtype=int) - 1
-        if len(idx) == 0 or idx.min() < 0 or idx.max() >= BIOTAC_N_ELECTRODES:
+        if len(idx) == 0 or idx.min() < 0 or idx.max() >= n:
             raise InputError(
-                f"electrodes are numbered 1..{BIOTAC_N_ELECTRODES}, got {list(e)}",
+                f"electrodes are numbered 1..{n}, got {list(e)}",
                 field="electrodes",
             )
         return idx
 
+    def _check_channels(self, trial: Trial, groups: Sequence[str]) -> int:
+        """Refuse a feature whose BioTac channel a finger of ``trial`` lacks (one line naming
+        both); returns the trial's electrode count."""
+        n_el = BIOTAC_N_ELECTRODES
+        for key in self._fingers(trial):
+            have = channels_of(trial, key)
+            for g in groups:
+                lacking = [c for c in NEEDS.get(g, ()) if c not in have]
+                if lacking:
+                    allowed = [f for f in FEATURES if set(NEEDS.get(f, ())) <= set(have)]
+                    raise InputError(
+                        f"trial {trial.trial_id}: feature {g} needs {', '.join(lacking)}, which "
+                        f"{key} does not have (it has {', '.join(have) or 'nothing'}); its "
+                        f"channels allow {', '.join(allowed) or 'no feature'}",
+                        field="features",
+                    )
+            if "electrodes" in have:
+                n_el = trial.streams[key]["electrodes"].shape[1]
+        return n_el
+
     def _bands(self) -> list[tuple[float, float]]:
         return [(float(lo), float(hi)) for lo, hi in self.bands]
 
-    def column_names(self, kind: str, groups: Sequence[str] | None = None) -> list[str]:
+    def column_names(
+        self,
+        kind: str,
+        groups: Sequence[str] | None = None,
+        n_electrodes: int = BIOTAC_N_ELECTRODES,
+    ) -> list[str]:
         names: list[str] = []
         for f in self.feature_list(kind) if groups is None else groups:
             if f == "pac_bands":
                 names += [f"band_{lo:g}_{hi:g}" for lo, hi in self._bands()]
             elif f == "electrode_deltas":
-                names += [f"e{i + 1}_delta" for i in range(BIOTAC_N_ELECTRODES)]
+                names += [f"e{i + 1}_delta" for i in range(n_electrodes)]
             else:
                 names.append(f)
         return names
@@ -383,9 +461,16 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         mode = self.onset or DEFAULT_ONSET.get(kind, "auto")
         if mode not in ("pdc", "auto", "start"):
             raise InputError(f"onset must be 'pdc', 'auto' or 'start', got {mode!r}", field="onset")
+        if mode == "pdc" and "pdc" not in sig.channels:
+            raise InputError(
+                f"trial {trial.trial_id}: onset 'pdc' needs PDC, which {key} does not have "
+                f"(it has {', '.join(sig.channels)}); use --onset start",
+                field=f"{key}: pdc",
+            )
+        # without PDC, "auto" falls back to the first frame, as it does when PDC never rises
         i_on = (
             0
-            if mode == "start"
+            if mode == "start" or "pdc" not in sig.channels
             else contact_onset(sig.pdc, t, self.onset_threshold, self.baseline_s)
         )
         if i_on is None:
@@ -418,7 +503,7 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
                     )
                 td, d = disp
                 dd = float(np.linalg.norm(window_mean(td, d, *win) - window_mean(td, d, *ref)))
-                dEsum = float(np.abs(dE[self._electrode_index()]).sum())
+                dEsum = float(np.abs(dE[self._electrode_index(len(dE))]).sum())
                 out["compliance"] = float(np.log((dEsum + 1.0) / (dd + 1e-3)))
             if "electrodes_total" in names:
                 out["electrodes_total"] = float(np.abs(dE).sum())
@@ -516,7 +601,8 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
     def extract(self, trial: Trial) -> np.ndarray:
         """(d,) feature values of one trial in column order (fingers combined); every value
         finite, or an error naming the trial, the feature and why."""
-        names = self.column_names(trial.movement.kind, self._groups(trial))
+        groups = self._groups(trial)
+        names = self.column_names(trial.movement.kind, groups, self._check_channels(trial, groups))
         keys = self._fingers(trial)
         per = [self.finger_features(trial, k) for k in keys]
         vals = np.array([[f[n] for n in names] for f in per])
@@ -533,7 +619,8 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
         return vals.mean(axis=0)
 
     def _pair_names(self, trial: Trial) -> list[str]:
-        names = self.column_names(trial.movement.kind, self._groups(trial))
+        groups = self._groups(trial)
+        names = self.column_names(trial.movement.kind, groups, self._check_channels(trial, groups))
         if self.fingers == "each":
             return [f"{n}[{k.split('/', 1)[1]}]" for k in self._fingers(trial) for n in names]
         return names
@@ -552,7 +639,8 @@ class BioTacFeatures(BaseEstimator, TransformerMixin):
             groups[t.pair] = tuple(x for x in groups.get(t.pair, g) if x in g)
         feats: dict[str, list[str]] = {}
         for t in trials:
-            names = self.column_names(t.movement.kind, groups[t.pair])
+            n_el = self._check_channels(t, groups[t.pair])
+            names = self.column_names(t.movement.kind, groups[t.pair], n_el)
             if self.fingers == "each":
                 names = [f"{n}[{k.split('/', 1)[1]}]" for k in self._fingers(t) for n in names]
             if feats.setdefault(t.pair, names) != names:

@@ -81,10 +81,22 @@ from tacticli.records import (
 from tacticli.store import topic_for
 
 SPECIAL = ("object", "movement", "morphology", "session", "trial")
-DEFAULT_RATE_HZ = {"biotac": BIOTAC_FRAME_HZ, "cyskin": CYSKIN_FRAME_HZ}
-DEFAULT_STREAM = {"biotac": "biotac/F0", "cyskin": "cyskin/0"}
-REQUIRED = {"biotac": ("electrodes", "pdc", "tac", "tdc", "pac"), "cyskin": ("taxels",)}
-SENSOR_DTYPE = {"biotac": np.uint16, "cyskin": np.int32}
+DEFAULT_RATE_HZ = {
+    "biotac": BIOTAC_FRAME_HZ,
+    "biotac-sp": BIOTAC_FRAME_HZ,
+    "cyskin": CYSKIN_FRAME_HZ,
+}
+DEFAULT_STREAM = {"biotac": "biotac/F0", "biotac-sp": "biotac/F0", "cyskin": "cyskin/0"}
+# A BioTac SP log often holds electrodes only: every other channel is optional there.
+REQUIRED = {
+    "biotac": ("electrodes", "pdc", "tac", "tdc", "pac"),
+    "biotac-sp": ("electrodes",),
+    "cyskin": ("taxels",),
+}
+SENSOR_DTYPE = {"biotac": np.uint16, "biotac-sp": np.uint16, "cyskin": np.int32}
+# Shadow-hand fingertips, in the hand's own order: ff_e1 -> stream biotac/F0, th_pdc -> F4
+FINGERS = ("ff", "mf", "rf", "lf", "th")
+_FINGER = re.compile(r"(ff|mf|rf|lf|th|f[0-9])_(.+)")
 MULTI = ("electrodes", "pac", "taxels", "effort")  # plus disp_<unit>
 SCALAR = ("pdc", "tac", "tdc")
 TRIAL_GAP_NS = 1_000_000_000
@@ -102,6 +114,9 @@ _EXPECTED = {
     "biotac": "t_us/timestamp/time, e1..e19, pdc, tac, tdc, pac1..pac22, disp_<unit>, effort",
     "cyskin": "t_us/timestamp/time, taxel1..taxelN, disp_<unit>, effort",
 }
+_EXPECTED["biotac-sp"] = (
+    "t_us/timestamp/time, e1..e24 (or ff_e1.. per finger), pdc, tac, tdc, pac1..pacN (optional)"
+)
 
 
 # -- labels from paths ---------------------------------------------------------------------------
@@ -357,7 +372,7 @@ def plan_columns(
                 raise FormatError("a second time column", path=path, field=raw)
             m = _TIME.fullmatch(name)
             plan.time = (i, unit_of(i, m.group(1) if m else None))
-        elif fld in SCALAR:
+        elif fld.rpartition(":")[2] in SCALAR:
             if fld in plan.fields:
                 raise FormatError(f"a second {fld} column", path=path, field=raw)
             plan.fields[fld] = [i]
@@ -367,7 +382,7 @@ def plan_columns(
     for fld, cols in groups.items():
         cols.sort()
         idxs = [k for k, _ in cols]
-        if fld in _INDEXED and idxs != list(range(1, len(idxs) + 1)):
+        if fld.rpartition(":")[2] in _INDEXED and idxs != list(range(1, len(idxs) + 1)):
             missing = sorted(set(range(1, max(idxs) + 1)) - set(idxs))
             raise FormatError(
                 f"expected numbered columns 1..{max(idxs)} without gaps or repeats"
@@ -377,7 +392,19 @@ def plan_columns(
             )
         plan.fields[fld] = [c for _, c in cols]
 
-    missing = [f for f in REQUIRED[sensor] if f not in plan.fields]
+    prefixed = sorted({f.partition(":")[0] for f in plan.fields if ":" in f})
+    if prefixed and any(f in plan.fields for f in REQUIRED[sensor]):
+        raise FormatError(
+            "columns with and without a finger prefix (ff_, mf_, ...) in one file",
+            path=path,
+            field=next(f for f in REQUIRED[sensor] if f in plan.fields),
+        )
+    missing = [
+        f"{s + ':' if s else ''}{f}"
+        for s in (prefixed or [""])
+        for f in REQUIRED[sensor]
+        if (f"{s}:{f}" if s else f) not in plan.fields
+    ]
     if missing:
         raise FormatError(
             f"expected {sensor} columns for {', '.join(missing)} ({_EXPECTED[sensor]})",
@@ -387,10 +414,18 @@ def plan_columns(
     return plan
 
 
+def _finger_stream(prefix: str) -> str:
+    return f"biotac/F{FINGERS.index(prefix) if prefix in FINGERS else int(prefix[1:])}"
+
+
 def _recognise(name: str, sensor: str) -> tuple[str | None, int]:
     if _TIME.fullmatch(name):
         return "time", 0
-    if sensor == "biotac":
+    if sensor.startswith("biotac") and (m := _FINGER.fullmatch(name)) is not None:
+        fld, idx = _recognise(m.group(2), sensor)
+        if fld is not None and fld != "time" and not fld.startswith(("disp_", "effort")):
+            return f"{_finger_stream(m.group(1))}:{fld}", idx
+    if sensor.startswith("biotac"):
         if name in SCALAR:
             return name, 0
         for fld in ("electrodes", "pac"):
@@ -434,12 +469,16 @@ def read_csv_streams(
     dtype = SENSOR_DTYPE[sensor]
     fields: dict[str, np.ndarray] = {}
     disp: dict[str, np.ndarray] = {}
+    per_finger: dict[str, dict[str, np.ndarray]] = {}
     for fld, cols in plan.fields.items():
         if fld.startswith("disp_") or fld == "effort":
             disp[fld] = np.stack([floats(f, c) for c in cols], axis=1)
-        else:
-            arr = integer_block(f, cols, dtype)
-            fields[fld] = arr[:, 0] if fld in SCALAR else arr
+            continue
+        finger, _, base = fld.rpartition(":")
+        arr = integer_block(f, cols, dtype)
+        (per_finger.setdefault(finger, {}) if finger else fields)[base] = (
+            arr[:, 0] if base in SCALAR else arr
+        )
     if plan.time is not None:
         col, unit = plan.time
         dev = times_ns(f, col, unit)
@@ -458,7 +497,11 @@ def read_csv_streams(
         period = 1e9 / (rate_hz or DEFAULT_RATE_HZ[sensor])
         rel = np.round(np.arange(n) * period).astype(np.int64)
     name = stream or DEFAULT_STREAM[sensor]
-    streams = {name: Stream(t_ns=rel, fields=fields, device_t_ns=dev)}
+    streams = (
+        {k: Stream(t_ns=rel, fields=v, device_t_ns=dev) for k, v in sorted(per_finger.items())}
+        if per_finger
+        else {name: Stream(t_ns=rel, fields=fields, device_t_ns=dev)}
+    )
     if disp:
         if "effort" in disp and not any(k.startswith("disp_") for k in disp):
             raise FormatError(

@@ -71,6 +71,7 @@ def record_simulation(
     seed: int = 0,
     session: str = "day1",
     displacement: bool = False,
+    model: str = "biotac",
     on_trial: Callable[[], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Simulate a study and write it as MCAP; one summary row per file written.
@@ -106,7 +107,8 @@ def record_simulation(
         objs = list(objects) if objects is not None else list(XU2013_OBJECTS)
         movs = list(movements) if movements is not None else list(XU2013_MOVEMENTS)
         meta = {
-            "sensor": "biotac",
+            "sensor": "biotac-sp" if model == "sp" else "biotac",
+            "model": model,
             "rates_hz": {"biotac/F0": BIOTAC_FRAME_HZ, "robot/displacement": BIOTAC_FRAME_HZ},
             "simulator": "tacticli.sim.biotac",
             "seed": seed,
@@ -120,13 +122,15 @@ def record_simulation(
             plan = [
                 (
                     out / f"{day}.mcap",
-                    simulate_biotac(objs, movs, repeats, sessions, seed, only_sessions=[day]),
+                    simulate_biotac(
+                        objs, movs, repeats, sessions, seed, only_sessions=[day], model=model
+                    ),
                     {**meta, "session": day},
                 )
                 for day in session_names(sessions)
             ]
         else:
-            plan = [(out, simulate_biotac(objs, movs, repeats, sessions, seed), meta)]
+            plan = [(out, simulate_biotac(objs, movs, repeats, sessions, seed, model=model), meta)]
     else:
         raise InputError(f"unknown sensor {sensor!r}; expected cyskin or biotac", field="sensor")
 

@@ -357,6 +357,22 @@ def xu_movements(names: Iterable[str], field: str = "movements") -> list[Movemen
     return [known[n] for n in names]
 
 
+MODELS = ("biotac", "sp")
+#: Rest values of the BioTac SP's five extra electrodes (ADC counts) and the tip electrodes
+#: whose contact response they follow.
+SP_EXTRA_REST = np.array([3400.0, 3450.0, 3380.0, 3500.0, 3420.0])
+SP_EXTRA_FOLLOW = np.array([6, 7, 8, 9, 16])
+
+
+def _sp_fields(fields: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """A BioTac's fields as a BioTac SP's: five more electrodes (E20-E24)."""
+    e = fields["electrodes"].astype(float)
+    follow = e[:, SP_EXTRA_FOLLOW] - e[:1, SP_EXTRA_FOLLOW]
+    extra = SP_EXTRA_REST + 0.6 * follow + 3.0 * rng.standard_normal(follow.shape)
+    extra = np.clip(np.round(extra), 0, 4095).astype(np.uint16)
+    return {**fields, "electrodes": np.concatenate([fields["electrodes"], extra], axis=1)}
+
+
 def simulate_biotac(
     objects: Iterable[BioTacObject] = XU2013_OBJECTS,
     movements: Iterable[Movement] = XU2013_MOVEMENTS,
@@ -367,8 +383,13 @@ def simulate_biotac(
     rig: BioTacRig = BioTacRig(),
     start_ns: int = DEFAULT_START_NS,
     only_sessions: Iterable[str] | None = None,
+    model: str = "biotac",
 ) -> Iterator[Trial]:
     """``trials`` of every movement on every object, on each of ``sessions`` days.
+
+    ``model="sp"`` simulates a BioTac SP: 24 electrodes (the five extra ones, on the sides of
+    the SP's core, follow the contact of the tip electrodes E7-E10 and E17 at 60 % with noise
+    of their own), sensor ``biotac-sp``; every other channel as the BioTac's.
 
     Yields in recording order: day, object, repetition, movement. Each trial has a
     ``biotac/F0`` stream (``electrodes`` (T, 19), ``pdc``, ``tac``, ``tdc`` (T,), ``pac``
@@ -393,6 +414,8 @@ def simulate_biotac(
                 f"the BioTac rig runs press, slide or static movements, got {mv.kind!r}",
                 field=mv.id,
             )
+    if model not in MODELS:
+        raise InputError(f"expected one of {', '.join(MODELS)}, got {model!r}", field="model")
     sensor = _sensor(base)
     days = _days(base, sessions, objs, rig)
     names = session_names(sessions)
@@ -408,12 +431,14 @@ def simulate_biotac(
                 for mv in movs:
                     rng = keyed_rng(base, "trial", k, obj.name, mv.id, rep)
                     fields, disp = simulate_movement(obj, mv, rng, day=day, sensor=sensor, rig=rig)
+                    if model == "sp":
+                        fields = _sp_fields(fields, keyed_rng(base, "sp", k, obj.name, mv.id, rep))
                     n = disp.shape[0]
                     dev = clock + np.arange(n, dtype=np.int64) * FRAME_NS
                     t_ns = np.maximum.accumulate(dev + rng.integers(1_000_000, 3_000_000, n))
                     yield Trial(
                         trial_id=f"{name}_{obj.name}_{mv.id}_{rep}",
-                        sensor="biotac",
+                        sensor="biotac-sp" if model == "sp" else "biotac",
                         object=obj.name,
                         movement=mv,
                         session=name,

@@ -13,7 +13,7 @@ import mmap
 import os
 import struct
 import zlib
-from collections.abc import Callable, Collection, Iterable, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from io import BytesIO
 from pathlib import Path
@@ -356,8 +356,9 @@ class _Assembler:
             self.report.trials_partial += 1
         if not complete and (not self.partial or skipped):
             return None
+        partial = dict((end or {}).get("channels", {}))
         decoded = {
-            name: decode_stream(self.channels_schema(name), rows, self.decode)
+            name: decode_stream(self.channels_schema(name), rows, self.decode, partial.get(name))
             for name, rows in streams.items()
         }
         n = sum(len(s) for s in decoded.values())
@@ -386,8 +387,16 @@ def topic_stream(topic: str) -> str:
     return "/".join(parts)
 
 
-def decode_stream(schema: str, rows: list[tuple[int, int, bytes]], decode: bool = True) -> Stream:
-    """Decode one stream's protobuf messages into arrays (only timestamps if not ``decode``)."""
+def decode_stream(
+    schema: str,
+    rows: list[tuple[int, int, bytes]],
+    decode: bool = True,
+    channels: Sequence[str] | None = None,
+) -> Stream:
+    """Decode one stream's protobuf messages into arrays (only timestamps if not ``decode``).
+
+    ``channels``: the BioTac channels the stream has, when its trial's end record says it has
+    only some (a BioTac SP log of electrodes only); the others are absent, not zeros."""
     t_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
     dev = np.fromiter((r[1] for r in rows), np.int64, len(rows))
     if not decode:
@@ -413,12 +422,11 @@ def decode_stream(schema: str, rows: list[tuple[int, int, bytes]], decode: bool 
 
     fields: dict[str, np.ndarray]
     if schema == "tacticli.BioTacFrame":
+        shape = {"electrodes": 19, "pdc": None, "tac": None, "tdc": None, "pac": 22}
         fields = {
-            "electrodes": column("electrodes", 19, np.uint16),
-            "pdc": column("pdc", None, np.uint16),
-            "tac": column("tac", None, np.uint16),
-            "tdc": column("tdc", None, np.uint16),
-            "pac": column("pac", 22, np.uint16),
+            name: column(name, width, np.uint16)
+            for name, width in shape.items()
+            if channels is None or name in channels
         }
     elif schema == "tacticli.CySkinFrame":
         fields = {"taxels": column("taxels", 0, np.int32)}

@@ -20,7 +20,7 @@ from mcap.writer import CompressionType, Writer
 
 from tacticli import __version__
 from tacticli.errors import InputError, StoreError
-from tacticli.records import Stream, Trial, dumps
+from tacticli.records import BIOTAC_CHANNELS, Stream, Trial, dumps
 from tacticli.store import schemas
 
 CHUNK_SIZE = 256 * 1024
@@ -88,6 +88,7 @@ class SessionWriter:
         )
         self._open: dict[str, Any] | None = None
         self._counts: dict[str, int] = {}
+        self._partial: dict[str, list[str]] = {}
         self._seq = 0
         self.n_trials = 0
         self._closed = False
@@ -128,6 +129,7 @@ class SessionWriter:
         header = {"event": "start", **trial.header()}
         self._open = header
         self._counts = {}
+        self._partial = {}
         self._message(self._trial_channel, trial.start_ns, trial.start_ns, dumps(header).encode())
 
     def write_frame(
@@ -144,7 +146,21 @@ class SessionWriter:
         dev = t_ns if device_t_ns is None else device_t_ns
         msg = _encode(schema, stream, self._open["trial_id"], dev, fields)
         self._message(cid, t_ns, dev, msg)
+        if stream not in self._counts:
+            self._note_channels(stream, schema, fields)
         self._counts[stream] = self._counts.get(stream, 0) + 1
+
+    def _note_channels(self, stream: str, schema: str, fields: Mapping[str, Any]) -> None:
+        """A BioTac stream with only some channels (a BioTac SP log of electrodes only) says
+        which in the trial's end record, so readers do not mistake absent channels for zeros."""
+        if schema == "tacticli.BioTacFrame":
+            have = [c for c in BIOTAC_CHANNELS if c in fields]
+            if len(have) < len(BIOTAC_CHANNELS):
+                if not have:
+                    raise InputError(
+                        f"a BioTac frame needs one of {', '.join(BIOTAC_CHANNELS)}", field=stream
+                    )
+                self._partial[stream] = have
 
     def end_trial(
         self, end_ns: int | None = None, *, discarded: bool = False, complete: bool = True
@@ -160,6 +176,7 @@ class SessionWriter:
             "trial_id": self._open["trial_id"],
             "end_ns": end,
             "frames": dict(self._counts),
+            **({"channels": dict(self._partial)} if self._partial else {}),
             **({"discarded": True} if discarded else {}),
             **({} if complete else {"complete": False}),
         }
@@ -220,6 +237,8 @@ class SessionWriter:
             self._message(cids[k], t, dev, encoders[k](trial.trial_id, dev, i))
             end = max(end, t)
         self._counts = {name: len(s) for name, s in trial.streams.items()}
+        for name, st in trial.streams.items():
+            self._note_channels(name, topic_for(name)[1], st.fields)
         self.end_trial(end)
 
     def flush(self) -> None:
@@ -272,11 +291,11 @@ def _encode(schema: str, stream: str, trial_id: str, dev_ns: int, f: Mapping[str
             trial_id=trial_id,
             device_time_us=dev_us,
             finger=idx,
-            electrodes=_ints(f["electrodes"]),
-            pdc=int(f["pdc"]),
-            tac=int(f["tac"]),
-            tdc=int(f["tdc"]),
-            pac=_ints(f["pac"]),
+            electrodes=_ints(f.get("electrodes", [])),
+            pdc=int(f.get("pdc", 0)),
+            tac=int(f.get("tac", 0)),
+            tdc=int(f.get("tdc", 0)),
+            pac=_ints(f.get("pac", [])),
         ).SerializeToString()
     if schema == "tacticli.CySkinFrame":
         return schemas.CySkinFrame(
