@@ -16,6 +16,7 @@ Only files that read intact are cached, so a damaged file is re-examined on ever
 from __future__ import annotations
 
 import dataclasses
+import gc
 import hashlib
 import json
 import os
@@ -117,21 +118,29 @@ def _unpack(desc: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[Trial]:
     labels, metas = ([_str_dict(d) for d in desc[k]] for k in ("labels", "metas"))
     layouts = desc["layouts"]
     offsets = dict.fromkeys(arrays, 0)
+    # per layout, per stream: its arrays' keys, built once rather than once per trial
+    plans = [
+        [
+            (name, f"{name}|t_ns", f"{name}|device_t_ns", [(f, f"{name}|{f}") for f in fields])
+            for name, fields in layout
+        ]
+        for layout in layouts
+    ]
     trials = []
     for row in desc["rows"]:
         tid, sensor, obj, mi, oi, session, li, start, source, complete, ei, lay, counts = row
         streams = {}
-        for (name, fields), n in zip(layouts[lay], counts, strict=True):
-            a = offsets[f"{name}|t_ns"]
+        for (name, tk, dk, fks), n in zip(plans[lay], counts, strict=True):
+            a = offsets[tk]
             b = a + n
-            for key in (f"{name}|t_ns", f"{name}|device_t_ns", *(f"{name}|{f}" for f in fields)):
-                if offsets[key] != a or b > len(arrays[key]):
+            for key in (tk, dk, *(k for _, k in fks)):
+                if offsets[key] != a:
                     raise ValueError("stream lengths do not add up")
                 offsets[key] = b
             streams[name] = Stream(
-                t_ns=arrays[f"{name}|t_ns"][a:b],
-                device_t_ns=arrays[f"{name}|device_t_ns"][a:b],
-                fields={f: arrays[f"{name}|{f}"][a:b] for f in fields},
+                t_ns=arrays[tk][a:b],
+                device_t_ns=arrays[dk][a:b],
+                fields={f: arrays[k][a:b] for f, k in fks},
             )
         trials.append(
             Trial(
@@ -149,8 +158,9 @@ def _unpack(desc: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[Trial]:
                 meta=metas[ei],
             )
         )
+    # every slice ended inside its array: offsets only grew, so checking the ends suffices
     if any(offsets[k] != len(v) for k, v in arrays.items()):
-        raise ValueError("arrays hold frames no trial claims")
+        raise ValueError("stream lengths do not add up to the arrays")
     return trials
 
 
@@ -217,7 +227,14 @@ def _load(cp: Path, source: dict[str, Any]) -> tuple[ReadReport, list[Trial]]:
         ).reshape(shape)
     known = {f.name for f in dataclasses.fields(ReadReport)}
     report = ReadReport(**{k: v for k, v in meta["report"].items() if k in known})
-    return report, _unpack(meta["trials"], arrays)
+    # thousands of small objects and no cycles: the collector's passes would be most of it
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return report, _unpack(meta["trials"], arrays)
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _read_file(f: Path, root: Path | None, reports: list[ReadReport] | None) -> list[Trial]:
