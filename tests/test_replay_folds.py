@@ -152,3 +152,35 @@ def phac_features_rich(datasets):
 
     trials = list(read_phac(datasets / "phac2-hold"))
     return BioTacFeatures(features="rich").fit_transform(trials)
+
+
+def test_trials_refit_the_encoder_on_each_folds_training_trials(tmp_path):
+    from tacticli.encode import PairPCA
+    from tacticli.encode.base import rows_of
+    from tacticli.store import write_session
+    from tests.encode.conftest import cyskin_trials
+
+    fits: list[set[str]] = []
+
+    class Spy(PairPCA):
+        def fit(self, data, y=None):
+            fits.append(set(rows_of(data).trial_id))
+            return super().fit(data, y)
+
+    trials = cyskin_trials(np.random.default_rng(0), n=20)  # 4 objects x 5 trials, one pair
+    res = replay_identify_folds(trials, policies=["bayes"], n_seeds=1, folds=5, encoder=Spy())
+    every = {t.trial_id for t in trials}
+    folds = fits[1:]  # the first fit only lays out the rows; its X is never used
+    assert len(folds) == 5
+    for run in res.runs:
+        test = {trials[r].trial_id for p in run.presentations for r in p.rows}
+        assert not test & folds[run.fold] and folds[run.fold] | test <= every
+        assert len(folds[run.fold]) == 16  # 4 of each object's 5 trials
+    assert res.summary[0]["accuracy"] > 0.9
+    write_session(tmp_path / "c.mcap", trials)
+    args = ["replay", "identify", str(tmp_path / "c.mcap"), "--policy", "bayes", "--seeds", "1"]
+    r = CliRunner().invoke(cli, [*args, "--folds", "5", "--encoder", "pca", "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["summary"][0]["accuracy"] > 0.9
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 2 and "give --folds K and --encoder" in r.output

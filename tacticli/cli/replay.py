@@ -12,6 +12,7 @@ import click
 
 from tacticli.beliefs import COVARIANCES, DENSITIES
 from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.cli.encode import is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
@@ -356,7 +357,15 @@ def coopt(
 
 
 @replay.command()
-@click.argument("table", type=click.Path(dir_okay=False))
+@click.argument("table", type=click.Path(exists=True))
+@click.option(
+    "--encoder",
+    type=click.Choice(["pca", "lda", "standard", "biotac"]),
+    default=None,
+    help="With trials (MCAP file or folder) and --folds: encode, fitted on each fold's "
+    "training trials.",
+)
+@click.option("--components", default=2, show_default=True, help="PCA components (--encoder pca).")
 @click.option(
     "--policy",
     "policies",
@@ -452,6 +461,8 @@ def coopt(
 @viz_options
 def identify(
     table: str,
+    encoder: str | None,
+    components: int,
     policies: tuple[str, ...],
     train_session: str | None,
     correct_session: str | None,
@@ -497,8 +508,28 @@ def identify(
     _check_output(output)
     check_settings(jobs, backend, scheduler)
     policies = policies or ("bayes", "random", "fixed")
-    features = read_table(table)
-    _check_protocol(features, train_session, test_session, correct_session, folds)
+    trials, enc = None, None
+    if is_table(table):
+        if encoder is not None:
+            raise InputError("a features table is already encoded", field="--encoder")
+        features = read_table(table)
+    else:
+        if encoder is None or folds is None:
+            raise InputError(
+                "trials (MCAP) are replayed by k-fold with an encoder fitted in each fold: give "
+                "--folds K and --encoder (or a features table)",
+                path=table,
+                field="--encoder" if encoder is None else "--folds",
+            )
+        from tacticli.cli.evaluate import _encoder
+
+        trials = load_input(table, {})
+        enc = _encoder(encoder, components, task or "object", "first")
+        features = None
+    if features is not None:
+        _check_protocol(features, train_session, test_session, correct_session, folds)
+    elif train_session or test_session or correct_session:
+        raise InputError("--folds pools the sessions: give sessions or --folds", field="--folds")
     common = {
         "policies": policies,
         "n_seeds": seeds,
@@ -508,7 +539,9 @@ def identify(
         "n_info_samples": info_samples,
     }
     # the data is checked before the progress bar opens: an error is then one line
-    if folds is not None:
+    if trials is not None:
+        data = trials
+    elif folds is not None:
         data = pooled_identify(features, task=task, covariance=covariance, density=density)
     else:
         sessions = [train_session, test_session, *([correct_session] if correct_session else [])]
@@ -523,6 +556,10 @@ def identify(
                 folds=folds,
                 n_train=n_train,
                 test_presentations=test_presentations,
+                encoder=enc,
+                task=task,
+                covariance=covariance,
+                density=density,
                 runner=run,
                 **common,
             )

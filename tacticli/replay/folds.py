@@ -19,10 +19,11 @@ Protocol, ``K`` folds:
   confusion matrix and the calibration (wrong-claim rate at the threshold with its Wilson
   interval, ECE, Brier score) over all presentations.
 
-The input is a features table, so its encoding is fixed: BioTac features learn nothing from the
+Encoding. With a features table the encoding is fixed: BioTac features learn nothing from the
 trials and are sound; an encoder fitted on all trials has seen the test folds (PCA mildly; an LDA
-of the same task leaks the labels). :func:`tacticli.evaluate.kfold_accuracy` refits the encoder
-inside each fold when given trials.
+of the same task leaks the labels). With trials and an unfitted ``encoder`` the encoder is cloned
+and fitted on each fold's training trials only, then encodes every trial for that fold's replays
+(frames are extracted once; an encoder that learns nothing, BioTac's, is applied once).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable
+from tacticli.records import Trial
 from tacticli.replay.common import Runner, sequential, spawn_seeds
 from tacticli.replay.identify import (
     IDENTIFY_POLICIES,
@@ -98,6 +100,30 @@ def fold_data(data: IdentifyData, fold: np.ndarray, f: int) -> IdentifyData:
     return replace(data, rows=rows, sessions=(TRAIN, TEST))
 
 
+def _encoded(trials: Any, encoder: Any, task: str | None) -> tuple[FeatureTable, Any]:
+    """(a table of every trial, for the layout; ``refit(train_mask) -> X`` of a fold's encoder)
+    for trials and an unfitted encoder; ``refit`` None when the encoder learns nothing."""
+    from sklearn.base import clone
+
+    trials = list(trials)
+    if not trials or not all(isinstance(t, Trial) for t in trials):
+        raise InputError("an encoder needs trials (an MCAP file or folder)", field="encoder")
+    prepared = clone(encoder).prepare(trials) if hasattr(encoder, "prepare") else trials
+    if isinstance(prepared, FeatureTable):  # learns nothing: one encoding serves every fold
+        return prepared, None
+    table = clone(encoder).fit(prepared).transform(prepared)  # the layout only; X is per fold
+    labels = table.object if task is None else table.y_for(task)
+    kept = np.flatnonzero([bool(v) for v in labels])  # the rows prepare_identify keeps
+
+    def refit(train: np.ndarray) -> np.ndarray:
+        enc = clone(encoder)
+        take = prepared.take if hasattr(prepared, "take") else (lambda i: [prepared[j] for j in i])
+        enc.fit(take(kept[train]))
+        return enc.transform(prepared).X[kept]
+
+    return table, refit
+
+
 def _fold_task(
     data: IdentifyData,
     policy: str,
@@ -122,6 +148,7 @@ def replay_identify_folds(
     density: str = "gaussian",
     n_train: int | None = None,
     test_presentations: int | None = None,
+    encoder: Any | None = None,
     runner: Runner | None = None,
     **options: Any,
 ) -> IdentifyResult:
@@ -137,6 +164,9 @@ def replay_identify_folds(
         if options.get(key) is not None:
             raise InputError("k-fold replays pool the sessions: give sessions or folds", field=key)
         options.pop(key, None)
+    refit = None
+    if encoder is not None:
+        table, refit = _encoded(table, encoder, task)
     data = (
         table
         if isinstance(table, IdentifyData)
@@ -147,6 +177,8 @@ def replay_identify_folds(
     tasks = []
     for f in range(folds):
         d = fold_data(data, fold, f)
+        if refit is not None:
+            d = replace(d, X=refit(fold != f))
         per = min(len(r) for (s, _, _), r in d.rows.items() if s == TEST)
         most = max(len(r) for (s, _, _), r in d.rows.items() if s == TRAIN)
         opts = {
