@@ -31,6 +31,13 @@ class StoreError(TacticliError):
     exit_code = 3
 
 
+class OutputError(TacticliError):
+    """An output file could not be written (disk full, no permission, not a folder)."""
+
+    exit_code = 5
+    reason = ""  # the message without the path
+
+
 class DamagedFileError(StoreError):
     """Part of an MCAP file could not be read; ``report`` says what survived."""
 

@@ -23,6 +23,7 @@ beside the file (``xu.features.csv`` -> ``xu.features.encoder.json``).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import re
@@ -34,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.errors import FormatError, InputError
+from tacticli.fileio import atomic_output, write_pair
 from tacticli.records import NO_MORPHOLOGY, pair_id, split_pair
 
 META_COLUMNS = (
@@ -282,9 +284,25 @@ def _read_csv(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
             data = json.loads(side.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
             raise FormatError(f"not JSON ({exc})", path=side) from exc
+        _check_pinned(p, data, len(rows))
         meta = {k: data[k] for k in ("encoder", "feature_names") if k in data}
         meta = {ENCODER_KEY if k == "encoder" else NAMES_KEY: v for k, v in meta.items()}
     return columns, meta
+
+
+def _check_pinned(p: Path, side: dict[str, Any], n_rows: int) -> None:
+    """A CSV written by tacticli carries its row count and hash in the sidecar."""
+    if "rows" in side and side["rows"] != n_rows:
+        raise FormatError(
+            f"has {n_rows} rows, its sidecar {sidecar_path(p).name} says {side['rows']}: "
+            "the file is cut short or was replaced without its sidecar",
+            path=p,
+        )
+    if "rows" in side:
+        with open(p, "rb") as fh:
+            fh.seek(max(0, p.stat().st_size - 1))
+            if fh.read(1) not in (b"\n", b""):
+                raise FormatError("is cut short (its last row does not end)", path=p)
 
 
 def _from_columns(columns: dict[str, list[Any]], meta: dict[str, Any], p: Path) -> FeatureTable:
@@ -470,26 +488,23 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         meta = {NAMES_KEY: json.dumps(names)}
         if table.encoder is not None:
             meta[ENCODER_KEY] = json.dumps(table.encoder)
-        pq.write_table(pa.table(arrays).replace_schema_metadata(meta), p)
+        with atomic_output(p, binary=True) as fh:
+            pq.write_table(pa.table(arrays).replace_schema_metadata(meta), fh)
     else:
-        with open(p, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(list(cols))
-            for row in zip(*cols.values(), strict=True):
-                w.writerow(
-                    [
-                        ""
-                        if isinstance(v, float) and np.isnan(v)
-                        else (repr(v) if isinstance(v, float) else v)
-                        for v in row
-                    ]
-                )
-        side = sidecar_path(p)
-        if table.encoder is not None or names:
-            side.write_text(
-                json.dumps({"encoder": table.encoder, "feature_names": names}, indent=1),
-                encoding="utf-8",
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(list(cols))
+        for row in zip(*cols.values(), strict=True):
+            w.writerow(
+                [
+                    ""
+                    if isinstance(v, float) and np.isnan(v)
+                    else (repr(v) if isinstance(v, float) else v)
+                    for v in row
+                ]
             )
-        elif side.exists():
-            side.unlink()  # a stale sidecar would attach another encoder to this table
+        data = buf.getvalue().encode("utf-8")
+        # the sidecar pins the CSV's row count: a cut CSV is refused on reading
+        side_doc = {"encoder": table.encoder, "feature_names": names, "rows": len(table.trial_id)}
+        write_pair([(sidecar_path(p), json.dumps(side_doc, indent=1).encode()), (p, data)])
     return p

@@ -56,14 +56,28 @@ def test_round_trip_keeps_values_labels_names_and_encoder(tmp_path, ext):
         assert json.loads(pq.read_schema(path).metadata[ENCODER_KEY.encode()]) == enc
 
 
-def test_csv_without_encoder_removes_a_stale_sidecar(tmp_path):
+def test_csv_without_encoder_replaces_a_stale_sidecar(tmp_path):
     path = tmp_path / "x.csv"
     write_table(_table({"kind": "pca", "pairs": {}}), path)
-    assert sidecar_path(path).exists()
+    assert json.loads(sidecar_path(path).read_text())["encoder"] == {"kind": "pca", "pairs": {}}
     t = _table()
     write_table(FeatureTable(**{**t.__dict__, "feature_names": {}}), path)
-    assert not sidecar_path(path).exists()
+    # the sidecar now only pins the row count: no stale encoder is attached
+    assert json.loads(sidecar_path(path).read_text())["encoder"] is None
     assert read_table(path).encoder is None
+
+
+def test_a_cut_csv_is_refused(tmp_path):
+    """A CSV cut short (a full disk, a killed copy) is an error, not a smaller table."""
+    path = tmp_path / "x.csv"
+    write_table(_table(), path)
+    data = path.read_bytes()
+    path.write_bytes(data[: data.rindex(b"\n", 0, len(data) - 1) + 1])  # one row fewer
+    with pytest.raises(FormatError, match="rows, its sidecar"):
+        read_table(path)
+    path.write_bytes(data[:-3])  # the last value cut
+    with pytest.raises(FormatError, match="cut short"):
+        read_table(path)
 
 
 def test_hand_written_minimal_csv(tmp_path):

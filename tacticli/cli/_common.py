@@ -1,4 +1,4 @@
-"""Helpers shared by the command modules: output tables, --json, progress bars."""
+"""Helpers shared by the command modules: output tables, --json, progress bars, ``-o`` files."""
 
 from __future__ import annotations
 
@@ -10,6 +10,26 @@ import click
 import numpy as np
 
 from tacticli.tables import format_table
+
+
+class OutputFile(click.Path):
+    """An ``-o`` file checked before any work (:func:`tacticli.fileio.check_output`): a folder,
+    or a file where a folder should be, is a one-line error, not a traceback after the work."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(dir_okay=False, **kwargs)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        from tacticli.errors import InputError
+        from tacticli.fileio import check_output
+
+        value = super().convert(value, param, ctx)
+        try:
+            check_output(value, create=False)
+        except InputError as exc:
+            self.fail(str(exc), param, ctx)
+        return value
+
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
 from tacticli.cli.serial import serial
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
@@ -95,7 +95,7 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 
 
 @sim.command("cyskin")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file.")
+@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file.")
 @click.option(
     "--objects", default="scimeca2020", show_default=True, help="Object set or YAML file."
 )

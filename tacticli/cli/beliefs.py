@@ -16,7 +16,7 @@ from tacticli.beliefs import (
     read_prior,
     write_beliefs,
 )
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
 from tacticli.cli.encode import (
     encode_with,
     filter_options,
@@ -58,7 +58,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "-o",
     "--output",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=OutputFile(),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option("--covariance", type=click.Choice(COVARIANCES), default="full", show_default=True)

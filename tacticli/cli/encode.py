@@ -9,7 +9,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, read_table, write_table
@@ -74,7 +74,7 @@ def common_options(f: Callable) -> Callable:
         "-o",
         "--output",
         required=True,
-        type=click.Path(dir_okay=False),
+        type=OutputFile(),
         help="Features table to write (.parquet or .csv).",
     )(f)
     f = filter_options(f)

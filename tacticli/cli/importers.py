@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.importers import ImportSummary
 
@@ -63,7 +63,7 @@ def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
 @import_group.command("phac")
 @click.argument("src", type=click.Path(path_type=Path))
 @click.option(
-    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+    "-o", "--output", required=True, type=OutputFile(path_type=Path), help="A .mcap file."
 )
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
@@ -82,7 +82,7 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @import_group.command("csv")
 @click.argument("pattern")
 @click.option(
-    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+    "-o", "--output", required=True, type=OutputFile(path_type=Path), help="A .mcap file."
 )
 @click.option("--sensor", required=True, type=click.Choice(["biotac", "cyskin"]))
 @click.option(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -10,10 +11,11 @@ from typing import Any
 import click
 
 from tacticli.beliefs import COVARIANCES, DENSITIES
-from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress, to_json
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
+from tacticli.fileio import write_pair
 from tacticli.parallel import BACKENDS, check_settings, runner
 from tacticli.replay import (
     COOPT_POLICIES,
@@ -73,7 +75,7 @@ def _output_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "-o",
         "--output",
-        type=click.Path(dir_okay=False),
+        type=OutputFile(),
         default=None,
         help="Results file (.json); the long table goes beside it.",
     )(f)
@@ -99,18 +101,22 @@ def _write(
     out.parent.mkdir(parents=True, exist_ok=True)
     side = _side_table(out, kind, fmt)
     payload = {**payload, "table": side.name}
-    out.write_text(to_json(jsonable(payload)) + "\n", encoding="utf-8")
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        pq.write_table(pa.Table.from_pylist(list(rows)), side)
+        sink = pa.BufferOutputStream()
+        pq.write_table(pa.Table.from_pylist(list(rows)), sink)
+        table = sink.getvalue().to_pybytes()
     else:
-        with open(side, "w", newline="", encoding="utf-8") as fh:
-            if rows:
-                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(rows)
+        buf = io.StringIO(newline="")
+        if rows:
+            w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        table = buf.getvalue().encode("utf-8")
+    # both atomically, the results file last: it names the table
+    write_pair([(side, table), (out, (to_json(jsonable(payload)) + "\n").encode("utf-8"))])
     return [out, side]
 
 

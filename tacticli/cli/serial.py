@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
 from tacticli.errors import InputError
 from tacticli.records import Morphology, Movement
 
@@ -49,9 +49,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.argument("port")
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), help="Sensor of the session.")
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write."
-)
+@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file to write.")
 @click.option("--session", help="Session label (default: today's date, or the plan's).")
 @click.option("--object", "obj", help="Object of every trial (without --plan).")
 @click.option("--movement", help="Movement id of every trial (without --plan).")

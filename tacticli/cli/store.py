@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.store import recover as recover_file
 from tacticli.store import validate as validate_files
@@ -24,7 +24,8 @@ def _report_line(r: ReadReport) -> str:
     lost = len(r.trials_incomplete)
     return (
         f"{r.path}: DAMAGED — {r.trials_ok} intact trials, {lost} incomplete, "
-        f"{r.chunks_damaged} damaged chunks, {r.bytes_unreadable} of {r.bytes_total} bytes "
+        f"{r.spans_damaged} damaged spans ({r.chunks_damaged} chunks lost), "
+        f"{r.bytes_unreadable} of {r.bytes_total} bytes "
         f"unreadable, {r.frames_orphaned} frames outside any trial; " + "; ".join(r.problems[:3])
     )
 
@@ -97,7 +98,7 @@ def validate(path: str, as_json: bool) -> None:
 
 @click.command()
 @click.argument("path", type=click.Path())
-@click.option("-o", "--output", required=True, type=click.Path(), help="The finished file.")
+@click.option("-o", "--output", required=True, type=OutputFile(), help="The finished file.")
 @json_option
 def recover(path: str, output: str, as_json: bool) -> None:
     """Rewrite every intact trial of an unfinished or damaged file into a finished one.

@@ -28,6 +28,8 @@ from typing import Any
 
 import click
 
+from tacticli.cli._common import OutputFile
+
 
 @dataclass(frozen=True)
 class VizTarget:
@@ -87,7 +89,7 @@ def viz_options(f: Callable[..., Any]) -> Callable[..., Any]:
     wrapper = click.option(
         "--rrd",
         metavar="PATH",
-        type=click.Path(dir_okay=False),
+        type=OutputFile(),
         default=None,
         help="Save results as a Rerun file.",
     )(wrapper)

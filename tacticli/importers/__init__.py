@@ -125,16 +125,9 @@ def write_counted(
             s.add(t)
             yield t
 
-    # Written beside the target and renamed at the end: a failed import leaves no file that
-    # looks like a finished session.
-    final = Path(path)
-    tmp = final.with_name(final.name + ".partial")
-    try:
-        write_session(tmp, counted(), metadata=metadata)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    os.replace(tmp, final)
+    # write_session writes beside the target under a unique name and renames at the end: a
+    # failed import leaves no file that looks like a finished session, and the previous one
+    write_session(path, counted(), metadata=metadata)
     summary.sessions.extend(per_session.values())
 
 

@@ -33,11 +33,9 @@ from tacticli.store.writer import CHANNEL_METADATA, SESSION_METADATA, TRIAL_TOPI
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
-_KNOWN_OPS = set(range(1, 0x10))
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")
-_MAX_RECORD = 1 << 31
 
 
 @dataclass
@@ -47,7 +45,8 @@ class ReadReport:
     path: str = ""
     finished: bool = False
     chunks_ok: int = 0
-    chunks_damaged: int = 0
+    chunks_damaged: int = 0  # chunks whose content could not be read
+    spans_damaged: int = 0  # every damaged region: chunks, records, lengths, unreadable bytes
     bytes_total: int = 0
     bytes_unreadable: int = 0
     trials_ok: int = 0
@@ -64,6 +63,7 @@ class ReadReport:
         return (
             self.finished
             and not self.chunks_damaged
+            and not self.spans_damaged
             and not self.trials_incomplete
             and not self.bytes_unreadable
             and not self.frames_orphaned
@@ -76,6 +76,7 @@ class ReadReport:
             "finished": self.finished,
             "chunks_ok": self.chunks_ok,
             "chunks_damaged": self.chunks_damaged,
+            "spans_damaged": self.spans_damaged,
             "bytes_total": self.bytes_total,
             "bytes_unreadable": self.bytes_unreadable,
             "trials_ok": self.trials_ok,
@@ -128,74 +129,188 @@ def _iter_inner(data: bytes) -> Iterator[tuple[int, memoryview]]:
         off += length
 
 
+# Each record's fields in order (MCAP spec): Q/I/H/B fixed-width integers, ``s`` a u32-prefixed
+# string, map or array, ``S`` u64-prefixed bytes. What they add up to is the record's length.
+_LAYOUT = {
+    0x01: "ss",  # Header
+    0x02: "QQI",  # Footer
+    0x03: "Hsss",  # Schema
+    0x04: "HHsss",  # Channel
+    0x06: "QQQIsS",  # Chunk
+    0x07: "Hs",  # MessageIndex
+    0x08: "QQQQsQsQQ",  # ChunkIndex
+    0x09: "QQssSI",  # Attachment
+    0x0A: "QQQQQss",  # AttachmentIndex
+    0x0B: "QHIIIIQQs",  # Statistics
+    0x0C: "ss",  # Metadata
+    0x0D: "QQs",  # MetadataIndex
+    0x0E: "BQQ",  # SummaryOffset
+    0x0F: "I",  # DataEnd
+}
+_WIDTH = {"Q": 8, "I": 4, "H": 2, "B": 1}
+_SYNC_OPS = np.array(sorted(_LAYOUT), np.uint8)
+
+
 class _FileScan:
-    """Walks top-level records; on a bad record, resynchronises at the next valid chunk."""
+    """Walks top-level records, trusting no length.
+
+    A record is accepted when its declared length equals the length its own fields add up to.
+    When they disagree and the fields lead to the start of another record, the length was
+    damaged and the record is read with the length its fields give. Otherwise the record is
+    damaged: it is skipped when its declared length leads to another record, else the reader
+    resynchronises at the next offset where a record's fields and length agree. Every such span
+    is counted in ``ReadReport.spans_damaged``.
+    """
 
     def __init__(self, buf: memoryview, report: ReadReport):
         self.buf = buf
         self.report = report
 
-    def _plausible(self, off: int) -> bool:
-        buf = self.buf
-        if off + 9 > len(buf):
-            return False
-        op, length = _REC.unpack_from(buf, off)
-        return op in _KNOWN_OPS and length < _MAX_RECORD and off + 9 + length <= len(buf)
+    def _implied(self, off: int) -> int | None:
+        """The length the fields of the record at ``off`` add up to; None if they run past the
+        file or the opcode is unknown. Reads only the record's length prefixes."""
+        buf, n = self.buf, len(self.buf)
+        if off + 9 > n:
+            return None
+        layout = _LAYOUT.get(buf[off])
+        if layout is None:
+            return None
+        pos = start = off + 9
+        for f in layout:
+            if f == "s":
+                if pos + 4 > n:
+                    return None
+                pos += 4 + int.from_bytes(buf[pos : pos + 4], "little")
+            elif f == "S":
+                if pos + 8 > n:
+                    return None
+                pos += 8 + int.from_bytes(buf[pos : pos + 8], "little")
+            else:
+                pos += _WIDTH[f]
+            if pos > n:
+                return None
+        return pos - start
+
+    def _declared(self, off: int) -> int:
+        return int.from_bytes(self.buf[off + 1 : off + 9], "little")
+
+    def _starts_record(self, off: int) -> bool:
+        """Whether a record whose fields and length agree starts at ``off`` (or the file ends)."""
+        if off == len(self.buf):
+            return True
+        implied = self._implied(off)
+        return implied is not None and implied == self._declared(off)
 
     def _resync(self, off: int) -> int:
-        """Offset of the next chunk record that decodes, else len(buf)."""
-        buf, pos = self.buf, off + 1
-        raw = buf.obj  # mmap or bytes: both search without copying
-        while True:
-            pos = raw.find(b"\x06", pos)
-            if pos < 0 or pos + 9 > len(buf):
-                return len(buf)
-            if self._plausible(pos):
-                _, length = _REC.unpack_from(buf, pos)
-                try:
-                    _parse_chunk(buf[pos + 9 : pos + 9 + length])
-                    return pos
-                except (ValueError, struct.error, UnicodeDecodeError):
-                    pass
-            pos += 1
+        """Offset of the next record after ``off`` whose fields and length agree, else len(buf)."""
+        buf, n = self.buf, len(self.buf)
+        lo = off + 1
+        while lo + 9 <= n:
+            hi = min(n - 8, lo + (1 << 20))
+            window = np.frombuffer(buf[lo : hi + 8], np.uint8)
+            cand = np.flatnonzero(np.isin(window[: hi - lo], _SYNC_OPS))
+            # a length that fits the file has zero high bytes: cheap to test for every candidate
+            top = window[cand[:, None] + np.arange(5, 9)]
+            cand = cand[~top.any(axis=1)]
+            for c in cand.tolist():
+                if self._starts_record(lo + c):
+                    return lo + c
+            lo = hi
+        return n
+
+    def _damaged(self, start: int, end: int, what: str, *, chunk: bool = False) -> None:
+        rep = self.report
+        rep.spans_damaged += 1
+        rep.bytes_unreadable += end - start
+        rep.chunks_damaged += int(chunk)
+        rep.problems.append(f"{what} at bytes {start}..{end}")
 
     def records(self) -> Iterator[tuple[int, Any]]:
         """Yields (opcode, payload): chunks as decompressed bytes, others as raw content."""
         buf, rep = self.buf, self.report
-        if bytes(buf[:8]) != MAGIC:
-            raise FormatError("not an MCAP file (bad magic)", path=rep.path)
+        n = len(buf)
         off = 8
-        while off < len(buf):
-            if not self._plausible(off):
-                nxt = self._resync(off)
-                rep.bytes_unreadable += nxt - off
-                if nxt < len(buf) or not rep.problems or "cut" not in rep.problems[-1]:
+        if bytes(buf[:8]) != MAGIC:
+            # a damaged magic before an intact Header record is one damaged span, not a lost file
+            if n < 17 or buf[8] != OP_HEADER or not self._starts_record(8):
+                raise FormatError("not an MCAP file (bad magic)", path=rep.path)
+            self._damaged(0, 8, "damaged magic")
+        while off < n:
+            if off + 9 > n:
+                self._cut(off)
+                return
+            op, length = buf[off], self._declared(off)
+            implied = self._implied(off)
+            if implied is not None and implied != length:
+                if self._starts_record(off + 9 + implied):
+                    rep.spans_damaged += 1
                     rep.problems.append(
-                        f"unreadable bytes {off}..{nxt}"
-                        + (" (file cut short)" if nxt >= len(buf) else "")
+                        f"record length at byte {off} damaged (says {length}, "
+                        f"its fields {implied}); read by its fields"
                     )
+                    length = implied
+                else:
+                    implied = None
+            if implied is None:
+                end = off + 9 + length
+                if op in _LAYOUT and end <= n and self._starts_record(end):
+                    self._damaged(off, end, f"damaged record (opcode {op})", chunk=op == OP_CHUNK)
+                    off = end
+                    continue
+                nxt = self._resync(off)
+                if nxt >= n and (op in _LAYOUT or off + 9 > n):
+                    self._cut(off)
+                    return
+                self._damaged(off, nxt, "unreadable bytes")
                 off = nxt
                 continue
-            op, length = _REC.unpack_from(buf, off)
             content = buf[off + 9 : off + 9 + length]
             if op == OP_CHUNK:
                 try:
                     data = _parse_chunk(content)
                 except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                    rep.chunks_damaged += 1
-                    rep.bytes_unreadable += 9 + length
-                    rep.problems.append(f"damaged chunk at byte {off}: {exc}")
+                    del content
+                    self._damaged(off, off + 9 + length, f"damaged chunk ({exc})", chunk=True)
                 else:
                     rep.chunks_ok += 1
+                    del content
                     yield op, data
             elif op == OP_FOOTER:
-                rep.finished = bytes(buf[-8:]) == MAGIC
+                del content
+                rep.finished = bytes(buf[-8:]) == MAGIC and off + 9 + length + 8 == n
+                self._check_crc(*self._summary_crc(off), "summary section")
                 return
+            elif op == OP_DATA_END:
+                del content
+                (crc,) = struct.unpack_from("<I", buf, off + 9)
+                self._check_crc(0, off, crc, "data section")
+                yield op, b""
             else:
                 # a copy, so no view of the mapped file outlives the read
-                yield op, bytes(content)
-            del content
+                data = bytes(content)
+                del content
+                yield op, data
             off += 9 + length
+
+    def _summary_crc(self, footer: int) -> tuple[int, int, int]:
+        start, _offsets, crc = struct.unpack_from("<QQI", self.buf, footer + 9)
+        return (start, footer + 9 + 16, crc) if 0 < start < footer else (0, 0, 0)
+
+    def _check_crc(self, start: int, end: int, crc: int, what: str) -> None:
+        """A damaged byte the record structure cannot show (inside a metadata record, an
+        index, a chunk's time range) still breaks the section's CRC: one damaged span."""
+        if not crc or self.report.spans_damaged or zlib.crc32(self.buf[start:end]) == crc:
+            return
+        self.report.spans_damaged += 1
+        self.report.problems.append(
+            f"{what} CRC mismatch: a byte outside the trials' frames is damaged"
+        )
+
+    def _cut(self, off: int) -> None:
+        """The file ends inside the record at ``off``: cut short (a crash), not damaged."""
+        rep = self.report
+        rep.bytes_unreadable += len(self.buf) - off
+        rep.problems.append(f"unreadable bytes {off}..{len(self.buf)} (file cut short)")
 
 
 class _Assembler:
@@ -218,6 +333,7 @@ class _Assembler:
         self.pending: Trial | None = None
         self.skip = False
         self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
+        self.tag = b""  # how the open trial's frames begin (see _trial_tag)
 
     def schema(self, content: memoryview) -> None:
         s = Schema.read(ReadDataStream(BytesIO(bytes(content))))
@@ -244,7 +360,9 @@ class _Assembler:
         topic, _schema = ch
         if topic == TRIAL_TOPIC:
             return self._trial_event(json.loads(bytes(content[_MSG.size :])))
-        if self.open is None:
+        if self.open is None or content[_MSG.size : _MSG.size + len(self.tag)] != self.tag:
+            # every frame names its trial (protobuf field 1, serialised first): one whose trial
+            # is not the open one (its start was lost with a damaged chunk) belongs to no trial
             self.report.frames_orphaned += 1
             return []
         if not self.skip:
@@ -261,6 +379,7 @@ class _Assembler:
             if self.open is not None:
                 out += self._some(self._close(None))
             self.open = ev
+            self.tag = _trial_tag(str(ev.get("trial_id", "")))
             self.skip = not self.keep(ev)
             self.frames = {}
         elif kind == "end":
@@ -327,6 +446,19 @@ class _Assembler:
         if self.open is not None:
             out += self._some(self._close(None))
         return out
+
+
+def _trial_tag(trial_id: str) -> bytes:
+    """The first bytes of every frame of ``trial_id``: field 1 (``trial_id``), length-delimited."""
+    raw = trial_id.encode()
+    if not raw:
+        return b""  # proto3 omits an empty string
+    n, varint = len(raw), bytearray()
+    while n > 0x7F:
+        varint.append(n & 0x7F | 0x80)
+        n >>= 7
+    varint.append(n)
+    return b"\x0a" + bytes(varint) + raw
 
 
 def topic_stream(topic: str) -> str:
@@ -526,17 +658,24 @@ def validate(path: str | os.PathLike[str]) -> list[ReadReport]:
 
 
 def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> ReadReport:
-    """Rewrite every intact trial (and a cut last trial, flagged) into a finished file."""
+    """Rewrite every intact trial (and a cut last trial, flagged) into a finished file.
+
+    ``dst`` is replaced only by a finished file holding at least one trial: when nothing can be
+    recovered, or anything fails, it stays as it was.
+    """
     from tacticli.store.writer import SessionWriter
 
+    if not Path(src).is_file():
+        raise InputError("no such file", path=src)
     if Path(src).resolve() == Path(dst).resolve():
         raise InputError("recover writes a new file; give another output path", path=dst)
     rep = ReadReport()
     trials: Iterable[Trial] = iter_file(src, report=rep, partial=True)
     meta: dict[str, Any] = {"recovered_from": str(src)}
-    with SessionWriter(dst, metadata=meta) as w:
+    with SessionWriter(dst, metadata=meta, on_error="discard") as w:
         for t in trials:
             w.write_trial(t)
-    if not rep.trials_ok and not rep.frames_ok:
-        raise StoreError("nothing could be recovered", path=src)
+        if not w.n_trials:
+            # raised inside the writer: its partial file is removed and dst is not touched
+            raise StoreError("nothing could be recovered", path=src)
     return rep

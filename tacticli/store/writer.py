@@ -7,6 +7,7 @@ streaming ``SessionWriter.begin_trial / write_frame / end_trial`` for live acqui
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -19,7 +20,8 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from tacticli import __version__
-from tacticli.errors import InputError, StoreError
+from tacticli.errors import InputError, OutputError, StoreError
+from tacticli.fileio import TempFile, check_output, output_error
 from tacticli.records import Stream, Trial, dumps
 from tacticli.store import schemas
 
@@ -48,10 +50,42 @@ def _index_of(stream: str) -> int:
     return int(digits) if digits else 0
 
 
+class _Output:
+    """The MCAP writer's file: an ``OSError`` (disk full, I/O error) becomes a one-line
+    ``OutputError`` naming the file the user asked for."""
+
+    def __init__(self, tmp: TempFile, target: Path):
+        self.tmp, self.target = tmp, target
+        self.raw: BinaryIO = open(tmp.fd, "wb")  # noqa: SIM115 - closed by commit or discard
+
+    def write(self, data: bytes) -> int:
+        try:
+            return self.raw.write(data)
+        except OSError as exc:
+            raise output_error(exc, self.target) from None
+
+    def tell(self) -> int:
+        return self.raw.tell()
+
+    def flush(self) -> None:
+        try:
+            self.raw.flush()
+            os.fsync(self.raw.fileno())
+        except OSError as exc:
+            raise output_error(exc, self.target) from None
+
+
 class SessionWriter:
     """Writes one MCAP file of trials; use as a context manager.
 
     ``metadata`` goes into the ``tacticli.session`` metadata record (sensor, rates, source, ...).
+
+    The file is written as ``<name>.<hex>.partial`` beside ``path`` (``partial_path``) and renamed
+    onto ``path`` only when finished, so ``path`` always holds a previous file or a finished new
+    one. After a crash the partial file is recoverable (``tacticli recover``). ``on_error`` says
+    what an exception inside the ``with`` block does: ``"finish"`` (live acquisition: what was
+    recorded, Ctrl-C included, is finished and renamed onto ``path``) or ``"discard"`` (a batch
+    job: the partial file is removed and ``path`` stays as it was).
     """
 
     def __init__(
@@ -60,14 +94,27 @@ class SessionWriter:
         *,
         metadata: Mapping[str, Any] | None = None,
         chunk_size: int = CHUNK_SIZE,
+        on_error: str = "finish",
     ) -> None:
-        self.path = Path(path)
-        if self.path.parent and not self.path.parent.exists():
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+        if on_error not in ("finish", "discard"):
+            raise ValueError(f"on_error must be 'finish' or 'discard', not {on_error!r}")
+        self.path = check_output(path)
+        self.on_error = on_error
         try:
-            self._fh: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+            self._tmp = TempFile(self.path, suffix=".partial")
         except OSError as exc:
-            raise StoreError(f"cannot write: {exc.strerror}", path=self.path) from exc
+            raise output_error(exc, self.path) from None
+        self.partial_path = Path(self._tmp.path)
+        self._fh = _Output(self._tmp, self.path)
+        self._closed = False
+        try:
+            self._start(metadata, chunk_size)
+        except BaseException:
+            self._closed = True
+            self._tmp.discard(self._fh.raw)
+            raise
+
+    def _start(self, metadata: Mapping[str, Any] | None, chunk_size: int) -> None:
         self._mcap = Writer(
             self._fh,
             chunk_size=chunk_size,
@@ -90,7 +137,6 @@ class SessionWriter:
         self._counts: dict[str, int] = {}
         self._seq = 0
         self.n_trials = 0
-        self._closed = False
 
     # -- channels -------------------------------------------------------------------------
     def _channel(self, topic: str, schema_encoding: str, schema_name: str, data: str = "") -> int:
@@ -214,23 +260,52 @@ class SessionWriter:
         """Close the open chunk and push it to disk (bounds what a crash can lose)."""
         self._mcap.flush()
         self._fh.flush()
-        os.fsync(self._fh.fileno())
 
     def close(self) -> None:
-        """Finish the file (summary, indexes, footer). An open trial is ended first."""
+        """Finish the file (summary, indexes, footer) and rename it onto ``path``. An open
+        trial is ended first. If that fails (disk full), a ``"discard"`` writer removes the
+        partial file; a ``"finish"`` one keeps it for ``tacticli recover`` and says so."""
         if self._closed:
             return
-        if self._open is not None:
-            self.end_trial()
-        self._mcap.finish()
-        self._fh.close()
         self._closed = True
+        try:
+            if self._open is not None:
+                self.end_trial()
+            self._mcap.finish()
+            self._tmp.commit(self._fh.raw)
+        except BaseException as exc:
+            if self.on_error == "discard":
+                self._tmp.discard(self._fh.raw)
+            else:
+                with contextlib.suppress(OSError):
+                    self._fh.raw.close()
+            if isinstance(exc, OSError):
+                exc = output_error(exc, self.path)
+            if not isinstance(exc, OutputError):
+                raise
+            if self.on_error == "finish":
+                exc = OutputError(
+                    f"{exc.reason}; what was recorded is in {self.partial_path} (tacticli recover)",
+                    path=self.path,
+                )
+            raise exc from None
 
     def abort(self) -> None:
-        """Stop without finishing: what was flushed stays readable through recovery."""
-        if not self._closed:
-            self._fh.close()
-            self._closed = True
+        """Stop without finishing. A ``"discard"`` writer removes its partial file. Otherwise
+        what was flushed stays readable through recovery: the unfinished file takes ``path``'s
+        name if nothing was there, and stays at ``partial_path`` rather than replace a file."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.on_error == "discard":
+            self._tmp.discard(self._fh.raw)
+            return
+        with contextlib.suppress(OSError):
+            self._fh.raw.close()
+        if not self.path.exists():
+            with contextlib.suppress(OSError):
+                os.link(self.partial_path, self.path)  # fails, not replaces, if one appeared
+                os.unlink(self.partial_path)
 
     def __enter__(self) -> SessionWriter:
         return self
@@ -241,8 +316,12 @@ class SessionWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        # Finish even on errors and Ctrl-C: every trial written so far must stay readable.
-        self.close()
+        if exc_type is not None and self.on_error == "discard":
+            self.abort()
+        else:
+            # live acquisition finishes even on errors and Ctrl-C: every trial recorded so far
+            # must stay readable
+            self.close()
 
 
 def _ints(v: Any) -> list[int]:
@@ -314,7 +393,7 @@ def write_session(
     metadata: Mapping[str, Any] | None = None,
 ) -> int:
     """Write trials into one MCAP file; returns the number of trials written."""
-    with SessionWriter(path, metadata=metadata) as w:
+    with SessionWriter(path, metadata=metadata, on_error="discard") as w:
         for trial in trials:
             w.write_trial(trial)
         return w.n_trials

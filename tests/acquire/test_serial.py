@@ -305,6 +305,12 @@ def _wait_for(pred, timeout: float = 30.0) -> None:
         time.sleep(0.1)
 
 
+def _recording(out):
+    """The file a live acquisition into ``out`` is writing (renamed onto ``out`` when done)."""
+    found = sorted(out.parent.glob(out.name + ".*.partial"))
+    return found[0] if found else None
+
+
 def test_killed_acquisition_leaves_a_file_that_recover_restores(tmp_path):
     trials = biotac_trials(n=3, frames=400, seed=5)
     src = tmp_path / "src.mcap"
@@ -359,9 +365,10 @@ def test_killed_acquisition_leaves_a_file_that_recover_restores(tmp_path):
         )
 
         def seen():
-            if not out.exists() or out.stat().st_size < 100:
+            rec = _recording(out)
+            if rec is None or rec.stat().st_size < 100:
                 return []
-            return list(iter_file(out, partial=True))
+            return list(iter_file(rec, partial=True))
 
         # Kill once the flushed part of the file shows trial 1 done and trial 2 under way.
         _wait_for(lambda: len(seen()) >= 2)
@@ -371,7 +378,10 @@ def test_killed_acquisition_leaves_a_file_that_recover_restores(tmp_path):
     finally:
         emu.terminate()
         emu.wait(10)
-    r = CliRunner().invoke(cli, ["recover", str(out), "-o", str(tmp_path / "fixed.mcap")])
+    # the killed recording is the partial file beside the target; the target was never touched
+    partial = _recording(out)
+    assert partial is not None and not out.exists()
+    r = CliRunner().invoke(cli, ["recover", str(partial), "-o", str(tmp_path / "fixed.mcap")])
     assert r.exit_code == 0, r.output
     fixed = read_trials(tmp_path / "fixed.mcap", partial=True)
     assert len(fixed) == len(before) >= 2
@@ -473,7 +483,7 @@ def test_ctrl_c_finishes_the_file(tmp_path):
              "--trials", "2", "--trigger", "event", "--no-status", "--json"],
             stdout=subprocess.PIPE, text=True,
         )  # fmt: skip
-        _wait_for(lambda: out.exists() and out.stat().st_size > 20_000)
+        _wait_for(lambda: (rec := _recording(out)) is not None and rec.stat().st_size > 20_000)
         reader.send_signal(signal.SIGINT)
         stdout, _ = reader.communicate(timeout=20)
     finally:

@@ -27,7 +27,7 @@ def flushed(
         for t in trials:
             w.write_trial(t)
             w.flush()
-            offsets.append(path.stat().st_size)
+            offsets.append(w.partial_path.stat().st_size)  # written there until finished
     return path.read_bytes(), offsets
 
 
