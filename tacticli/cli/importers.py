@@ -25,13 +25,14 @@ def _report(summary: ImportSummary, as_json: bool, viz: VizTarget, output: Path)
 
 @click.group("import")
 def import_group() -> None:
-    """Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV) into MCAP sessions.
+    """Import recordings made elsewhere (Scimeca HDF5, PHAC-2 .mat, CSV, ROS bags) into MCAP.
 
     \b
     tacticli import scimeca ../shared/datasets/scimeca2020/experiment_1 -o scimeca-exp1.mcap
     tacticli import phac ../shared/datasets/phac2-hold -o phac2-hold.mcap
     tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
         --labels '{object}/{object}_{trial}_bio.csv' -o slides.mcap
+    tacticli import rosbag shadow_run.bag -o run.mcap --object mug --movement grasp
     """
 
 
@@ -84,11 +85,28 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "-o", "--output", required=True, type=OutputFile(path_type=Path), help="A .mcap file."
 )
-@click.option("--sensor", required=True, type=click.Choice(["biotac", "cyskin"]))
+@click.option(
+    "--sensor",
+    required=True,
+    type=click.Choice(["biotac", "cyskin"]),
+    help="Sensor that wrote the logs (sets the expected columns).",
+)
 @click.option(
     "--labels",
     default=None,
-    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'.",
+    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'; {name:d} "
+    "matches digits, {name:a} letters ('{object}{trial:d}.csv').",
+)
+@click.option(
+    "--labels-regex",
+    default=None,
+    help="A Python regex with named groups as labels, e.g. '(?P<object>[a-z]+)(?P<trial>[0-9]+)'.",
+)
+@click.option(
+    "--labels-csv",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A mapping file: a 'file' column (path relative to it, or a file name), then labels.",
 )
 @click.option(
     "--columns",
@@ -104,9 +122,9 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--time-unit",
     type=click.Choice(["s", "ms", "us", "ns"]),
-    default="s",
-    show_default=True,
-    help="Unit of time columns named t/time/timestamp.",
+    default=None,
+    help="Unit of a time column named t/time/timestamp whose file does not say (t_ms, "
+    "'time (ms)' or a units row do); default s.",
 )
 @click.option(
     "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
@@ -122,12 +140,14 @@ def csv_(
     output: Path,
     sensor: str,
     labels: str | None,
+    labels_regex: str | None,
+    labels_csv: Path | None,
     columns: str | None,
     object_: str | None,
     movement: str | None,
     morphology: str | None,
     session: str | None,
-    time_unit: str,
+    time_unit: str | None,
     rate_hz: float | None,
     stream: str | None,
     delimiter: str | None,
@@ -135,6 +155,9 @@ def csv_(
     viz: VizTarget,
 ) -> None:
     """Per-trial CSV files matching a glob (quote it), labels parsed from their paths.
+
+    Any common dialect: , ; tab or | delimiters, a BOM, CRLF, # comments, quoted headers, a
+    units row, trailing delimiters, epoch timestamps with 9 decimals (kept exactly).
 
     \b
     tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
@@ -149,6 +172,8 @@ def csv_(
         progress=progress,
         sensor=sensor,
         labels=labels,
+        labels_regex=labels_regex,
+        labels_csv=labels_csv,
         columns=columns,
         object=object_,
         movement=movement,
@@ -159,4 +184,96 @@ def csv_(
         stream=stream,
         delimiter=delimiter,
     )
+    _report(summary, as_json, viz, output)
+
+
+@import_group.command("rosbag")
+@click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+)
+@click.option(
+    "--topic",
+    "topics",
+    multiple=True,
+    help="Read only this topic (repeatable; default: every topic of a known type).",
+)
+@click.option(
+    "--map",
+    "maps",
+    multiple=True,
+    help="TOPIC=STREAM[:ATTR[:UNIT]]: a generic numeric field as cyskin/<m> taxels or "
+    "robot/<name> displacement, e.g. '/skin=cyskin/0:data' (repeatable).",
+)
+@click.option("--object", "object_", default=None, help="Object of every trial (if no labels).")
+@click.option("--movement", default=None, help="Movement id of every trial (if no labels).")
+@click.option("--morphology", default=None, help="Morphology id (if no labels; default none).")
+@click.option("--session", default=None, help="Session name (default: each bag's name).")
+@click.option(
+    "--labels-from",
+    default=None,
+    help="A std_msgs/String topic whose JSON (or key=value,...) messages start trials.",
+)
+@click.option(
+    "--trial-gap",
+    type=click.FloatRange(min=0.0, min_open=True, max=3600.0),
+    default=None,
+    help="Split trials where no BioTac is in contact for this many seconds.",
+)
+@click.option(
+    "--contact-threshold",
+    type=click.FloatRange(min=0.0, min_open=True, max=4095.0),
+    default=10.0,
+    show_default=True,
+    help="PDC counts above baseline that mean contact (with --trial-gap).",
+)
+@json_option
+@viz_options
+def rosbag(
+    bags: tuple[Path, ...],
+    output: Path,
+    topics: tuple[str, ...],
+    maps: tuple[str, ...],
+    object_: str | None,
+    movement: str | None,
+    morphology: str | None,
+    session: str | None,
+    labels_from: str | None,
+    trial_gap: float | None,
+    contact_threshold: float,
+    as_json: bool,
+    viz: VizTarget,
+) -> None:
+    """ROS 1 .bag files or ROS 2 bag folders (sqlite3 or mcap): BioTacHand, BiotacAll
+    (Shadow hand, BioTac SP), JointState, and any numeric field with --map.
+
+    Unplugged fingers (constant or out-of-range values) are reported and left out.
+
+    \b
+    tacticli import rosbag shadow_run.bag -o run.mcap --topic /rh/tactile --object mug \\
+        --movement grasp
+    tacticli import rosbag rosbag2_dir/ -o run.mcap --labels-from /experiment/labels
+    """
+    from tacticli.importers.rosbag import TopicMap, import_rosbag
+
+    summary, report = import_rosbag(
+        bags,
+        output,
+        progress=progress,
+        topics=topics or None,
+        maps=[TopicMap.parse(m) for m in maps],
+        object=object_,
+        movement=movement,
+        morphology=morphology,
+        session=session,
+        labels_from=labels_from,
+        trial_gap_s=trial_gap,
+        contact_threshold=contact_threshold,
+    )
+    for line in report.warnings():
+        click.echo(f"warning: {line}", err=True)
+    if as_json:
+        viz.log("import", "tacticli.viz.raw:log_dataset", output)
+        echo_json({**summary.as_dict(), "topics": report.topics, "left_out": report.unplugged})
+        return
     _report(summary, as_json, viz, output)

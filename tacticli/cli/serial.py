@@ -68,6 +68,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     type=click.Choice(["duration", "contact", "event"]),
     default="duration",
     show_default=True,
+    help="When a trial starts: at once (duration), at contact onset, or on the rig's start event.",
 )
 @click.option(
     "--duration",
@@ -102,7 +103,12 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     "--trigger-sensor", type=int, help="Finger/module whose signal triggers (default: first seen)."
 )
 @click.option(
-    "--format", "fmt", type=click.Choice(["tsf", "csv"]), default="tsf", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(["tsf", "csv"]),
+    default="tsf",
+    show_default=True,
+    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
 )
 @click.option(
     "--prompt/--no-prompt", default=None, help="Ask before each trial (default: with --plan)."
@@ -149,7 +155,7 @@ def serial(
         --session day1 --object copper --movement static --trials 5 --trigger contact
     tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap
     """
-    from tacticli.acquire import serial as acq
+    from tacticli.rig import serial as acq
 
     if plan:
         p = acq.load_plan(plan)
@@ -198,10 +204,19 @@ def serial(
     d = result.as_dict()
     if as_json:
         echo_json(d)
-        return
-    d.pop("trial_ids")
-    d["discarded"] = ", ".join(result.discarded) or "-"
-    echo_table([{"field": k, "value": v} for k, v in d.items()])
+    else:
+        d.pop("trial_ids")
+        d["discarded"] = ", ".join(result.discarded) or "-"
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+    # What was recorded is saved either way; the exit code says whether the plan was done.
+    if result.stopped == "interrupted":
+        sys.exit(130)
+    if result.stopped not in ("done", "quit"):
+        click.echo(
+            f"stopped ({result.stopped}) after {len(result.trials)} of {len(specs)} trials",
+            err=True,
+        )
+        sys.exit(1)
 
 
 @click.command()
@@ -215,7 +230,13 @@ def serial(
     show_default=True,
     help="`pty` (prints its path), a device or a pyserial URL.",
 )
-@click.option("--baud", default=921600, show_default=True)
+@click.option(
+    "--baud",
+    type=click.IntRange(min=1),
+    default=921600,
+    show_default=True,
+    help="Baud rate (ignored by ptys).",
+)
 @click.option(
     "--speed", default="1", show_default=True, help="Times the real rate, or `max` (unpaced)."
 )
@@ -229,7 +250,12 @@ def serial(
     "--seed", type=int, default=0, show_default=True, help="Seed of the simulation and the faults."
 )
 @click.option(
-    "--format", "fmt", type=click.Choice(["tsf", "csv"]), default="tsf", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(["tsf", "csv"]),
+    default="tsf",
+    show_default=True,
+    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
 )
 @click.option("--raw-spi", is_flag=True, help="Send BioTac frames as raw SPI words (type 0x02).")
 @click.option(
@@ -243,7 +269,14 @@ def serial(
     show_default=True,
     help="Seconds of rest frames before each trial.",
 )
-@click.option("--gap", "gap_s", type=click.FloatRange(min=0), default=0.2, show_default=True)
+@click.option(
+    "--gap",
+    "gap_s",
+    type=click.FloatRange(min=0),
+    default=0.2,
+    show_default=True,
+    help="Seconds of silence after each trial.",
+)
 @click.option(
     "--junk-rate",
     type=click.FloatRange(0, 1),
@@ -256,10 +289,28 @@ def serial(
 @click.option(
     "--drop-rate", type=click.FloatRange(0, 1), default=0.0, help="Dropped frames, per frame."
 )
-@click.option("--junk-max", type=click.IntRange(min=1), default=32, show_default=True)
+@click.option(
+    "--junk-max",
+    type=click.IntRange(min=1),
+    default=32,
+    show_default=True,
+    help="Most junk bytes inserted at once (with --junk-rate).",
+)
 @click.option("--fault-events", is_flag=True, help="Let faults hit event frames too.")
-@click.option("--seq-start", type=click.IntRange(0, 65535), default=0, show_default=True)
-@click.option("--device-start-us", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option(
+    "--seq-start",
+    type=click.IntRange(0, 65535),
+    default=0,
+    show_default=True,
+    help="First frame sequence number (it wraps at 65535).",
+)
+@click.option(
+    "--device-start-us",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Device clock at the first frame, in µs.",
+)
 @click.option(
     "--wait/--no-wait",
     default=True,
@@ -273,6 +324,31 @@ def serial(
     show_default=True,
     help="pty: seconds to wait for the reader to close after the last frame.",
 )
+@click.option(
+    "--commands/--no-commands",
+    default=None,
+    help="Answer the command channel (PROTOCOL.md 0x30/0x31): each 'perform movement' streams "
+    "an unused recorded trial of the presented object under it; --no-commands: never reply, "
+    "read `PAIR [PRESENTATION]` lines on stdin instead (a rig without a bridge). Default: "
+    "stream the whole session.",
+)
+@click.option(
+    "--per-object",
+    type=click.IntRange(min=1),
+    help="With --commands: present each object this many times, in the order and with the "
+    "draws of `replay identify --seed SEED` (run --run, phase --phase).",
+)
+@click.option(
+    "--run", type=click.IntRange(min=0), default=0, show_default=True, help="Replay run index."
+)
+@click.option(
+    "--phase",
+    type=click.Choice(["test", "correct"]),
+    default="test",
+    show_default=True,
+    help="Replay phase whose draws to make.",
+)
+@click.option("--session", "session_", help="Only trials of this session (with --commands).")
 @json_option
 def emulate(
     sensor: str | None,
@@ -299,6 +375,11 @@ def emulate(
     device_start_us: int,
     wait: bool,
     linger: float,
+    commands: bool | None,
+    per_object: int | None,
+    run: int,
+    phase: str,
+    session_: str | None,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -306,8 +387,16 @@ def emulate(
     \b
     tacticli emulate biotac --port pty --object copper --movement static
     tacticli emulate --from day1.mcap --port pty --speed 20 --junk-rate 0.01 --flip-rate 0.01
+    tacticli emulate --from day3.mcap --commands --port pty --object copper
+    tacticli emulate --from xu.mcap --commands --session day3 --per-object 10 --seed 0
     """
-    from tacticli.acquire import emulate as em
+    from tacticli.rig import emulate as em
+
+    if commands is not None:
+        _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
+                speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
+                as_json)  # fmt: skip
+        return
 
     try:
         rate = math.inf if speed.lower() in ("max", "inf") else float(speed)
@@ -356,6 +445,58 @@ def emulate(
         if isinstance(out, em.PtyPort) and stats.stopped == "done":
             out.wait_closed(linger)
     d = stats.as_dict()
+    if as_json:
+        echo_json(d)
+    else:
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+
+
+def _bridge(
+    source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
+    run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
+    gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
+    port: str, as_json: bool,
+) -> None:  # fmt: skip
+    """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
+    import numpy as np
+
+    from tacticli.rig import emulate as em
+
+    if port != "pty":
+        raise InputError("--commands needs --port pty (a bridge on a pty)", field="--port")
+    try:
+        rate = math.inf if speed.lower() in ("max", "inf") else float(speed)
+    except ValueError:
+        raise InputError(f"expected a number or `max`, got {speed!r}", field="--speed") from None
+    if source:
+        pool = list(em.trials_from_file(source, **({"sessions": [session_]} if session_ else {})))
+    elif sensor:
+        pool = list(em.simulated_trials(sensor, n, obj, None, None, seed))
+    else:
+        raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
+    if per_object is not None:
+        pools = em.replay_draws(pool, seed=seed, run=run, phase=phase, per_object=per_object)
+    elif obj is not None:
+        pools = em.Pools(pool, np.random.default_rng(seed), object=obj)
+    else:
+        raise InputError(
+            "give --object (one object) or --per-object N (a schedule)", field="--object"
+        )
+    faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed)
+    with _sigterm_as_interrupt(), em.PtyPort() as out:
+        click.echo(f"pty: {out.path}")
+        sys.stdout.flush()
+        bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
+                           gap_s=gap_s, commands=commands,
+                           lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
+        if not commands:
+            out.wait_for_reader()
+        try:
+            stats = bridge.run()
+        except KeyboardInterrupt:
+            stats = bridge.stats
+            stats.stopped = "interrupted"
+    d = {**stats.as_dict(), "reused": pools.reused}
     if as_json:
         echo_json(d)
     else:

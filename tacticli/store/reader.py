@@ -57,6 +57,10 @@ class ReadReport:
     frames_orphaned: int = 0
     problems: list[str] = field(default_factory=list)
     sessions: list[dict[str, str]] = field(default_factory=list)
+    # JSON messages on other topics than the trial channel (e.g. /tacticli/decision), in order:
+    # (topic, log_time, document)
+    records: list[tuple[str, int, Any]] = field(default_factory=list, repr=False)
+    record_schemas: dict[str, tuple[str, str]] = field(default_factory=dict, repr=False)
 
     @property
     def intact(self) -> bool:
@@ -117,16 +121,17 @@ def _parse_chunk(content: memoryview) -> bytes:
     return data
 
 
-def _iter_inner(data: bytes) -> Iterator[tuple[int, memoryview]]:
-    view = memoryview(data)
-    off, n = 0, len(data)
+def _record_spans(view: memoryview) -> list[tuple[int, int, int]]:
+    """(opcode, content start, content end) of each record of a decompressed chunk."""
+    out, off, n, rec = [], 0, len(view), _REC.unpack_from
     while off + 9 <= n:
-        op, length = _REC.unpack_from(view, off)
-        off += 9
-        if off + length > n:
+        op, length = rec(view, off)
+        end = off + 9 + length
+        if end > n:
             raise ValueError("record runs past the chunk")
-        yield op, view[off : off + length]
-        off += length
+        out.append((op, off + 9, end))
+        off = end
+    return out
 
 
 # Each record's fields in order (MCAP spec): Q/I/H/B fixed-width integers, ``s`` a u32-prefixed
@@ -334,20 +339,28 @@ class _Assembler:
         self.skip = False
         self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
         self.tag = b""  # how the open trial's frames begin (see _trial_tag)
+        self.record_topics: set[str] = set()
+        self.schema_text: dict[str, str] = {}
 
     def schema(self, content: memoryview) -> None:
         s = Schema.read(ReadDataStream(BytesIO(bytes(content))))
         self.schemas[s.id] = s.name
+        if s.encoding == "jsonschema":
+            self.schema_text[s.name] = s.data.decode("utf-8", "replace")
 
     def channel(self, content: memoryview) -> None:
         c = Channel.read(ReadDataStream(BytesIO(bytes(content))))
         self.channels[c.id] = (c.topic, self.schemas.get(c.schema_id, ""))
+        if c.message_encoding == "json" and c.topic != TRIAL_TOPIC:
+            self.record_topics.add(c.topic)
 
     def metadata(self, content: memoryview) -> None:
         m = Metadata.read(ReadDataStream(BytesIO(bytes(content))))
         if m.name == CHANNEL_METADATA:
             cid = int(m.metadata["id"])
             self.channels.setdefault(cid, (m.metadata["topic"], m.metadata["schema"]))
+            if m.metadata.get("encoding") == "json" and m.metadata["topic"] != TRIAL_TOPIC:
+                self.record_topics.add(m.metadata["topic"])
         elif m.name == SESSION_METADATA:
             self.report.sessions.append(dict(m.metadata))
 
@@ -360,6 +373,12 @@ class _Assembler:
         topic, _schema = ch
         if topic == TRIAL_TOPIC:
             return self._trial_event(json.loads(bytes(content[_MSG.size :])))
+        if topic in self.record_topics:
+            doc = json.loads(bytes(content[_MSG.size :]))
+            if topic not in self.report.record_schemas:
+                self.report.record_schemas[topic] = (_schema, self.schema_text.get(_schema, "{}"))
+            self.report.records.append((topic, log_time, doc))
+            return []
         if self.open is None or content[_MSG.size : _MSG.size + len(self.tag)] != self.tag:
             # every frame names its trial (protobuf field 1, serialised first): one whose trial
             # is not the open one (its start was lost with a damaged chunk) belongs to no trial
@@ -368,6 +387,34 @@ class _Assembler:
         if not self.skip:
             self.frames.setdefault(topic, []).append((log_time, pub_time, content[_MSG.size :]))
         return []
+
+    def chunk(self, data: bytes) -> list[Trial]:
+        """Every record of a decompressed chunk, or none when one runs past its end.
+
+        The frames of the open trial, nearly every record, are filed in one tight loop (a
+        method call per frame was most of the cost of reading); the rest go to ``_dispatch``.
+        """
+        view = memoryview(data)
+        try:
+            spans = _record_spans(view)
+        except ValueError as exc:
+            self.report.problems.append(str(exc))
+            return []
+        out: list[Trial] = []
+        channels, head = self.channels, _MSG.unpack_from
+        for op, start, end in spans:
+            if op == OP_MESSAGE and end - start >= _MSG.size and self.open is not None:
+                cid, _seq, log_time, pub_time = head(view, start)
+                ch = channels.get(cid)
+                if ch is not None and ch[0] != TRIAL_TOPIC:
+                    if not self.skip:
+                        rows = self.frames.get(ch[0])
+                        if rows is None:
+                            rows = self.frames[ch[0]] = []
+                        rows.append((log_time, pub_time, view[start + _MSG.size : end]))
+                    continue
+            out += _dispatch(self, op, view[start:end])
+        return out
 
     def _trial_event(self, ev: dict[str, Any]) -> list[Trial]:
         """Trials this event completes. A finished trial is held back until the next trial
@@ -419,7 +466,9 @@ class _Assembler:
         got = {k: len(v) for k, v in streams.items()}
         intact = end is not None and got == {k: v for k, v in expected.items() if v}
         # a trial rewritten by `recover` from a cut recording stays flagged incomplete
-        complete = intact and bool(head.get("complete", True))
+        complete = (
+            intact and bool(head.get("complete", True)) and bool((end or {}).get("complete", True))
+        )
         if not intact:
             self.report.trials_incomplete.append(head["trial_id"])
         elif not complete:
@@ -484,7 +533,7 @@ def decode_stream(schema: str, rows: list[tuple[int, int, bytes]], decode: bool 
         values = getattr(bulk, name)
         size = len(values)
         if (width is None and size == n) or (width is not None and n and size % n == 0):
-            arr = np.fromiter(values, dtype, size)
+            arr = _as_array(values, dtype, size)
             return arr if width is None else arr.reshape(n, size // n)
         # proto3 omits zero scalars and an empty repeated field: decode frame by frame
         if msgs is None:
@@ -511,6 +560,21 @@ def decode_stream(schema: str, rows: list[tuple[int, int, bytes]], decode: bool 
         if len(bulk.effort):
             fields["effort"] = column("effort", 0, np.float64)
     return Stream(t_ns=t_ns, fields=fields, device_t_ns=dev)
+
+
+def _as_array(values: Any, dtype: type, size: int) -> np.ndarray:
+    """A repeated protobuf field as an array: upb's containers convert in one C copy (70x
+    faster than element by element); a value that does not fit ``dtype`` raises as before."""
+    arr = np.asarray(values)
+    if arr.dtype == dtype:
+        return arr
+    if arr.dtype.kind in "iu" and np.dtype(dtype).kind in "iu" and size:
+        info = np.iinfo(dtype)
+        if arr.min() < info.min or arr.max() > info.max:
+            return np.fromiter(values, dtype, size)  # OverflowError naming the value
+    elif arr.dtype.kind not in "iuf":
+        return np.fromiter(values, dtype, size)
+    return arr.astype(dtype)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -587,13 +651,7 @@ def _iter_buffer(
     scan = _FileScan(buf, rep)
     for op, payload in scan.records():
         if op == OP_CHUNK:
-            try:
-                inner = list(_iter_inner(payload))
-            except ValueError as exc:
-                rep.problems.append(str(exc))
-                continue
-            for iop, content in inner:
-                yield from _dispatch(asm, iop, content)
+            yield from asm.chunk(payload)
         else:
             yield from _dispatch(asm, op, payload)
     yield from asm.finish()
@@ -678,4 +736,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> ReadRep
         if not w.n_trials:
             # raised inside the writer: its partial file is removed and dst is not touched
             raise StoreError("nothing could be recovered", path=src)
+        for topic, t_ns, doc in rep.records:  # e.g. a live session's decisions
+            name, schema = rep.record_schemas.get(topic, (topic, "{}"))
+            w.write_record(topic, name, json.loads(schema or "{}"), t_ns, doc)
     return rep

@@ -1,0 +1,142 @@
+"""Covariance choices per (pair, class) from the sufficient statistics (:mod:`tacticli.beliefs`).
+
+``full``, ``diag``, ``pooled`` (one per pair), ``shrunk`` (Ledoit-Wolf); fallbacks for classes
+with one or no effective sample; the ridge. The Student-t predictive lives in
+:mod:`tacticli.beliefs.densities`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from tacticli.beliefs.densities import factors, student_predictive
+
+COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")
+
+
+def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarray]:
+    """Means, covariances and density factors for a batch of pairs (R, K, ...).
+
+    ``params`` carries the model's parameters (``covariance``, ``shrinkage``, ``reg``,
+    ``density``, ``prior_kappa``, ``prior_dof``), as :class:`~tacticli.beliefs.PairBeliefs` does.
+    Every step is equivariant under a per-feature affine change of units: the ridge, the
+    shrinkage target and the Cholesky factors work in the pair's standardised units (each feature
+    divided by its own pooled within-class standard deviation).
+    """
+    R, K, d = S1.shape
+    eye = np.eye(d)
+    has = W > 0
+    Wsafe = np.where(has, W, 1.0)
+    delta = S1 / Wsafe[..., None]
+    mean = np.where(has[..., None], shift + delta, 0.0)
+    M2 = S2 - W[..., None, None] * delta[..., :, None] * delta[..., None, :]
+    M2 = 0.5 * (M2 + np.swapaxes(M2, -1, -2))
+    M2[~has] = 0.0
+    denom = np.where(has, W - W2 / Wsafe, 0.0)
+    valid = denom > 1e-12 * Wsafe  # at least two effective samples
+    cov = np.where(valid[..., None, None], M2 / np.where(valid, denom, 1.0)[..., None, None], 0.0)
+
+    # pooled within-class covariance per pair
+    pden = np.where(valid, denom, 0.0).sum(axis=1)
+    pooled_ok = pden > 0
+    pooled = (
+        np.where(valid[..., None, None], M2, 0.0).sum(axis=1)
+        / np.where(pooled_ok, pden, 1.0)[:, None, None]
+    )
+    # total covariance per pair (classes merged), the broad fallback
+    Wt = W.sum(axis=1)
+    t_has = Wt > 0
+    Wt_safe = np.where(t_has, Wt, 1.0)
+    mean_t = (W[..., None] * mean).sum(axis=1) / Wt_safe[:, None]
+    dm = np.where(has[..., None], mean - mean_t[:, None, :], 0.0)
+    M2t = (M2 + W[..., None, None] * dm[..., :, None] * dm[..., None, :]).sum(axis=1)
+    dent = np.where(t_has, Wt - W2.sum(axis=1) / Wt_safe, 0.0)
+    total_ok = dent > 1e-12 * Wt_safe
+    total = np.where(
+        total_ok[:, None, None], M2t / np.where(total_ok, dent, 1.0)[:, None, None], eye
+    )
+    total = 0.5 * (total + np.swapaxes(total, -1, -2))
+    base = np.where(pooled_ok[:, None, None], pooled, total)  # (R, d, d)
+    var = feature_variances(base, total)  # (R, d) the pair's units
+    ridge = params.reg * var[:, None, :, None] * eye
+
+    empty = ~has
+    mean = np.where(empty[..., None], mean_t[:, None, :], mean)
+    dof = np.full((R, K), np.inf)
+
+    if params.density == "student":
+        mean, fac, cov_out, dof = student_predictive(
+            params, W, has, shift, delta, mean_t, M2, base, ridge
+        )
+    else:
+        fallback = np.broadcast_to(base[:, None], cov.shape)
+        if params.covariance == "pooled":
+            c = np.broadcast_to(base[:, None], cov.shape).copy()
+        else:
+            c = np.where(valid[..., None, None], cov, fallback)
+            if params.covariance == "diag":
+                c = c * eye
+            elif params.covariance == "shrunk":
+                inv_sd = 1.0 / np.sqrt(var)[:, None, :]  # (R, 1, d)
+                s = shrinkage(params.shrinkage, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd)
+                c_std = c * inv_sd[..., :, None] * inv_sd[..., None, :]
+                mu_t = np.trace(c_std, axis1=-2, axis2=-1) / d
+                target = mu_t[..., None, None] * (var[:, None, :, None] * eye)
+                c = np.where(
+                    valid[..., None, None],
+                    (1.0 - s)[..., None, None] * c + s[..., None, None] * target,
+                    c,
+                )
+        c = np.where(empty[..., None, None], total[:, None], c)
+        fac = c + ridge
+        cov_out = fac
+    linv, logdet = factors(fac, var[:, None, :])
+    return {"means": mean, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
+
+
+def feature_variances(base: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """(R, d) the variance that sets each feature's units: the diagonal of ``base`` (the pooled
+    within-class covariance, else the total), else of ``total`` (a feature constant within every
+    class), else 1 for a feature constant in the whole pair (it separates nothing)."""
+    v = np.diagonal(base, axis1=-2, axis2=-1)
+    vt = np.diagonal(total, axis1=-2, axis2=-1)
+    v = np.where(np.isfinite(v) & (v > 0), v, vt)
+    return np.where(np.isfinite(v) & (v > 0), v, 1.0)
+
+
+def shrinkage(fixed: float | None, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd) -> np.ndarray:
+    """Ledoit-Wolf intensity per (pair, class), sklearn's estimator (weighted) applied to the
+    features divided by their standard deviations ``1 / inv_sd`` (R, 1, d); ``fixed``: a given
+    intensity instead."""
+    if fixed is not None:
+        return np.full(W.shape, float(fixed))
+    d = delta.shape[-1]
+    Wsafe = np.where(valid, W, 1.0)
+    a = inv_sd * inv_sd  # (R, 1, d) 1 / variance
+    # Σw (x_i-μ_i)²(x_j-μ_j)² from moments about the shift c, with δ = μ - c
+    P = np.diagonal(S2, axis1=-2, axis2=-1)
+    di, dj = delta[..., :, None], delta[..., None, :]
+    Q = (
+        Q4
+        - 2.0 * Q3 * dj
+        - 2.0 * np.swapaxes(Q3, -1, -2) * di
+        + P[..., :, None] * dj * dj
+        + P[..., None, :] * di * di
+        + 4.0 * di * dj * S2
+        - 2.0 * S1[..., :, None] * di * dj * dj
+        - 2.0 * S1[..., None, :] * di * di * dj
+        + W[..., None, None] * di * di * dj * dj
+    )
+    z4 = np.einsum("...i,...ij,...j->...", a, Q, a)
+    S = M2 / Wsafe[..., None, None] * inv_sd[..., :, None] * inv_sd[..., None, :]
+    n_eff = np.where(valid, W * W / np.where(valid, W2, 1.0), 1.0)
+    fro2 = np.einsum("...ij,...ij->...", S, S)
+    tr = np.trace(S, axis1=-2, axis2=-1)
+    mu = tr / d
+    beta = (z4 / Wsafe - fro2) / (d * n_eff)
+    dlt = (fro2 - 2.0 * mu * tr + d * mu * mu) / d
+    beta = np.minimum(beta, dlt)
+    s = np.where(dlt > 0, beta / np.where(dlt > 0, dlt, 1.0), 0.0)
+    return np.where(valid, np.clip(s, 0.0, 1.0), 0.0)
