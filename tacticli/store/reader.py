@@ -299,7 +299,9 @@ class _FileScan:
 
     def _summary_crc(self, footer: int) -> tuple[int, int, int]:
         start, _offsets, crc = struct.unpack_from("<QQI", self.buf, footer + 9)
-        return (start, footer + 9 + 16, crc) if 0 < start < footer else (0, 0, 0)
+        if not 0 < start < footer:
+            start = footer  # a damaged start: the empty range cannot match a non-zero CRC
+        return start, footer + 9 + 16, crc
 
     def _check_crc(self, start: int, end: int, crc: int, what: str) -> None:
         """A damaged byte the record structure cannot show (inside a metadata record, an
