@@ -18,6 +18,7 @@ backend because every run carries its own seed (a ``numpy.random.SeedSequence`` 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -37,6 +38,12 @@ def check_settings(jobs: int = 1, backend: str | None = None, scheduler: Any | N
         raise InputError(f"expected a backend among {BACKENDS}, got {backend!r}", field="backend")
     if jobs == 0 or jobs < -1:
         raise InputError(f"expected jobs >= 1 or -1 (all cores), got {jobs}", field="jobs")
+    cap = 4 * (os.cpu_count() or 1)
+    if jobs > cap:  # more workers than that only thrash (and each holds a copy of the data)
+        raise InputError(
+            f"expected at most 4 x {cap // 4} cores = {cap} jobs, got {jobs} (-1: all cores)",
+            field="jobs",
+        )
     if scheduler is not None and backend != "dask":
         raise InputError("a scheduler address needs --backend dask", field="scheduler")
     return backend

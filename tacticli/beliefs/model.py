@@ -270,7 +270,8 @@ class PairBeliefs:
                 self._pairs.append(p)
         for d, b, Z in batches:  # every pair of one width in one pass
             r_all = b.repeat([self._where[p][1] for p in b.pairs])
-            add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
+            with np.errstate(over="ignore", invalid="ignore"):  # checked in _estimate_checked
+                add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
             self._refresh(d, np.unique(r_all))
 
     # ------------------------------------------------------------------ derived densities
@@ -293,19 +294,42 @@ class PairBeliefs:
                 for key in der:
                     der[key][:n_old] = old[key]
             self._derived[d] = der
-        res = estimate(
-            self,
-            grp.n[rows],
-            grp.W[rows],
-            grp.W2[rows],
-            grp.shift[rows],
-            grp.S1[rows],
-            grp.S2[rows],
-            grp.T3[rows],
-            grp.T4[rows],
-        )
+        res = self._estimate_checked(grp, rows)
         for key, val in res.items():
             der[key][rows] = val
+
+    def _estimate_checked(self, grp: Any, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """:func:`estimate` for ``rows``; an InputError naming the pair if its statistics are
+        not finite (features too large for their moments) or a covariance is not definite."""
+        stats = [getattr(grp, name)[rows] for name in _STATS]
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                res = estimate(self, *stats)
+            ok = np.isfinite(res["logdet"]).all(axis=1) & np.isfinite(res["means"]).all(axis=(1, 2))
+        except np.linalg.LinAlgError:
+            res, ok = None, np.zeros(len(rows), dtype=bool)
+        if res is not None and ok.all():
+            return res
+        for i, r in enumerate(np.asarray(rows).reshape(-1)):  # the error path: find the pair
+            if res is not None and ok[i]:
+                continue
+            finite = all(np.isfinite(getattr(grp, name)[r]).all() for name in _STATS)
+            try:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    one = estimate(self, *[getattr(grp, name)[r : r + 1] for name in _STATS])
+                finite = finite and bool(np.isfinite(one["logdet"]).all())
+                if finite and np.isfinite(one["means"]).all():
+                    continue
+            except np.linalg.LinAlgError:
+                pass
+            why = (
+                "a class covariance is not positive definite (a constant feature with reg=0, "
+                "or a damaged file); fit with reg > 0"
+                if finite
+                else "its features are too large: their moments overflow float64; rescale them"
+            )
+            raise InputError(f"pair {grp.pairs[r]!r}: {why}", field="reg" if finite else "X")
+        raise InputError("the belief statistics are not finite", field="X")  # pragma: no cover
 
     # ------------------------------------------------------------------ accessors
     def _check_fitted(self) -> None:

@@ -53,11 +53,23 @@ def fit_table(
         raise InputError(
             f"no trial has a label for task {task!r}", path=table.source or None, field=task
         )
+    found = sorted(set(y[keep].tolist()))
+    if len(found) < 2:  # as `evaluate` refuses it: one class has nothing to separate
+        raise InputError(
+            f"task {task!r} needs at least 2 classes, found {found}",
+            path=table.source or None,
+            field=task,
+        )
     w = None
     if half_life is not None:
         w = session_weights(np.asarray(table.session)[keep], half_life)
     pair = np.asarray(table.pair).astype(str)[keep]
-    return PairBeliefs(**params).fit(np.asarray(table.X)[keep], y[keep], pair, sample_weight=w)
+    try:
+        return PairBeliefs(**params).fit(np.asarray(table.X)[keep], y[keep], pair, sample_weight=w)
+    except InputError as exc:
+        if exc.path is not None or not table.source:
+            raise
+        raise InputError(str(exc), path=table.source) from None
 
 
 def classify_table(
@@ -85,7 +97,18 @@ def classify_table(
         c = min(X.shape[1], beliefs.n_features_in_)
         W[:, :c] = X[:, :c]
         X = W
-    ll = beliefs.log_likelihood(X, pair)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ll = beliefs.log_likelihood(X, pair)
+    lost = np.flatnonzero(~np.isfinite(ll.max(axis=1)) | np.isnan(ll).any(axis=1))
+    if lost.size:  # no posterior to give: never a NaN beside a predicted class
+        i = int(lost[0])
+        raise InputError(
+            f"trial {np.asarray(table.trial_id)[i]!s}: its features are too far from every class "
+            f"of pair {str(pair[i])!r} for a posterior (every density underflows; {lost.size} such "
+            "trial(s))",
+            path=getattr(table, "source", None) or None,
+            field="X",
+        )
     true = None
     if task is not None and task in getattr(table, "labels", {}):
         true = np.asarray(table.y_for(task)).astype(str)

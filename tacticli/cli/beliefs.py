@@ -16,7 +16,13 @@ from tacticli.beliefs import (
     read_prior,
     write_beliefs,
 )
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    echo_json,
+    echo_table,
+    json_option,
+)
 from tacticli.cli.encode import (
     encode_with,
     filter_options,
@@ -77,20 +83,20 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
 )
 @click.option(
     "--shrinkage",
-    type=click.FloatRange(0, 1),
+    type=FiniteFloatRange(0, 1),
     default=None,
     help="Fixed shrinkage (default Ledoit-Wolf).",
 )
 @click.option(
     "--reg",
-    type=click.FloatRange(0),
+    type=FiniteFloatRange(0),
     default=1e-6,
     show_default=True,
     help="Ridge, relative to scale.",
 )
 @click.option(
     "--half-life",
-    type=click.FloatRange(0, min_open=True),
+    type=FiniteFloatRange(0, min_open=True),
     default=None,
     help="Forget old sessions: weight 0.5**(age/half-life), age in sessions back from the newest.",
 )
@@ -168,12 +174,14 @@ def fit(
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(0),
+    type=click.IntRange(0, MAX_INFO_SAMPLES),
     default=0,
     show_default=True,
     help="Monte Carlo draws per class for the expected information gain (0 = skip).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --info-samples.")
+@click.option(
+    "--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed for --info-samples."
+)
 @click.option("--top", type=click.IntRange(1), default=None, help="Show only the best N pairs.")
 @json_option
 @viz_options
@@ -206,7 +214,14 @@ def rank(
         pr = read_prior(priors_file, beliefs.classes_)
     n = None
     if sampled:
-        n = {p: 1.0 for p in beliefs.pairs_.tolist()} | _assignments(sampled, "--sampled")
+        given = _assignments(sampled, "--sampled")
+        unknown = sorted(set(given) - set(beliefs.pairs_.tolist()))
+        if unknown:
+            raise InputError(
+                f"unknown pair(s) {unknown}; the beliefs have {beliefs.pairs_.tolist()}",
+                field="--sampled",
+            )
+        n = {p: 1.0 for p in beliefs.pairs_.tolist()} | given
     durations = meta.get("durations_s") or {}
     dur = durations if durations and all(p in durations for p in beliefs.pairs_.tolist()) else None
     ranked = rank_pairs(

@@ -9,7 +9,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import FiniteFloatRange, echo_json, echo_table, json_option, progress
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, read_table, write_table
@@ -165,6 +165,23 @@ def run(
     )
 
 
+MAX_FRAMES = 10_000  # frames per trial and channel after alignment: beyond it PCA needs GBs
+
+
+def _check_length(ctx: Any, param: Any, value: str) -> str:
+    if value in ("truncate", "resample"):
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        raise click.BadParameter(
+            f"expected truncate, resample or a number of frames, got {value!r}"
+        ) from None
+    if not 1 <= n <= MAX_FRAMES:
+        raise click.BadParameter(f"{n} is not in the range 1<=x<={MAX_FRAMES}")
+    return value
+
+
 def frame_options(f: Callable) -> Callable:
     """``--baseline`` and ``--length``: how a trial's frames become one vector (pca, lda,
     standard)."""
@@ -172,8 +189,9 @@ def frame_options(f: Callable) -> Callable:
         "--length",
         default="truncate",
         show_default=True,
+        callback=_check_length,
         help="Common trial length per pair: truncate (to the shortest), resample (to the "
-        "median), or N frames.",
+        f"median), or N frames (1 <= N <= {MAX_FRAMES}).",
     )(f)
     return click.option(
         "--baseline",
@@ -238,7 +256,10 @@ def pca(
     "--task", help="Task whose classes the projection separates (required unless --using)."
 )
 @click.option(
-    "--components", type=int, default=None, help="Discriminant directions kept (default K-1)."
+    "--components",
+    type=click.IntRange(1),
+    default=None,
+    help="Discriminant directions kept (default K-1).",
 )
 @frame_options
 def lda(
@@ -342,24 +363,28 @@ class _BioTacHelp(click.Command):
 )
 @click.option(
     "--onset-threshold",
+    type=FiniteFloatRange(),
     default=10.0,
     show_default=True,
     help="PDC rise above baseline that marks contact, ADC counts.",
 )
 @click.option(
     "--compliance-s",
+    type=FiniteFloatRange(min=0),
     default=4.0,
     show_default=True,
     help="Compliance read-out, seconds after onset.",
 )
 @click.option(
     "--thermal-s",
+    type=FiniteFloatRange(min=0),
     default=15.0,
     show_default=True,
     help="Thermal read-out, seconds after onset (clipped to the trial's end).",
 )
 @click.option(
     "--avg-s",
+    type=FiniteFloatRange(min=0),
     default=0.5,
     show_default=True,
     help="Averaging window before each read-out, seconds.",

@@ -70,11 +70,17 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 )
 @click.option(
     "--max-combinations",
-    type=int,
+    type=click.IntRange(1),
     default=None,
     help="Evaluate a random subset of the held-out combinations.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --max-combinations.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="Seed for --max-combinations.",
+)
 @filter_options
 @json_option
 @viz_options

@@ -11,7 +11,15 @@ from typing import Any
 import click
 
 from tacticli.beliefs import COVARIANCES, DENSITIES
-from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    echo_json,
+    echo_table,
+    json_option,
+    progress,
+    to_json,
+)
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
@@ -187,7 +195,7 @@ def replay() -> None:
 )
 @click.option(
     "--iterations",
-    type=click.IntRange(0),
+    type=click.IntRange(1),
     default=None,
     help="Iterations per replay (default: until every pair is exhausted).",
 )
@@ -200,7 +208,7 @@ def replay() -> None:
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for the infogain policy.",
@@ -213,7 +221,7 @@ def replay() -> None:
 )
 @click.option(
     "--tolerance",
-    type=click.FloatRange(0, 1, max_open=True),
+    type=FiniteFloatRange(0, 1, max_open=True),
     default=0.0,
     show_default=True,
     help="Pairs within this accuracy of the best count as best pairs.",
@@ -371,7 +379,7 @@ def coopt(
 @click.option("--task", default=None, help="Identify a task's classes instead of the objects.")
 @click.option(
     "--threshold",
-    type=click.FloatRange(0, 1, min_open=True),
+    type=FiniteFloatRange(0, 1, min_open=True),
     default=0.98,
     show_default=True,
     help="Stop when the max posterior reaches it.",
@@ -413,7 +421,7 @@ def coopt(
 )
 @click.option(
     "--half-life",
-    type=click.FloatRange(0, min_open=True),
+    type=FiniteFloatRange(0, min_open=True),
     default=None,
     help="Forget: the training memory's weight halves every this many sessions.",
 )
@@ -422,7 +430,7 @@ def coopt(
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for the infogain policy.",

@@ -515,8 +515,15 @@ def read_csv_trials(
         raise InputError("expected a positive rate", field="--rate-hz")
     if stream is not None:
         topic_for(stream)
-        if not stream.startswith(sensor + "/"):
-            raise InputError(f"expected a {sensor}/<name> stream", field="--stream")
+        # one name after the sensor: 'biotac/a/b' would split into streams nobody reads back
+        if not re.fullmatch(rf"{sensor}/[A-Za-z0-9_-]+", stream):
+            raise InputError(
+                f"expected a {sensor}/<name> stream (<name>: letters, digits, _ or -), "
+                f"got {stream!r}",
+                field="--stream",
+            )
+    if delimiter is not None and len(delimiter) != 1:
+        raise InputError(f"expected one character, got {delimiter!r}", field="--delimiter")
     mapping = (
         parse_columns(columns) if isinstance(columns, str) or columns is None else dict(columns)
     )

@@ -536,6 +536,13 @@ def summarize_coopt(
 
 def check_iterations(data: CooptData, iterations: int | None) -> None:
     """Raise InputError unless ``iterations`` fit before every pair of ``data`` is exhausted."""
+    if data.max_iterations < 1:  # the initial belief took every trial: nothing to replay
+        raise InputError(
+            "every object needs at least 2 trials of every pair (one forms the initial belief, "
+            "the others are what the policies choose from)",
+            path=data.source or None,
+            field="iterations",
+        )
     if iterations is not None and iterations > data.max_iterations:
         raise InputError(
             f"at most {data.max_iterations} iterations before every pair is exhausted, "

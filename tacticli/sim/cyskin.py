@@ -73,6 +73,9 @@ _Z_GRID = np.arange(0.0, 3.0, 0.05)
 DEFAULT_AX = (-2.5, 0.0, 2.5)
 DEFAULT_AY = (-2.5, 0.0, 2.5)
 SINUSOID_KEYS = ("Ax", "Ay", "Az", "wx", "wy", "wz")
+# the rig's reach: beyond these the simulated capacitance leaves the sensor's 16-bit range
+MAX_AMPLITUDE_MM = 50.0
+MAX_RAD_S = 100.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -95,8 +98,14 @@ def sinusoid_movement(
     for k, v in p.items():
         if not np.isfinite(v):
             raise InputError(f"expected a finite number, got {v}", field=k)
-        if k.startswith("w") and v < 0:
-            raise InputError(f"expected an angular frequency >= 0 rad/s, got {v:g}", field=k)
+        if k.startswith("w") and not 0 <= v <= MAX_RAD_S:
+            raise InputError(
+                f"expected an angular frequency in [0, {MAX_RAD_S:g}] rad/s, got {v:g}", field=k
+            )
+        if k.startswith("A") and not abs(v) <= MAX_AMPLITUDE_MM:
+            raise InputError(
+                f"expected an amplitude within ±{MAX_AMPLITUDE_MM:g} mm, got {v:g}", field=k
+            )
     if duration_s <= 0:
         raise InputError(f"expected a positive duration, got {duration_s:g}", field="duration_s")
     return Movement(id=id, kind="sinusoid", params=p, duration_s=duration_s)
@@ -409,6 +418,11 @@ def simulate_cyskin(
                         + np.outer(t_s, slope)
                         + rig.noise_counts * rng.standard_normal(counts.shape)
                     )
+                    if not np.isfinite(raw).all():  # never a wrapped integer in the file
+                        raise InputError(
+                            f"movement {mov.id}: the simulated signal is not finite",
+                            field="movement",
+                        )
                     taxels = np.clip(np.rint(raw), 0, ADC_MAX).astype(np.int32)
                     dev = clock + np.arange(n, dtype=np.int64) * FRAME_NS
                     clock = int(dev[-1]) + 10 * 10**9 + int(rng.integers(0, 2 * 10**9))
