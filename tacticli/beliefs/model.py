@@ -309,7 +309,13 @@ class PairBeliefs:
         grp = self._groups[d]
         rows, local = np.unique(r, return_inverse=True)
         stats = {name: getattr(grp, name)[rows] for name in _STATS}
-        chosen, beta, scores = select(stats, Z, local, k, w, self)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):  # the checked estimate says why
+                chosen, beta, scores = select(stats, Z, local, k, w, self)
+        except (np.linalg.LinAlgError, FloatingPointError):
+            for lab in candidates(self):  # raises the InputError that names the pair
+                self._estimate_checked(grp, rows, spec(self, lab))
+            raise
         for j, row in enumerate(rows.tolist()):
             p = grp.pairs[row]
             self._choice[p], self._beta[p], self._scores[p] = chosen[j], float(beta[j]), scores[j]
