@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs._grouping import _split_by
+from tacticli.beliefs.calibration import calibration_summary
 from tacticli.beliefs.model import PairBeliefs
 from tacticli.errors import InputError
 
@@ -79,7 +80,9 @@ def classify_table(
     the log-likelihoods of all the object's trials add up, as in Xu's sequential identification).
 
     Returns JSON-ready ``{"classes", "rows": [{id, pairs, true, predicted, p, posterior}],
-    "accuracy"}`` (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
+    "accuracy", "calibration"}`` (posteriors with each pair's calibration temperature;
+    ``calibration``: :func:`~tacticli.beliefs.calibration.calibration_summary` of the labelled
+    rows) (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
     ``accuracy`` come from the table's ``task`` column when it has one.
     """
     beliefs._check_fitted()
@@ -98,7 +101,7 @@ def classify_table(
         W[:, :c] = X[:, :c]
         X = W
     with np.errstate(over="ignore", invalid="ignore"):
-        ll = beliefs.log_likelihood(X, pair)
+        ll = beliefs.log_likelihood(X, pair, calibrated=True)
     lost = np.flatnonzero(~np.isfinite(ll.max(axis=1)) | np.isnan(ll).any(axis=1))
     if lost.size:  # no posterior to give: never a NaN beside a predicted class
         i = int(lost[0])
@@ -139,9 +142,25 @@ def classify_table(
         }
         for i in range(len(ids))
     ]
-    scored = [r for r in rows if r["true"] is not None]
-    acc = None if not scored else float(np.mean([r["true"] == r["predicted"] for r in scored]))
-    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc}
+    scored = [i for i, r in enumerate(rows) if r["true"] is not None]
+    acc = (
+        None
+        if not scored
+        else float(np.mean([rows[i]["true"] == rows[i]["predicted"] for i in scored]))
+    )
+    cal = None
+    if scored:
+        known = [i for i in scored if rows[i]["true"] in set(classes.tolist())]
+        index = {c: k for k, c in enumerate(classes.tolist())}
+        sp = post[scored]
+        ok = np.asarray([rows[i]["true"] == rows[i]["predicted"] for i in scored])
+        cal = calibration_summary(
+            sp.max(axis=1),
+            ok,
+            posterior=post[known] if len(known) == len(scored) else None,
+            truth=[index[rows[i]["true"]] for i in known] if len(known) == len(scored) else None,
+        )
+    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc, "calibration": cal}
 
 
 def _single(values: np.ndarray) -> str:
