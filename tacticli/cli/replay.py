@@ -633,3 +633,13 @@ def _check_protocol(
         path=table.source or None,
         field="--train-session" if not train else "--test-session",
     )
+
+
+def _add_session() -> None:
+    # `replay session` lives beside the live loop it audits (tacticli/cli/explore.py)
+    from tacticli.cli.explore import session
+
+    replay.add_command(session)
+
+
+_add_session()
