@@ -297,7 +297,8 @@ class PairBeliefs:
                 self._pairs.append(p)
         for d, b, Z in batches:  # every pair of one width in one pass
             r_all = b.repeat([self._where[p][1] for p in b.pairs])
-            add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
+            with np.errstate(over="ignore", invalid="ignore"):  # checked in _estimate_checked
+                add_rows(self._groups[d], r_all, Z, k_all[b.rows], w[b.rows], sign)
             fresh = b.repeat([p in new_cols for p in b.pairs]).astype(bool)
             if fresh.any():
                 self._select(d, r_all[fresh], Z[fresh], k_all[b.rows][fresh], w[b.rows][fresh])
@@ -308,7 +309,13 @@ class PairBeliefs:
         grp = self._groups[d]
         rows, local = np.unique(r, return_inverse=True)
         stats = {name: getattr(grp, name)[rows] for name in _STATS}
-        chosen, beta, scores = select(stats, Z, local, k, w, self)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):  # the checked estimate says why
+                chosen, beta, scores = select(stats, Z, local, k, w, self)
+        except (np.linalg.LinAlgError, FloatingPointError):
+            for lab in candidates(self):  # raises the InputError that names the pair
+                self._estimate_checked(grp, rows, spec(self, lab))
+            raise
         for j, row in enumerate(rows.tolist()):
             p = grp.pairs[row]
             self._choice[p], self._beta[p], self._scores[p] = chosen[j], float(beta[j]), scores[j]
@@ -346,19 +353,42 @@ class PairBeliefs:
 
     def _estimate_rows(self, d: int, rows: np.ndarray, params: Any) -> None:
         grp, der = self._groups[d], self._derived[d]
-        res = estimate(
-            params,
-            grp.n[rows],
-            grp.W[rows],
-            grp.W2[rows],
-            grp.shift[rows],
-            grp.S1[rows],
-            grp.S2[rows],
-            grp.Q3[rows],
-            grp.Q4[rows],
-        )
+        res = self._estimate_checked(grp, rows, params)
         for key, val in res.items():
             der[key][rows] = val
+
+    def _estimate_checked(self, grp: Any, rows: np.ndarray, params: Any) -> dict[str, np.ndarray]:
+        """:func:`estimate` for ``rows``; an InputError naming the pair if its statistics are
+        not finite (features too large for their moments) or a covariance is not definite."""
+        stats = [getattr(grp, name)[rows] for name in _STATS]
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                res = estimate(params, *stats)
+            ok = np.isfinite(res["logdet"]).all(axis=1) & np.isfinite(res["means"]).all(axis=(1, 2))
+        except np.linalg.LinAlgError:
+            res, ok = None, np.zeros(len(rows), dtype=bool)
+        if res is not None and ok.all():
+            return res
+        for i, r in enumerate(np.asarray(rows).reshape(-1)):  # the error path: find the pair
+            if res is not None and ok[i]:
+                continue
+            finite = all(np.isfinite(getattr(grp, name)[r]).all() for name in _STATS)
+            try:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    one = estimate(params, *[getattr(grp, name)[r : r + 1] for name in _STATS])
+                finite = finite and bool(np.isfinite(one["logdet"]).all())
+                if finite and np.isfinite(one["means"]).all():
+                    continue
+            except np.linalg.LinAlgError:
+                pass
+            why = (
+                "a class covariance is not positive definite (a constant feature with reg=0, "
+                "or a damaged file); fit with reg > 0"
+                if finite
+                else "its features are too large: their moments overflow float64; rescale them"
+            )
+            raise InputError(f"pair {grp.pairs[r]!r}: {why}", field="reg" if finite else "X")
+        raise InputError("the belief statistics are not finite", field="X")  # pragma: no cover
 
     # ------------------------------------------------------------------ accessors
     def _check_fitted(self) -> None:
