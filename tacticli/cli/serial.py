@@ -351,6 +351,14 @@ def serial(
     help="Replay phase whose draws to make.",
 )
 @click.option("--session", "session_", help="Only trials of this session (with --commands).")
+@click.option(
+    "--taxel-offset",
+    type=click.IntRange(0, 65535),
+    default=0,
+    show_default=True,
+    help="With --commands: add this to every CySkin count (the wire's u16 cannot carry the "
+    "negative counts of some recordings; frame differences, and PCA, do not change).",
+)
 @json_option
 def emulate(
     sensor: str | None,
@@ -382,6 +390,7 @@ def emulate(
     run: int,
     phase: str,
     session_: str | None,
+    taxel_offset: int,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -397,7 +406,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json)  # fmt: skip
+                as_json, taxel_offset)  # fmt: skip
         return
 
     try:
@@ -457,7 +466,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool,
+    port: str, as_json: bool, taxel_offset: int = 0,
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -489,7 +498,7 @@ def _bridge(
         click.echo(f"pty: {out.path}")
         sys.stdout.flush()
         bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
-                           gap_s=gap_s, commands=commands,
+                           gap_s=gap_s, commands=commands, taxel_offset=taxel_offset,
                            lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
         if not commands:
             out.wait_for_reader()

@@ -14,7 +14,7 @@ plus ``timeout_s`` (then ``abort`` is sent and the trial kept, flagged incomplet
 as such and counts against the budget; a presentation ends early when the policy asks again for
 a movement the rig refused (its posterior has not changed, so it would ask for ever). A
 presentation in which the rig refuses every movement (the world has no object left to present)
-ends the session; its decisions stay recorded.
+ends the session, as does one in which every movement timed out; its decisions stay recorded.
 """
 
 from __future__ import annotations
@@ -253,6 +253,7 @@ def explore_identify(
             f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
         ) from None
     durations = dict(meta.get("durations_s") or {})
+    task = meta.get("task")
     ident = Identifier(
         beliefs,
         policy=opt.policy,
@@ -399,7 +400,7 @@ def explore_identify(
                 row["movements"].append(choice.pair)
                 row["outcomes"].append(outcome)
                 if rig and row["truth"] is None:
-                    row["truth"] = rig.get("object")
+                    row["truth"] = _truth(rig, task)
                 if outcome == "refused":
                     if choice.pair in refused:
                         break  # asked again for what it refused: it would refuse for ever
@@ -407,6 +408,9 @@ def explore_identify(
             if all(o == "refused" for o in row["outcomes"]):
                 # the rig refused every movement: the world has nothing (more) to present
                 result.stopped, result.reason = "refused", reason
+                break
+            if all(o == "timeout" for o in row["outcomes"]):
+                result.stopped, result.reason = "no answer", "every movement timed out"
                 break
             row.update(
                 claim=ident.claim,
@@ -430,6 +434,15 @@ def explore_identify(
             with contextlib.suppress(Exception):
                 ser.close()
     return result
+
+
+def _truth(rig: Mapping[str, Any], task: str | None) -> str | None:
+    """What the rig says it presented, as a class of the beliefs' task."""
+    if task and task != "object":
+        labels = rig.get("labels")
+        return str(labels[task]) if isinstance(labels, dict) and task in labels else None
+    obj = rig.get("object")
+    return None if obj is None else str(obj)
 
 
 def _json(text: str) -> dict[str, Any] | None:

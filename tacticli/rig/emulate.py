@@ -786,12 +786,14 @@ class Bridge:
 
     For each "perform movement" command it replies ``accepted``, streams the trial ``pools``
     draws for the command's presentation and pair (trial-start event, frames, trial-end event)
-    and replies ``done`` with ``{"trial": <recorded id>, "object": <object>}``; a request it
+    and replies ``done`` with ``{"trial": <recorded id>, "object": ..., "labels": {...}}`` (what
+    the world presented, so a session against it can be scored); a request it
     cannot serve is ``refused`` with the reason; ``abort`` stops the movement under way
     (``failed``: aborted) and is answered ``done``; ``ping`` is answered ``done``. With
     ``commands=False`` it never replies and reads the operator's lines instead (``lines``:
     ``PAIR [PRESENTATION]`` each), as a rig without a bridge would be driven by hand or by a
-    robot command.
+    robot command. ``taxel_offset`` is added to every CySkin count on the wire (see
+    :func:`shift_taxels`).
     """
 
     def __init__(
@@ -806,8 +808,10 @@ class Bridge:
         gap_s: float = 0.05,
         commands: bool = True,
         lines: Any = None,
+        taxel_offset: int = 0,
     ) -> None:
         self.port = port
+        self.taxel_offset = taxel_offset
         self.pools = pools
         self.speed = speed
         self.faults = faults or Faults()
@@ -889,15 +893,23 @@ class Bridge:
             if rid is not None:
                 self._reply(rid, tsf.REFUSED, trial)
             return
+        if self.taxel_offset:
+            trial = shift_taxels(trial, self.taxel_offset)
+        try:
+            frames = list(
+                self.layout.trial(trial, raw_spi=self.raw_spi, idle_s=self.idle_s, gap_s=self.gap_s)
+            )
+        except InputError as exc:  # a trial the wire cannot carry: say so, serve the next
+            self.stats.refused += 1
+            if rid is not None:
+                self._reply(rid, tsf.REFUSED, f"trial {trial.trial_id}: {exc}")
+            return
         if rid is not None:
             self._reply(rid, tsf.ACCEPTED)
-        frames = self.layout.trial(
-            trial, raw_spi=self.raw_spi, idle_s=self.idle_s, gap_s=self.gap_s
-        )
         fz = self.faults
         n = len(self.stats.streamed)
         emu = Emulator(
-            self._watch(frames, rid),
+            self._watch(iter(frames), rid),
             self.port.write,
             speed=self.speed,
             faults=Faults(fz.junk_rate, fz.flip_rate, fz.drop_rate, fz.junk_max, fz.seed + n),
@@ -921,7 +933,8 @@ class Bridge:
             self._abort = None
             return
         self.stats.performed += 1
-        self._reply(rid, tsf.DONE, json.dumps({"trial": trial.trial_id, "object": trial.object}))
+        done = {"trial": trial.trial_id, "object": trial.object, "labels": dict(trial.labels)}
+        self._reply(rid, tsf.DONE, json.dumps(done))
 
     def _watch(self, frames: Iterator[WireFrame], rid: int | None) -> Iterator[WireFrame]:
         """The trial's frames, stopping at an abort command for this movement."""
@@ -954,4 +967,19 @@ def as_sent(trial: Trial) -> Trial:
             for k, v in s.fields.items()
         }
         streams[name] = replace(s, t_ns=t, fields=fields, device_t_ns=t)
+    return replace(trial, streams=streams)
+
+
+def shift_taxels(trial: Trial, offset: int) -> Trial:
+    """The trial with ``offset`` added to every CySkin count. TSF carries counts as u16, but
+    recorded counts can be negative (Scimeca's experiment_1 goes down to -122); a constant
+    offset leaves frame differences, and so the PCA encoding, unchanged."""
+    from dataclasses import replace
+
+    streams = {
+        k: replace(s, fields={**s.fields, "taxels": np.asarray(s["taxels"], np.int64) + offset})
+        if k.startswith("cyskin")
+        else s
+        for k, s in trial.streams.items()
+    }
     return replace(trial, streams=streams)
