@@ -93,27 +93,35 @@ class _Message:
             self.raw(np.frombuffer(bytes([tag]) + _varint_bytes(len(raw)) + raw, np.uint8))
 
     def build(self) -> tuple[np.ndarray, np.ndarray]:
-        """((n, longest) messages, zero-padded; (n,) message lengths)."""
+        """((n, longest) messages, zero-padded; (n,) message lengths).
+
+        Every column's bytes go into an (n, columns, longest varint) array; its entries that
+        exist, taken in row-major order, are the messages one after another, so no byte
+        position is ever computed.
+        """
         n = self.n
-        lengths = np.concatenate(self.lengths, axis=1) if self.lengths else np.zeros((n, 0), int)
+        if not self.parts:
+            return np.zeros((n, 0), np.uint8), np.zeros(n, np.int64)
+        lengths = np.concatenate(self.lengths, axis=1)
+        raw = np.concatenate([np.full(v.shape[1], kind == "raw") for kind, v in self.parts])
+        k = np.arange(max(int(lengths[:, ~raw].max(initial=1)), 1))
+        byte = np.zeros((n, len(raw), len(k)), np.uint8)
+        byte[:, raw, 0] = (
+            np.concatenate([v for kind, v in self.parts if kind == "raw"], axis=1)
+            if raw.any()
+            else 0
+        )
+        if not raw.all():
+            v = np.concatenate([v for kind, v in self.parts if kind == "varint"], axis=1)
+            if v.max(initial=0) < _U32:  # most fields are uint32: half the memory traffic
+                v = v.astype(np.uint32)
+            b = ((v[:, :, None] >> (7 * k).astype(v.dtype)) & v.dtype.type(0x7F)).astype(np.uint8)
+            b |= (k < lengths[:, ~raw, None] - 1).view(np.uint8) << np.uint8(7)
+            byte[:, ~raw, :] = b
+        flat = byte[k < lengths[:, :, None]]
         size = lengths.sum(axis=1)
-        at = np.cumsum(lengths, axis=1) - lengths
         out = np.zeros((n, int(size.max(initial=0))), np.uint8)
-        rows = np.broadcast_to(np.arange(n)[:, None], at.shape)
-        col = 0
-        for (kind, v), length in zip(self.parts, self.lengths, strict=True):
-            cols = slice(col, col + v.shape[1])
-            col += v.shape[1]
-            pos, r = at[:, cols], rows[:, cols]
-            if kind == "raw":
-                mask = length > 0
-                out[r[mask], pos[mask]] = v[mask]
-                continue
-            for k in range(int(length.max(initial=0))):
-                mask = length > k
-                byte = (v[mask] >> np.uint64(7 * k)) & np.uint64(0x7F)
-                more = (length[mask] > k + 1).astype(np.uint64) << np.uint64(7)
-                out[r[mask], pos[mask] + k] = (byte | more).astype(np.uint8)
+        out[np.arange(out.shape[1]) < size[:, None]] = flat
         return out, size
 
 
