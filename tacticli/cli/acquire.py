@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
 from tacticli.cli.serial import serial
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
@@ -95,7 +95,7 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 
 
 @sim.command("cyskin")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file.")
+@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file.")
 @click.option(
     "--objects", default="scimeca2020", show_default=True, help="Object set or YAML file."
 )
@@ -184,6 +184,8 @@ def sim_cyskin(
               help="Days; baselines and the room drift between them.")  # fmt: skip
 @click.option("--movements", default="press,slide,static", show_default=True,
               help="Subset of press, slide, static.")  # fmt: skip
+@click.option("--model", type=click.Choice(["biotac", "sp"]), default="biotac", show_default=True,
+              help="sp: a BioTac SP (24 electrodes, sensor biotac-sp).")  # fmt: skip
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @click.option("--format", "fmt", type=click.Choice(["mcap", "csv"]), default="mcap",
@@ -198,6 +200,7 @@ def sim_biotac(
     trials: int,
     sessions: int,
     movements: str,
+    model: str,
     seed: int,
     fmt: str,
     as_json: bool,
@@ -208,6 +211,7 @@ def sim_biotac(
     \b
     tacticli acquire sim biotac -o biotac-sim.mcap --objects xu2013 --trials 5 --sessions 3 --seed 0
     tacticli acquire sim biotac -o days/ --objects my-objects.yaml --sessions 2
+    tacticli acquire sim biotac -o sp.mcap --model sp --trials 3 --sessions 1
     tacticli acquire sim biotac -o logs/ --movements slide --format csv
     """
     from tacticli.sim import resolve_objects, xu_movements
@@ -237,6 +241,7 @@ def sim_biotac(
         repeats=trials,
         sessions=sessions,
         seed=seed,
+        model=model,
     )
 
 
