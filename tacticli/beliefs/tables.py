@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs._grouping import _split_by
+from tacticli.beliefs.calibration import calibration_summary
 from tacticli.beliefs.model import PairBeliefs
 from tacticli.errors import InputError
 
@@ -53,11 +54,23 @@ def fit_table(
         raise InputError(
             f"no trial has a label for task {task!r}", path=table.source or None, field=task
         )
+    found = sorted(set(y[keep].tolist()))
+    if len(found) < 2:  # as `evaluate` refuses it: one class has nothing to separate
+        raise InputError(
+            f"task {task!r} needs at least 2 classes, found {found}",
+            path=table.source or None,
+            field=task,
+        )
     w = None
     if half_life is not None:
         w = session_weights(np.asarray(table.session)[keep], half_life)
     pair = np.asarray(table.pair).astype(str)[keep]
-    return PairBeliefs(**params).fit(np.asarray(table.X)[keep], y[keep], pair, sample_weight=w)
+    try:
+        return PairBeliefs(**params).fit(np.asarray(table.X)[keep], y[keep], pair, sample_weight=w)
+    except InputError as exc:
+        if exc.path is not None or not table.source:
+            raise
+        raise InputError(str(exc), path=table.source) from None
 
 
 def classify_table(
@@ -67,7 +80,9 @@ def classify_table(
     the log-likelihoods of all the object's trials add up, as in Xu's sequential identification).
 
     Returns JSON-ready ``{"classes", "rows": [{id, pairs, true, predicted, p, posterior}],
-    "accuracy"}`` (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
+    "accuracy", "calibration"}`` (posteriors with each pair's calibration temperature;
+    ``calibration``: :func:`~tacticli.beliefs.calibration.calibration_summary` of the labelled
+    rows) (``posterior`` over ``classes``, ``p`` its largest entry); ``true`` and
     ``accuracy`` come from the table's ``task`` column when it has one.
     """
     beliefs._check_fitted()
@@ -85,10 +100,21 @@ def classify_table(
         c = min(X.shape[1], beliefs.n_features_in_)
         W[:, :c] = X[:, :c]
         X = W
-    ll = beliefs.log_likelihood(X, pair)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ll = beliefs.log_likelihood(X, pair, calibrated=True)
+    lost = np.flatnonzero(~np.isfinite(ll.max(axis=1)) | np.isnan(ll).any(axis=1))
+    if lost.size:  # no posterior to give: never a NaN beside a predicted class
+        i = int(lost[0])
+        raise InputError(
+            f"trial {np.asarray(table.trial_id)[i]!s}: its features are too far from every class "
+            f"of pair {str(pair[i])!r} for a posterior (every density underflows; {lost.size} such "
+            "trial(s))",
+            path=getattr(table, "source", None) or None,
+            field="X",
+        )
     true = None
-    if task is not None and task in getattr(table, "labels", {}):
-        true = np.asarray(table.y_for(task)).astype(str)
+    if task is not None and (task in getattr(table, "labels", {}) or task == "object"):
+        true = np.asarray(table.y_for(task)).astype(str)  # the task object: each row's object
     if per_object:
         groups = _split_by(np.asarray(table.object).astype(str))
         ids = [g for g, _ in groups]
@@ -116,9 +142,25 @@ def classify_table(
         }
         for i in range(len(ids))
     ]
-    scored = [r for r in rows if r["true"] is not None]
-    acc = None if not scored else float(np.mean([r["true"] == r["predicted"] for r in scored]))
-    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc}
+    scored = [i for i, r in enumerate(rows) if r["true"] is not None]
+    acc = (
+        None
+        if not scored
+        else float(np.mean([rows[i]["true"] == rows[i]["predicted"] for i in scored]))
+    )
+    cal = None
+    if scored:
+        known = [i for i in scored if rows[i]["true"] in set(classes.tolist())]
+        index = {c: k for k, c in enumerate(classes.tolist())}
+        sp = post[scored]
+        ok = np.asarray([rows[i]["true"] == rows[i]["predicted"] for i in scored])
+        cal = calibration_summary(
+            sp.max(axis=1),
+            ok,
+            posterior=post[known] if len(known) == len(scored) else None,
+            truth=[index[rows[i]["true"]] for i in known] if len(known) == len(scored) else None,
+        )
+    return {"classes": classes.tolist(), "rows": rows, "accuracy": acc, "calibration": cal}
 
 
 def _single(values: np.ndarray) -> str:

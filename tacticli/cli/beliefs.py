@@ -8,6 +8,7 @@ import click
 import numpy as np
 
 from tacticli.beliefs import (
+    CALIBRATIONS,
     COVARIANCES,
     DENSITIES,
     classify_table,
@@ -16,7 +17,15 @@ from tacticli.beliefs import (
     read_prior,
     write_beliefs,
 )
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.beliefs.calibration import format_rate
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    OutputFile,
+    echo_json,
+    echo_table,
+    json_option,
+)
 from tacticli.cli.encode import (
     encode_with,
     filter_options,
@@ -58,39 +67,49 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "-o",
     "--output",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=OutputFile(),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option(
     "--covariance",
     type=click.Choice(COVARIANCES),
-    default="full",
+    default="auto",
     show_default=True,
-    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf).",
+    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
+    "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",
 )
 @click.option(
     "--density",
     type=click.Choice(DENSITIES),
     default="gaussian",
     show_default=True,
-    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
+    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials; "
+    "with --covariance auto: Student-t candidates only).",
+)
+@click.option(
+    "--calibration",
+    type=click.Choice(CALIBRATIONS),
+    default="temperature",
+    show_default=True,
+    help="temperature: per pair a cross-validated temperature on the log-likelihoods, so that "
+    "claims at posterior p are right about p of the time; none: the raw posteriors.",
 )
 @click.option(
     "--shrinkage",
-    type=click.FloatRange(0, 1),
+    type=FiniteFloatRange(0, 1),
     default=None,
     help="Fixed shrinkage (default Ledoit-Wolf).",
 )
 @click.option(
     "--reg",
-    type=click.FloatRange(0),
+    type=FiniteFloatRange(0),
     default=1e-6,
     show_default=True,
     help="Ridge, relative to scale.",
 )
 @click.option(
     "--half-life",
-    type=click.FloatRange(0, min_open=True),
+    type=FiniteFloatRange(0, min_open=True),
     default=None,
     help="Forget old sessions: weight 0.5**(age/half-life), age in sessions back from the newest.",
 )
@@ -103,6 +122,7 @@ def fit(
     output: str,
     covariance: str,
     density: str,
+    calibration: str,
     shrinkage: float | None,
     reg: float,
     half_life: float | None,
@@ -123,6 +143,7 @@ def fit(
         half_life=half_life,
         covariance=covariance,
         density=density,
+        calibration=calibration,
         shrinkage=shrinkage,
         reg=reg,
     )
@@ -132,6 +153,7 @@ def fit(
     )
     viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
+    choice, temp, scores = beliefs.choice_, beliefs.temperature_, beliefs.cv_scores_
     rows = [
         {
             "pair": p,
@@ -139,6 +161,10 @@ def fit(
             "trials": int(c.sum()),
             "classes": int((c > 0).sum()),
             "min_per_class": int(c.min()),
+            "density": choice[p],
+            "temperature": temp[p],
+            "cv_log_p": scores[p].get(choice[p]),
+            "cv_scores": scores[p],
         }
         for p, d, c in zip(beliefs.pairs_.tolist(), beliefs.n_features_, counts, strict=True)
     ]
@@ -147,8 +173,20 @@ def fit(
             {"output": output, "task": task, "classes": beliefs.classes_.tolist(), "pairs": rows}
         )
         return
-    echo_table(rows)
-    click.echo(f"\n{len(rows)} pairs, classes {', '.join(map(str, beliefs.classes_))} -> {output}")
+    cols = ["pair", "dims", "trials", "classes", "min_per_class", "density", "temperature"]
+    cols += ["cv_log_p"] if any(r["cv_log_p"] is not None for r in rows) else []
+    if covariance == "auto":  # every candidate's score beside the chosen one
+        cands = list(next(iter(scores.values()), {}))
+        for r in rows:
+            r.update({f"cv_{c}": r["cv_scores"].get(c) for c in cands})
+        cols += [f"cv_{c}" for c in cands]
+    echo_table(rows, cols)
+    if "cv_log_p" in cols:
+        click.echo(
+            "\ncv_*: cross-validated mean log-probability of the true class per training trial "
+            f"(higher is better; chance is {-np.log(len(beliefs.classes_)):.3g})"
+        )
+    click.echo(f"{len(rows)} pairs, classes {', '.join(map(str, beliefs.classes_))} -> {output}")
 
 
 @click.command()
@@ -168,12 +206,14 @@ def fit(
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(0),
+    type=click.IntRange(0, MAX_INFO_SAMPLES),
     default=0,
     show_default=True,
     help="Monte Carlo draws per class for the expected information gain (0 = skip).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --info-samples.")
+@click.option(
+    "--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed for --info-samples."
+)
 @click.option("--top", type=click.IntRange(1), default=None, help="Show only the best N pairs.")
 @json_option
 @viz_options
@@ -206,7 +246,14 @@ def rank(
         pr = read_prior(priors_file, beliefs.classes_)
     n = None
     if sampled:
-        n = {p: 1.0 for p in beliefs.pairs_.tolist()} | _assignments(sampled, "--sampled")
+        given = _assignments(sampled, "--sampled")
+        unknown = sorted(set(given) - set(beliefs.pairs_.tolist()))
+        if unknown:
+            raise InputError(
+                f"unknown pair(s) {unknown}; the beliefs have {beliefs.pairs_.tolist()}",
+                field="--sampled",
+            )
+        n = {p: 1.0 for p in beliefs.pairs_.tolist()} | given
     durations = meta.get("durations_s") or {}
     dur = durations if durations and all(p in durations for p in beliefs.pairs_.tolist()) else None
     ranked = rank_pairs(
@@ -293,6 +340,12 @@ def classify(
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
         click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
+        cal = result["calibration"]
+        brier = "" if cal["brier"] is None else f", Brier {cal['brier']:.3g}"
+        click.echo(
+            f"wrong claims at p >= {cal['threshold']:g}: {format_rate(cal)} (95 % CI); "
+            f"ECE {cal['ece']:.3g}{brier}"
+        )
 
 
 def _classify_input(
