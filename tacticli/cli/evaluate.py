@@ -7,7 +7,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tacticli.cli._common import echo_json, echo_table, json_option, progress
+from tacticli.cli._common import FiniteFloatRange, echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
@@ -72,7 +72,7 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 )
 @click.option(
     "--max-combinations",
-    type=int,
+    type=click.IntRange(1),
     default=None,
     help="Evaluate a random subset of the held-out combinations.",
 )
@@ -85,14 +85,14 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 )
 @click.option(
     "--threshold",
-    type=click.FloatRange(0, 1, min_open=True),
+    type=FiniteFloatRange(0, 1, min_open=True),
     default=0.98,
     show_default=True,
     help="With k-fold: the posterior at which a claim counts (wrong-claim rate).",
 )
 @click.option(
     "--seed",
-    type=int,
+    type=click.IntRange(0),
     default=0,
     show_default=True,
     help="Seed for --max-combinations and the folds.",

@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
 from tacticli.errors import InputError
 from tacticli.records import Morphology, Movement
 
@@ -49,9 +49,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.argument("port")
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), help="Sensor of the session.")
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write."
-)
+@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file to write.")
 @click.option("--session", help="Session label (default: today's date, or the plan's).")
 @click.option("--object", "obj", help="Object of every trial (without --plan).")
 @click.option("--movement", help="Movement id of every trial (without --plan).")
@@ -351,6 +349,14 @@ def serial(
     help="Replay phase whose draws to make.",
 )
 @click.option("--session", "session_", help="Only trials of this session (with --commands).")
+@click.option(
+    "--taxel-offset",
+    type=click.IntRange(0, 65535),
+    default=0,
+    show_default=True,
+    help="With --commands: add this to every CySkin count (the wire's u16 cannot carry the "
+    "negative counts of some recordings; frame differences, and PCA, do not change).",
+)
 @json_option
 def emulate(
     sensor: str | None,
@@ -382,6 +388,7 @@ def emulate(
     run: int,
     phase: str,
     session_: str | None,
+    taxel_offset: int,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -397,7 +404,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json)  # fmt: skip
+                as_json, taxel_offset)  # fmt: skip
         return
 
     try:
@@ -457,7 +464,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool,
+    port: str, as_json: bool, taxel_offset: int = 0,
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -489,7 +496,7 @@ def _bridge(
         click.echo(f"pty: {out.path}")
         sys.stdout.flush()
         bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
-                           gap_s=gap_s, commands=commands,
+                           gap_s=gap_s, commands=commands, taxel_offset=taxel_offset,
                            lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
         if not commands:
             out.wait_for_reader()
