@@ -59,7 +59,7 @@ def test_cross_validated_scores_are_brute_force_refits_without_each_fold():
     X = rng.normal(size=(36, 3)) + np.repeat(np.eye(3) * 2.0, 12, axis=0)
     y = np.repeat(["a", "b", "c"], 12)
     b = PairBeliefs(covariance="auto", cv_folds=4, calibration="none").fit(X, y, "p@none")
-    folds = fold_ids(np.zeros(36, int), np.repeat([0, 1, 2], 12), 4)
+    folds = fold_ids(np.zeros(36, int), np.repeat([0, 1, 2], 12), 4, X)
     assert np.bincount(folds).tolist() == [9, 9, 9, 9]
     for cand in ("full", "diag", "pooled", "shrunk"):
         lp = np.empty(36)
@@ -104,6 +104,11 @@ def test_choice_is_fixed_by_the_training_trials_only():
     b = PairBeliefs(covariance="auto").fit(X, y, "q@none")
     assert a.choice_["q@none"] == b.choice_["q@none"]
     assert a.temperature_["q@none"] == pytest.approx(b.temperature_["q@none"], rel=1e-12)
+    # the same trials in another order: the same folds, choice and temperature
+    perm = rng.permutation(len(y))
+    c = PairBeliefs(covariance="auto").fit(X[perm], y[perm], "q@none")
+    assert c.choice_ == b.choice_
+    assert c.temperature_["q@none"] == pytest.approx(b.temperature_["q@none"], rel=1e-9)
 
 
 @pytest.mark.parametrize("ext", ["json", "npz"])

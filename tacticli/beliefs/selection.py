@@ -1,7 +1,8 @@
 """Per-pair choice of the density (``covariance="auto"``) and its calibration temperature.
 
 Both are fitted on the training trials of the pair only, by stratified k-fold cross-validation
-within each class: trial j of class k (in the order given) goes to fold ``j mod F``. For each fold
+within each class: trial j of class k (ranked by its features, so that the order of the rows
+does not matter) goes to fold ``j mod F``. For each fold
 the pair's sufficient statistics lose that fold's trials (an exact downdate), every candidate
 density is estimated from what is left, and the held-out trials are scored under every class.
 That gives, per candidate, cross-validated log-likelihoods ``L`` (N, K) of the training trials.
@@ -74,11 +75,12 @@ def candidates(params: Any) -> tuple[str, ...]:
     return (label_of(params.covariance, params.density),)
 
 
-def fold_ids(r: np.ndarray, k: np.ndarray, n_folds: int) -> np.ndarray:
+def fold_ids(r: np.ndarray, k: np.ndarray, n_folds: int, Z: np.ndarray | None = None) -> np.ndarray:
     """(N,) fold of each trial: its rank within its (pair row ``r``, class ``k``), mod
-    ``n_folds``."""
+    ``n_folds``; ranked by the trial's features ``Z`` (N, d) when given (lexicographically), so
+    the folds, hence the choice and the temperature, do not depend on the order of the rows."""
     key = r.astype(np.int64) * (int(k.max(initial=0)) + 1) + k
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key, kind="stable") if Z is None else np.lexsort((*Z.T[::-1], key))
     ks = key[order]
     start = np.r_[0, np.flatnonzero(np.diff(ks)) + 1]
     rank = np.arange(len(ks)) - np.repeat(start, np.diff(np.r_[start, len(ks)]))
@@ -103,7 +105,7 @@ def cross_validate(
     ``r`` (N,) a trial's pair row, ``k`` its class index, ``w`` its weight.
     """
     R, K, d = stats["S1"].shape
-    folds = fold_ids(r, k, n_folds)
+    folds = fold_ids(r, k, n_folds, Z)
     out = {lab: np.zeros((len(Z), K)) for lab in labels}
     for f in range(n_folds):
         te = np.flatnonzero(folds == f)
