@@ -9,7 +9,7 @@ import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.cli.serial import serial
-from tacticli.cli.viz import VizTarget, viz_options
+from tacticli.cli.viz import VizTarget, raw_viz_options
 from tacticli.errors import FormatError, InputError
 from tacticli.yamlfile import load_yaml
 
@@ -80,7 +80,7 @@ def _run(sensor: str, total: int, as_json: bool, viz: VizTarget, **kwargs: Any) 
 
     with progress(range(total), length=total, label=f"simulating {sensor}") as bar:
         rows = record_simulation(sensor, on_trial=lambda: bar.update(1), **kwargs)
-    viz.log("acquire", "tacticli.viz.raw:log_dataset", kwargs["output"])
+    viz.log_raw("acquire", kwargs["output"])
     _report(rows, as_json)
 
 
@@ -118,7 +118,7 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
     "--displacement", is_flag=True, help="Also record the probe path (robot/displacement)."
 )
 @json_option
-@viz_options
+@raw_viz_options
 def sim_cyskin(
     output: str,
     objects: str,
@@ -187,7 +187,7 @@ def sim_cyskin(
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
 @json_option
-@viz_options
+@raw_viz_options
 def sim_biotac(
     output: str,
     objects: str,

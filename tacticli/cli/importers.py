@@ -7,12 +7,12 @@ from pathlib import Path
 import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
-from tacticli.cli.viz import VizTarget, viz_options
+from tacticli.cli.viz import VizTarget, raw_viz_options
 from tacticli.importers import ImportSummary
 
 
 def _report(summary: ImportSummary, as_json: bool, viz: VizTarget, output: Path) -> None:
-    viz.log("import", "tacticli.viz.raw:log_dataset", output)
+    viz.log_raw("import", output)
     if as_json:
         echo_json(summary.as_dict())
         return
@@ -46,7 +46,7 @@ def import_group() -> None:
     help="A .mcap file (every session in it) or a folder (one <session>.mcap per experiment).",
 )
 @json_option
-@viz_options
+@raw_viz_options
 def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
     """Scimeca 2020 CySkin HDF5: an experiment_N folder, or the folder holding several.
 
@@ -68,7 +68,7 @@ def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
 )
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
-@viz_options
+@raw_viz_options
 def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTarget) -> None:
     """PHAC-2 BioTac .mat files ({object}_{id}_{trial}_{PROCEDURE}.mat): a folder or one file.
 
@@ -122,7 +122,7 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
     "--delimiter", default=None, help="Field delimiter (default: guessed from the header)."
 )
 @json_option
-@viz_options
+@raw_viz_options
 def csv_(
     pattern: str,
     output: Path,
@@ -209,7 +209,7 @@ def csv_(
     help="PDC counts above baseline that mean contact (with --trial-gap).",
 )
 @json_option
-@viz_options
+@raw_viz_options
 def rosbag(
     bags: tuple[Path, ...],
     output: Path,
@@ -254,7 +254,7 @@ def rosbag(
     for line in report.warnings():
         click.echo(f"warning: {line}", err=True)
     if as_json:
-        viz.log("import", "tacticli.viz.raw:log_dataset", output)
+        viz.log_raw("import", output)
         echo_json({**summary.as_dict(), "topics": report.topics, "left_out": report.unplugged})
         return
     _report(summary, as_json, viz, output)

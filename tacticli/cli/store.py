@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option
-from tacticli.cli.viz import VizTarget, viz_options
+from tacticli.cli.viz import VizTarget, raw_viz_options
 from tacticli.store import recover as recover_file
 from tacticli.store import validate as validate_files
 from tacticli.store.info import summarize
@@ -32,7 +32,7 @@ def _report_line(r: ReadReport) -> str:
 @click.command()
 @click.argument("path", type=click.Path())
 @json_option
-@viz_options
+@raw_viz_options
 def info(path: str, as_json: bool, viz: VizTarget) -> None:
     """Summarise a session file or a folder of them (--rrd: its raw signals in Rerun).
 
@@ -42,7 +42,7 @@ def info(path: str, as_json: bool, viz: VizTarget) -> None:
     tacticli info scimeca-exp1.mcap --rrd raw.rrd
     """
     summary = summarize(path)
-    viz.log("info", "tacticli.viz.raw:log_dataset", path)
+    viz.log_raw("info", path)
     if as_json:
         echo_json(summary.as_dict())
         return

@@ -18,6 +18,7 @@ command's blueprint). ``with viz.sink("rank") as sink:`` does the same for sever
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import importlib
 import signal
@@ -36,6 +37,7 @@ class VizTarget:
     rrd: str | None = None
     spawn: bool = False
     connect: str | None = None
+    heatmap: str = "trial"  # raw CySkin heatmaps: one per trial, every frame, or off
 
     def __bool__(self) -> bool:
         return self.rrd is not None or self.spawn or self.connect is not None
@@ -65,6 +67,10 @@ class VizTarget:
         with self.sink(command) as s:
             return fn(s, *args, **kwargs)
 
+    def log_raw(self, command: str, path: Any) -> Any:
+        """Log the raw signals of a session file or folder (``--heatmap`` as given)."""
+        return self.log(command, "tacticli.viz.raw:log_dataset", path, heatmap=self.heatmap)
+
 
 def viz_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """Add ``--rrd PATH``, ``--spawn`` and ``--connect URL``; the command receives ``viz``."""
@@ -92,6 +98,24 @@ def viz_options(f: Callable[..., Any]) -> Callable[..., Any]:
         help="Save results as a Rerun file.",
     )(wrapper)
     return wrapper
+
+
+def raw_viz_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """:func:`viz_options` plus ``--heatmap every|trial|off`` for commands that log raw signals."""
+
+    @functools.wraps(f)
+    def wrapper(*args: Any, viz: VizTarget, heatmap: str, **kwargs: Any) -> Any:
+        return f(*args, viz=dataclasses.replace(viz, heatmap=heatmap), **kwargs)
+
+    wrapper = click.option(
+        "--heatmap",
+        type=click.Choice(["trial", "every", "off"]),
+        default="trial",
+        show_default=True,
+        help="CySkin heatmap images in the recording: one per trial (its peak frame), one per "
+        "frame (about 45x the taxels' bytes), or none. The taxel series are always exact.",
+    )(wrapper)
+    return viz_options(wrapper)
 
 
 @click.command()

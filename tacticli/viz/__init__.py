@@ -35,21 +35,6 @@ from tacticli.errors import InputError
 
 APPLICATION_ID = "tacticli"
 TIMELINES = ("trial", "sample_time", "time", "iteration", "movement")
-# The timeline each command's file opens on (None: static results, time panel collapsed);
-# any other command opens on ``trial``.
-DEFAULT_TIMELINE: dict[str, str | None] = {
-    "encode": None,
-    "fit": None,
-    "rank": None,
-    "classify": "trial",
-    "evaluate": None,
-    "info": "time",
-    "import": "time",
-    "acquire": "time",
-    "replay": "iteration",
-    "coopt": "iteration",
-    "identify": "movement",
-}
 _URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 
 __all__ = [
@@ -66,9 +51,10 @@ class Sink:
     """One recording, streamed to an ``.rrd`` file (``rrd``), a spawned viewer (``spawn``) and/or
     a viewer or proxy at ``connect`` (``rerun+http://127.0.0.1:9876/proxy``).
 
-    ``command`` names the producing command: it picks the timeline the file opens on and is the
-    recording's name. ``views`` collects blueprint views by key (``add_view``); ``close`` sends
-    them as the blueprint, then flushes and finalises the file.
+    ``command`` names the producing command (the recording's name). ``views`` collects the
+    file's tabs by key (``add_view``, each with the timeline its data live on); ``close`` sends
+    them as the blueprint (:func:`tacticli.viz.blueprints.compose`: the most important tab
+    first, the time panel on its timeline), then flushes and finalises the file.
     """
 
     def __init__(
@@ -96,7 +82,6 @@ class Sink:
         self.command = command
         self.views: dict[str, Any] = {}
         self.memo: dict[str, Any] = {}  # what the log functions already sent (static context)
-        self.timeline: str | None = DEFAULT_TIMELINE.get(command, "trial")
         self.closed = False
         self.rec = rr.RecordingStream(
             application_id, recording_id=recording_id or uuid.uuid4().hex, send_properties=True
@@ -114,14 +99,22 @@ class Sink:
         self.rec.send_property("tacticli", rr.AnyValues(version=__version__, command=command))
 
     # ------------------------------------------------------------------ blueprint
-    def add_view(self, key: str, view: Any) -> None:
-        """Register a blueprint view (or container); a later view with the same key replaces it."""
-        self.views[key] = view
+    def add_view(
+        self, key: str, view: Any, *, timeline: str | None = None, priority: int | None = None
+    ) -> None:
+        """Register a tab (a view or container) whose data live on ``timeline`` (None: static);
+        a later view with the same key replaces it. ``priority`` orders the tabs (default by
+        the key's kind, ``replay:...`` -> ``replay``: see ``blueprints.PRIORITY``)."""
+        from tacticli.viz.blueprints import PRIORITY, Panel
+
+        if priority is None:
+            priority = PRIORITY.get(key.split(":")[0], 0)
+        self.views[key] = Panel(view, timeline, priority)
 
     def blueprint(self) -> rrb.Blueprint:
         from tacticli.viz.blueprints import compose
 
-        return compose(list(self.views.values()), timeline=self.timeline)
+        return compose(list(self.views.values()))
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:

@@ -8,9 +8,12 @@ Entities (``<pair>`` is the pair id, e.g. ``a4@3mm``, escaped in the path):
   Gaussian's first two dimensions, from the eigen-decomposition of the covariance (``class_ids``
   say which class a strip is); ``beliefs/<pair>/means``: Points2D of the class means.
   A 1-D pair draws its classes as intervals (mean ± 1 and 2 sigma) on rows y = class index.
-- ``explore/confusion/<pair>``: Tensor (K, K) Bhattacharyya confusion Ψ.
-- ``explore/benefit``: BarChart of each pair's biased benefit, best first; ``explore/log``:
-  TextLog of the ranking (rank, pair, benefits), which names the bars.
+- ``beliefs/legend``: the classes' colours and names (points and ellipses share them).
+- ``explore/confusion/<pair>/image``: DepthImage (K, K) of the Bhattacharyya confusion Ψ, class
+  names on both axes and each cell's value (:func:`tacticli.viz.charts.matrix`).
+- ``explore/benefit/...``: each pair's biased benefit as a bar named by its pair, best first
+  (:func:`tacticli.viz.charts.hbars`); ``explore/ranking``: the ranking table; ``explore/log``:
+  the best pair per iteration (replays).
 
 Without ``iteration`` everything is static (the result of one command); with it, rows sit on
 the ``iteration`` timeline so a replay shows beliefs and rankings change (``highlight`` marks the
@@ -19,14 +22,15 @@ pair chosen at that iteration with thicker lines).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
 
 from tacticli.viz import Sink
-from tacticli.viz.blueprints import beliefs_view, entity, explore_view
+from tacticli.viz.blueprints import beliefs_view, entity, evaluate_view, explore_view
+from tacticli.viz.charts import hbars, legend, matrix
 
 if TYPE_CHECKING:
     from tacticli.beliefs import PairBeliefs
@@ -52,6 +56,8 @@ PALETTE = np.array(
     dtype=np.uint8,
 )
 SIGMAS = (1.0, 2.0)
+MAX_BARS = 15  # bars drawn in a ranking or evaluation (the table lists every pair)
+MAX_CONFUSION = 2  # confusion matrices logged: the best pairs' (the view shows these)
 ELLIPSE_POINTS = 72
 ROW_SPACING = 1.0  # 1-D pairs: distance between class rows, in units of the pair's spread
 
@@ -89,6 +95,27 @@ def _context(sink: Sink, classes: Sequence[Any]) -> None:
     )
     for root in ("encode", "beliefs"):
         sink.rec.log(entity(root), ctx, static=True)
+    legend(
+        sink.rec,
+        entity("beliefs", "legend"),
+        [str(c) for c in classes],
+        [class_color(k).tolist() for k in range(len(classes))],
+    )
+
+
+def _axes(table: FeatureTable | None, pair: str, dims: int) -> tuple[str, ...]:
+    """Names of a pair's first two features (the table's, else f0, f1)."""
+    names = list((table.feature_names or {}).get(pair, ())) if table is not None else []
+    names += [f"f{j}" for j in range(len(names), dims)]
+    return tuple(names[: min(dims, 2)]) if dims >= 2 else (names[0], "class (one row each)")
+
+
+def _add_beliefs_view(sink: Sink, pairs: Sequence[str], dims: dict[str, int]) -> None:
+    table = sink.memo.get("table")
+    axes = {p: _axes(table, p, d) for p, d in dims.items()}
+    sink.memo["axes"] = {**sink.memo.get("axes", {}), **axes}
+    n = len(sink.memo.get("classes", ())) or 8
+    sink.add_view("beliefs", beliefs_view(list(pairs), axes=sink.memo["axes"], classes=n))
 
 
 def _at(sink: Sink, iteration: int | None) -> bool:
@@ -126,8 +153,10 @@ def log_encoding(
     )
     index = {str(c): k for k, c in enumerate(classes)}
     _context(sink, classes)
+    sink.memo["table"], sink.memo["task"] = table, task
     timed = _at(sink, iteration)
     out: dict[str, int] = {}
+    dims: dict[str, int] = {}
     pair_of = table.pair  # (N,) built once: the property makes a new array per call
     labelled = y_all != ""
     for pair in pairs if pairs is not None else sorted(set(pair_of.tolist())):
@@ -144,7 +173,8 @@ def log_encoding(
             static=not timed,
         )
         out[pair] = int(mask.sum())
-    sink.add_view("beliefs", beliefs_view(list(out)))
+        dims[pair] = X.shape[1]
+    _add_beliefs_view(sink, list(out), dims)
     return out
 
 
@@ -190,8 +220,13 @@ def log_beliefs(
     iteration: int | None = None,
     highlight: str | None = None,
 ) -> list[str]:
-    """Log every pair's class Gaussians as 1 and 2 sigma ellipses plus their means."""
+    """Log every pair's class Gaussians as 1 and 2 sigma ellipses plus their means.
+
+    Points logged earlier by another labelling (``encode`` colours by object) are logged again
+    by the beliefs' classes, so a point and its class's ellipse have one colour.
+    """
     classes = list(beliefs.classes_)
+    _recolour(sink, classes)
     _context(sink, classes)
     timed = _at(sink, iteration)
     chosen = list(beliefs.pairs_) if pairs is None else list(pairs)
@@ -225,8 +260,22 @@ def log_beliefs(
             static=not timed,
         )
     if "beliefs" not in sink.views:
-        sink.add_view("beliefs", beliefs_view(chosen))
+        dims = {p: int(beliefs.n_features_[list(beliefs.pairs_).index(p)]) for p in chosen}
+        _add_beliefs_view(sink, chosen, dims)
     return chosen
+
+
+def _recolour(sink: Sink, classes: Sequence[Any]) -> None:
+    """Re-log the memorised table's points by the task whose labels are ``classes``."""
+    table = sink.memo.get("table")
+    if table is None or sink.memo.get("classes") == tuple(str(c) for c in classes):
+        return
+    want = {str(c) for c in classes}
+    for task in [*table.tasks, "object"]:
+        got = {str(c) for c in table.y_for(task).tolist()} - {""}
+        if got and got <= want and task != sink.memo.get("task"):
+            log_encoding(sink, table, task, classes=classes)
+            return
 
 
 def log_fit(sink: Sink, table: FeatureTable, task: str, beliefs: PairBeliefs) -> None:
@@ -250,22 +299,33 @@ def log_ranking(
     """
     if beliefs is not None:
         log_beliefs(sink, beliefs, pairs=[r.pair for r in ranking], iteration=iteration)
-        sink.add_view("beliefs", beliefs_view([r.pair for r in ranking]))
+        dims = {p: int(beliefs.n_features_[list(beliefs.pairs_).index(p)]) for p in beliefs.pairs_}
+        _add_beliefs_view(sink, [r.pair for r in ranking], dims)
     timed = _at(sink, iteration)
     names = [str(c) for c in classes] if classes is not None else None
-    for r in ranking:
-        sink.rec.log(
+    for r in ranking[:MAX_CONFUSION]:
+        K = np.asarray(r.confusion).shape[0]
+        labels = names if names is not None and len(names) == K else [str(k) for k in range(K)]
+        matrix(
+            sink.rec,
             entity("explore", "confusion", r.pair),
-            rr.Tensor(
-                np.asarray(r.confusion, dtype=np.float64),
-                dim_names=["class", "versus"],
-                value_range=[0.0, 1.0],
-            ),
+            np.asarray(r.confusion, dtype=np.float64),
+            labels,
+            labels,
+            row_title="class",
+            col_title="confused with (Ψ, 1 = indistinguishable)",
+            value_range=(0.0, 1.0),
             static=not timed,
         )
-    sink.rec.log(
+    top = ranking[:MAX_BARS]
+    hbars(
+        sink.rec,
         entity("explore", "benefit"),
-        rr.BarChart(np.array([r.b_biased for r in ranking], dtype=np.float64), color=[0, 114, 178]),
+        [r.pair for r in top],
+        [r.b_biased for r in top],
+        axis="biased benefit B"
+        + (f" (best {len(top)} of {len(ranking)})" if len(top) < len(ranking) else ""),
+        fmt="{:.4f}",
         static=not timed,
     )
     sink.rec.log(
@@ -282,7 +342,9 @@ def log_ranking(
                 level="INFO",
             ),
         )
-    sink.add_view("explore", explore_view([r.pair for r in ranking]))
+    sink.add_view(
+        "explore", explore_view([r.pair for r in ranking]), timeline="iteration" if timed else None
+    )
 
 
 def ranking_markdown(ranking: Sequence[RankedPair], classes: Sequence[str] | None = None) -> str:
@@ -313,15 +375,20 @@ def ranking_markdown(ranking: Sequence[RankedPair], classes: Sequence[str] | Non
 def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
     """Best-pair accuracy per task (``tacticli evaluate``): a bar chart of every pair's accuracy,
     best first, at ``evaluate/<task>/accuracy``, and the table as text."""
-    import rerun.blueprint as rrb
-
-    views = []
     for ev in evaluations:
-        acc = np.array([s.accuracy for s in ev.scores], dtype=np.float64)
-        sink.rec.log(
+        top = list(ev.scores)[:MAX_BARS]
+        hbars(
+            sink.rec,
             entity("evaluate", ev.task, "accuracy"),
-            rr.BarChart(acc, color=[0, 158, 115]),
-            static=True,
+            [s.pair for s in top],
+            [s.accuracy for s in top],
+            axis="held-out accuracy"
+            + (
+                f" (best {len(top)} of {len(ev.scores)} pairs)" if len(top) < len(ev.scores) else ""
+            ),
+            hi=1.0,
+            reference=(float(ev.chance), f"chance {ev.chance:.3f}"),
+            color=[0, 158, 115],
         )
         rows = "\n".join(
             f"| {i + 1} | {s.pair} | {s.accuracy:.3f} |" for i, s in enumerate(ev.scores)
@@ -336,72 +403,84 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
             rr.TextDocument(text, media_type="text/markdown"),
             static=True,
         )
-        views.append(
-            rrb.Horizontal(
-                rrb.BarChartView(origin=entity("evaluate", ev.task, "accuracy"), name=ev.task),
-                rrb.TextDocumentView(origin=entity("evaluate", ev.task, "table"), name="pairs"),
-            )
-        )
-    sink.add_view("evaluate", rrb.Vertical(*views, name="evaluate"))
+    sink.add_view("evaluate", evaluate_view([ev.task for ev in evaluations]))
 
 
 # ---------------------------------------------------------------------- classification
+def confusion_counts(rows: Sequence[Mapping[str, Any]], classes: Sequence[str]) -> np.ndarray:
+    """(K, K) counts, rows the true class, columns the predicted one, of the rows whose truth is
+    one of ``classes``."""
+    pos = {str(c): k for k, c in enumerate(classes)}
+    counts = np.zeros((len(classes), len(classes)), dtype=np.int64)
+    for r in rows:
+        if r.get("true") is not None and str(r["true"]) in pos:
+            counts[pos[str(r["true"])], pos[str(r["predicted"])]] += 1
+    return counts
+
+
 def log_classification(sink: Sink, result: dict[str, Any], task: str | None = None) -> None:
-    """``tacticli classify``: each trial's (or object's) posterior as a bar chart on the
-    ``trial`` timeline, the table of predictions and, with true labels, the confusion counts
-    (rows true, columns predicted) at ``classify/...``."""
+    """``tacticli classify``: each trial's (or object's) posterior as bars named by class on the
+    ``trial`` timeline (line: the uniform prior), the predictions and, with true labels, the
+    confusion counts (rows true, columns predicted) with class names, at ``classify/...``."""
     import rerun.blueprint as rrb
 
-    classes = list(result["classes"])
+    classes = [str(c) for c in result["classes"]]
     rows = result["rows"]
     for i, r in enumerate(rows):
         sink.rec.set_time("trial", sequence=i)
-        sink.rec.log(
+        hbars(
+            sink.rec,
             entity("classify", "posterior"),
-            rr.BarChart(np.asarray(r["posterior"], dtype=np.float64), color=[0, 114, 178]),
+            classes,
+            np.asarray(r["posterior"], dtype=np.float64),
+            axis=f"posterior of {r['id']}" + (f" (true {r['true']})" if r["true"] else ""),
+            hi=1.0,
+            reference=(1.0 / len(classes), "prior"),
+            static=False,
         )
         truth = f", true {r['true']}" if r["true"] is not None else ""
         sink.rec.log(
             entity("classify", "log"),
             rr.TextLog(f"{r['id']}: {r['predicted']} (p = {r['p']:.3f}{truth})", level="INFO"),
         )
-    lines = [f"| {i} | {c} |" for i, c in enumerate(classes)]
-    text = f"**{task or 'classes'}** (bar i = class i)\n\n| bar | class |\n|---|---|\n"
-    text += "\n".join(lines)
-    views = [rrb.BarChartView(origin=entity("classify", "posterior"), name="posterior")]
-    labelled = [r for r in rows if r["true"] in classes]
-    if labelled:
-        pos = {c: k for k, c in enumerate(classes)}
-        counts = np.zeros((len(classes), len(classes)), dtype=np.float64)
-        for r in labelled:
-            counts[pos[r["true"]], pos[r["predicted"]]] += 1
-        sink.rec.log(
+    text = f"**{task or 'object'}**: {len(classes)} classes, {len(rows)} rows"
+    views: list[Any] = [
+        rrb.Spatial2DView(origin=entity("classify", "posterior"), name="posterior per class")
+    ]
+    counts = confusion_counts(rows, classes)
+    if counts.sum():
+        matrix(
+            sink.rec,
             entity("classify", "confusion"),
-            rr.Tensor(counts, dim_names=["true", "predicted"]),
-            static=True,
+            counts.astype(np.float64),
+            classes,
+            classes,
+            row_title="true",
+            col_title="predicted",
+            fmt="{:.0f}",
         )
         views.append(
-            rrb.TensorView(
-                origin=entity("classify", "confusion"),
-                name="true x predicted",
-                scalar_mapping=rrb.TensorScalarMapping(colormap="Viridis"),
-            )
+            rrb.Spatial2DView(origin=entity("classify", "confusion"), name="true x predicted")
         )
-        scored = sum(r["true"] is not None for r in rows)  # as classify_table's accuracy
-        text += f"\n\naccuracy {result['accuracy']:.4g} over {scored} labelled rows"
+        text += (
+            f"\n\naccuracy {result['accuracy']:.4g} over {int(counts.sum())} labelled rows"
+            f" (chance {1 / len(classes):.3g})"
+        )
     sink.rec.log(
         entity("classify", "summary"),
         rr.TextDocument(text, media_type="text/markdown"),
         static=True,
     )
-    views.append(rrb.TextDocumentView(origin=entity("classify", "summary"), name="summary"))
     sink.add_view(
         "classify",
         rrb.Vertical(
-            rrb.Horizontal(*views[:-1]),
+            rrb.Horizontal(*views),
             rrb.Horizontal(
-                views[-1], rrb.TextLogView(origin=entity("classify", "log"), name="predictions")
+                rrb.TextDocumentView(origin=entity("classify", "summary"), name="summary"),
+                rrb.TextLogView(origin=entity("classify", "log"), name="predictions"),
             ),
+            row_shares=[3, 1],
             name="classify",
         ),
+        timeline="trial",
     )

@@ -8,6 +8,7 @@ tab per kind of result, the time panel on the command's timeline.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -18,12 +19,31 @@ def entity(*parts: str) -> str:
     return "/" + "/".join(rr.escape_entity_path_part(str(p)) for p in parts)
 
 
-def compose(
-    views: Sequence[rrb.Container | rrb.View], *, timeline: str | None = "trial"
-) -> rrb.Blueprint:
-    """A file's blueprint: its views (as tabs when several), the time panel on ``timeline``
-    (collapsed when None: a static result such as a ranking)."""
+# The tab a file opens on: the study's result first (replays), then what a command computes
+# (classification, evaluation, ranking), then beliefs, then raw signals.
+PRIORITY = {"replay": 40, "identify": 40, "classify": 30, "evaluate": 30, "explore": 20}
+PRIORITY |= {"beliefs": 10, "raw": 0}
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One tab of a file: its container, the timeline its data live on (None: static) and its
+    place among the tabs (higher first)."""
+
+    view: rrb.Container | rrb.View
+    timeline: str | None = None
+    priority: int = 0
+
+
+def compose(panels: Sequence[Panel | rrb.Container | rrb.View], **_: object) -> rrb.Blueprint:
+    """A file's blueprint: its tabs, highest priority first and active, and the time panel on
+    the timeline of that first tab's data (the first timed tab's when it is static, collapsed
+    when none is timed): a replay opens on ``iteration``, raw signals on ``sample_time``."""
+    ps = [p if isinstance(p, Panel) else Panel(p) for p in panels]
+    ps = sorted(ps, key=lambda p: -p.priority)  # stable: equal priorities keep their order
+    views = [p.view for p in ps]
     root = views[0] if len(views) == 1 else rrb.Tabs(*views, active_tab=0)
+    timeline = next((p.timeline for p in ps if p.timeline is not None), None)
     panel = (
         rrb.TimePanel(state="collapsed")
         if timeline is None
@@ -43,21 +63,49 @@ def _grid(views: list[rrb.View], name: str) -> rrb.Container:
     return rrb.Grid(*views, grid_columns=cols, name=name)
 
 
+def _legend_view(origin: str, name: str = "legend", rows: int = 8) -> rrb.Spatial2DView:
+    """A narrow view for :func:`tacticli.viz.charts.legend` (rows at y = 0, 1, ...)."""
+    return rrb.Spatial2DView(
+        origin=origin,
+        name=name,
+        visual_bounds=rrb.VisualBounds2D(x_range=[-0.5, 3.0], y_range=[-0.7, max(rows, 6) - 0.3]),
+    )
+
+
 # ---------------------------------------------------------------------- raw signals
-def raw_view(streams: Mapping[str, Iterable[str]]) -> rrb.Container:
-    """Raw signals: per stream a time series per channel; CySkin also its hex heatmap.
+UNITS = {"disp_mm": "mm", "effort": "N"}  # anything else: the sensor's raw counts
+
+
+def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> rrb.Container:
+    """Raw signals: per stream a time series per channel on ``sample_time`` (trials end to end),
+    showing ``window_s`` either side of the time cursor (a trial or two); CySkin also its heatmap.
 
     ``streams`` maps a stream (``cyskin/0``) to its channels (``taxels``, ``pdc``...).
     """
+    window = rrb.VisibleTimeRange(
+        "sample_time",
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=window_s),
+    )
     rows: list[rrb.Container | rrb.View] = []
     for stream, channels in streams.items():
         views: list[rrb.View] = []
         for ch in channels:
             path = entity("raw", *stream.split("/"), ch)
             if ch == "heatmap":
-                views.append(rrb.Spatial2DView(origin=path, name=f"{stream} heatmap"))
+                views.append(
+                    rrb.Spatial2DView(origin=path, name=f"{stream} heatmap (taxel numbers)")
+                )
             else:
-                views.append(rrb.TimeSeriesView(origin=path, name=f"{stream} {ch}"))
+                unit = UNITS.get(ch, "counts")
+                views.append(
+                    rrb.TimeSeriesView(
+                        origin=path,
+                        name=f"{stream} {ch} [{unit}] vs time in trial",
+                        time_ranges=window,
+                        plot_legend=rrb.PlotLegend(visible=False),  # names on hover
+                    )
+                )
         rows.append(
             rrb.Horizontal(*views, name=stream) if len(views) <= 3 else _grid(views, stream)
         )
@@ -66,59 +114,98 @@ def raw_view(streams: Mapping[str, Iterable[str]]) -> rrb.Container:
 
 
 # ---------------------------------------------------------------------- encodings and beliefs
-def pair_view(pair: str, *, name: str | None = None) -> rrb.Spatial2DView:
-    """One pair's 2-D encoding with its belief ellipses (the papers' Fig. 5 and 6)."""
+def pair_view(pair: str, *, axes: Sequence[str] = (), name: str | None = None) -> rrb.Spatial2DView:
+    """One pair's 2-D encoding with its belief ellipses (the papers' Fig. 5 and 6); ``axes``
+    name its x and y features (the view's y axis points down)."""
+    label = name or pair
+    if axes:
+        label += f"  (x: {axes[0]}" + (f", y: {axes[1]} down)" if len(axes) > 1 else ")")
     return rrb.Spatial2DView(
         origin="/",
         contents=[f"{entity('encode', pair)}/**", f"{entity('beliefs', pair)}/**"],
-        name=name or pair,
+        name=label,
     )
 
 
-def beliefs_view(pairs: Sequence[str], *, max_pairs: int = 9) -> rrb.Container:
-    """A grid of pair views (the first ``max_pairs``, in the order given: best first for ranks)."""
-    return _grid([pair_view(p) for p in pairs[:max_pairs]], "beliefs")
+def beliefs_view(
+    pairs: Sequence[str],
+    *,
+    axes: Mapping[str, Sequence[str]] | None = None,
+    classes: int = 8,
+    max_pairs: int = 9,
+) -> rrb.Container:
+    """A grid of pair views (the first ``max_pairs``, in the order given: best first for ranks)
+    beside the class legend (``beliefs/legend``: points and ellipses share its colours)."""
+    axes = axes or {}
+    grid = _grid([pair_view(p, axes=axes.get(p, ())) for p in pairs[:max_pairs]], "pairs")
+    return rrb.Horizontal(
+        grid,
+        _legend_view(entity("beliefs", "legend"), "classes", classes),
+        column_shares=[7, 1],
+        name="beliefs",
+    )
 
 
-def explore_view(pairs: Sequence[str], *, max_pairs: int = 6) -> rrb.Container:
-    """Benefit bar chart (best first), ranking table, confusion tensors of the best pairs."""
+def explore_view(pairs: Sequence[str], *, max_pairs: int = 2) -> rrb.Container:
+    """Benefit bars named by pair (best first), ranking table, confusion of the best pairs with
+    class names on both axes."""
     confusion = [
-        rrb.TensorView(
-            origin=entity("explore", "confusion", p),
-            name=f"confusion {p}",
-            scalar_mapping=rrb.TensorScalarMapping(colormap="Viridis"),
-            view_fit="FillKeepAspectRatio",
+        rrb.Spatial2DView(
+            origin=entity("explore", "confusion", p), name=f"confusion {p} (Bhattacharyya)"
         )
         for p in pairs[:max_pairs]
     ]
     return rrb.Vertical(
         rrb.Horizontal(
-            rrb.BarChartView(
-                origin=entity("explore", "benefit"), name="biased benefit (bar i = rank i + 1)"
+            rrb.Spatial2DView(
+                origin=entity("explore", "benefit"), name="biased benefit per pair, best first"
             ),
             rrb.TextDocumentView(origin=entity("explore", "ranking"), name="ranking"),
             column_shares=[2, 1],
         ),
-        _grid(confusion, "confusion"),
+        rrb.Horizontal(*confusion, name="confusion"),
         name="ranking",
+    )
+
+
+def evaluate_view(tasks: Sequence[str]) -> rrb.Container:
+    """Per task: each pair's held-out accuracy as named bars, the chance line, and the table."""
+    return rrb.Vertical(
+        *[
+            rrb.Horizontal(
+                rrb.Spatial2DView(
+                    origin=entity("evaluate", t, "accuracy"),
+                    name=f"{t}: best-pair accuracy per pair (line: chance)",
+                ),
+                rrb.TextDocumentView(origin=entity("evaluate", t, "table"), name="pairs"),
+                column_shares=[2, 1],
+            )
+            for t in tasks
+        ],
+        name="evaluate",
     )
 
 
 # ---------------------------------------------------------------------- replays
 def replay_view(policies: Sequence[str], *, root: str = "replay") -> rrb.Container:
-    """Accuracy per iteration per policy (Scimeca Fig. 7), chosen pairs, decision log."""
+    """Accuracy per iteration per policy (Scimeca Fig. 7) with the chance line, chosen pairs,
+    decision log; the legend sits bottom right, under the rising curves."""
     base = entity(*root.split("/"))
     return rrb.Vertical(
         rrb.TimeSeriesView(
             origin=base,
-            contents=[f"$origin/{entity(p)[1:]}/accuracy/**" for p in policies],
-            name=f"{root}: best-so-far accuracy",
+            contents=[f"$origin/{entity(p)[1:]}/accuracy/**" for p in policies]
+            + ["$origin/chance"],
+            name=f"{root}: best-so-far held-out accuracy vs iteration",
+            plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom),
+            axis_y=rrb.ScalarAxis(range=[0.0, 1.0]),
         ),
         rrb.Horizontal(
             rrb.TimeSeriesView(
                 origin=base,
                 contents=[f"$origin/{entity(p)[1:]}/chosen" for p in policies],
-                name="chosen pair (index)",
+                name="pair chosen (index in pair order) vs iteration",
+                plot_legend=rrb.PlotLegend(visible=False),
             ),
             rrb.TextLogView(origin=base, name="decisions"),
         ),
@@ -127,15 +214,38 @@ def replay_view(policies: Sequence[str], *, root: str = "replay") -> rrb.Contain
     )
 
 
-def identify_view(presentations: Sequence[str], *, max_presentations: int = 6) -> rrb.Container:
-    """Posterior per object per movement during identification, and the decision log."""
+def identify_view(
+    presentations: Sequence[str], *, classes: int = 8, max_presentations: int = 6
+) -> rrb.Container:
+    """The summary (accuracy within m movements, per policy and arm, with chance), posterior per
+    object per movement of a few presentations, the object legend and the decision log."""
     views = [
-        rrb.TimeSeriesView(origin=entity("identify", p, "posterior"), name=f"presentation {p}")
+        rrb.TimeSeriesView(
+            origin=entity("identify", p, "posterior"),
+            name=f"{p}: posterior vs movement",
+            plot_legend=rrb.PlotLegend(visible=False),  # colours: the objects' legend
+            axis_y=rrb.ScalarAxis(range=[0.0, 1.0]),
+        )
         for p in presentations[:max_presentations]
     ]
+    summary = rrb.TimeSeriesView(
+        origin=entity("identify", "summary"),
+        name="validation: fraction identified correctly within m movements",
+        plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom),
+        axis_y=rrb.ScalarAxis(range=[0.0, 1.0]),
+    )
     return rrb.Vertical(
-        _grid(views, "posteriors"),
-        rrb.TextLogView(origin=entity("identify"), name="decisions"),
-        row_shares=[3, 1],
+        rrb.Horizontal(
+            summary,
+            rrb.TextDocumentView(origin=entity("identify", "table"), name="summary"),
+            column_shares=[2, 1],
+        ),
+        rrb.Horizontal(
+            _grid(views, "posteriors") if views else rrb.Vertical(name="posteriors"),
+            _legend_view(entity("identify", "legend"), "objects", classes),
+            column_shares=[7, 1],
+        ),
+        rrb.TextLogView(origin=entity("identify", "log"), name="decisions"),
+        row_shares=[2, 3, 1],
         name="identification",
     )

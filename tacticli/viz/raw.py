@@ -3,15 +3,24 @@
 Entities (``<stream>`` is the trial's stream key, e.g. ``cyskin/0``, ``biotac/F0``,
 ``robot/displacement``):
 
-- ``raw/cyskin/<module>/taxels``: Scalars, one series per taxel, at the frame rate (50 Hz).
+- ``raw/cyskin/<module>/taxels``: Scalars, one series per taxel, at the frame rate (50 Hz): the
+  exact values.
 - ``raw/cyskin/<module>/heatmap``: DepthImage (float16, colormapped) of the 7 taxels on their
-  hexagonal layout, one image per frame. Half floats halve the heaviest part of a CySkin
-  recording; they are exact to 2048 and within 0.05 % above (the series hold the exact values).
+  hexagonal layout (``.../heatmap/numbers`` labels each cell with its taxel in the taxel's series
+  colour). ``heatmap="trial"`` (the default) logs one image per trial, its frame of largest
+  response (summed absolute change from the trial's first frame); ``"every"`` one per frame
+  (about 1.2 kB a frame: 45 times the taxels' own bytes, 93 % of a recording); ``"off"`` none.
+  Half floats are exact to 2048 and within 0.05 % above (the series hold the exact values).
 - ``raw/biotac/<finger>/electrodes`` (19 series), ``pdc``, ``tac``, ``tdc``: at the frame rate
   (100 Hz); ``pac``: one scalar per PAC sample, the 22 samples of a frame expanded onto their own
   timestamps ``t + j * period / 22`` (2.2 kHz), so the plot shows the vibration signal itself.
 - ``raw/<stream>/<field>`` for any other stream (displacement, effort).
 - ``raw/trials``: TextLog, one line per trial (object, pair, session, labels).
+
+Timelines: ``trial`` (index), ``time`` (the recorded timestamps) and ``sample_time``: the
+trial's own clock, each trial shifted to start on a whole second after the previous one ended
+(:func:`trial_offsets`), so a plot on ``sample_time`` shows trials one after another instead of
+on top of each other; the raw view shows a window of about two trials around the time cursor.
 
 Rows are batched across trials and sent with ``send_columns`` (``max_rows`` per call), so
 logging a 2160-trial session costs a handful of calls, not one per frame.
@@ -48,6 +57,16 @@ CYSKIN_HEX_LAYOUT = np.array(
     ]
 )
 HEATMAP_PX_PER_PITCH = 8
+HEATMAP_MODES = ("trial", "every", "off")
+GAP_NS = 500_000_000  # at least this much empty sample_time between two trials
+SECOND_NS = 1_000_000_000
+
+
+def taxel_color(j: int) -> list[int]:
+    """Taxel ``j``'s series colour (the heatmap labels its cell in the same colour)."""
+    from tacticli.viz.beliefs import PALETTE
+
+    return PALETTE[j % len(PALETTE)].tolist()
 
 
 def hex_index_map(
@@ -80,6 +99,18 @@ def heatmap_images(values: np.ndarray, index_map: np.ndarray) -> np.ndarray:
     img = v[:, np.maximum(index_map, 0)]
     img[:, index_map < 0] = 0.0
     return img
+
+
+def trial_slot_ns(span_ns: int) -> int:
+    """sample_time a trial of ``span_ns`` occupies: its span plus a gap, rounded up to a whole
+    second (so every trial starts on a whole second of ``sample_time``)."""
+    return int(-(-(max(int(span_ns), 0) + GAP_NS) // SECOND_NS) * SECOND_NS)
+
+
+def peak_frame(values: np.ndarray) -> int:
+    """Index of the frame that differs most from the first (sum of absolute taxel changes)."""
+    v = np.asarray(values, dtype=np.float64)
+    return int(np.argmax(np.abs(v - v[:1]).sum(axis=1))) if len(v) else 0
 
 
 @dataclass
@@ -124,9 +155,15 @@ class RawSummary:
 class RawLogger:
     """Accumulates trials and sends them in batches; use :func:`log_trials` unless streaming."""
 
-    def __init__(self, sink: Sink, *, heatmap: bool = True, max_rows: int = 250_000):
+    def __init__(self, sink: Sink, *, heatmap: str | bool = "trial", max_rows: int = 250_000):
         self.sink = sink
+        if heatmap is True or heatmap is False:
+            heatmap = "every" if heatmap else "off"
+        if heatmap not in HEATMAP_MODES:
+            raise ValueError(f"heatmap: expected one of {HEATMAP_MODES}, got {heatmap!r}")
         self.heatmap = heatmap
+        self.offset_ns = 0  # sample_time of the next trial's start
+        self.slot_ns = SECOND_NS  # the longest trial's slot: the raw view's window
         self.max_rows = max_rows
         self.batches: dict[str, _Batch] = defaultdict(_Batch)
         self.kinds: dict[str, str] = {}
@@ -143,12 +180,15 @@ class RawLogger:
         i = self.summary.trials
         self.summary.trials += 1
         self.texts.append(_describe(trial))
-        self.text_times.append(int(trial.start_ns))
+        self.text_times.append((int(trial.start_ns), self.offset_ns))
+        span = 0
         for name, s in trial.streams.items():
             if not len(s) or not s.fields:
                 continue
             t = np.asarray(s.t_ns, np.int64)
             rel = t - np.int64(trial.start_ns)
+            span = max(span, int(rel.max()) + (int(np.median(np.diff(t))) if len(t) > 1 else 0))
+            rel = rel + np.int64(self.offset_ns)
             sensor = name.split("/")[0]
             for ch, arr in s.fields.items():
                 a = np.asarray(arr)
@@ -159,10 +199,26 @@ class RawLogger:
                 if (
                     sensor == "cyskin"
                     and ch == "taxels"
-                    and self.heatmap
+                    and self.heatmap != "off"
+                    and a.ndim == 2
                     and a.shape[1] == len(CYSKIN_HEX_LAYOUT)
                 ):
-                    self._put(name, "heatmap", a, i, rel, t, "heatmap")
+                    if self.heatmap == "trial":
+                        k = peak_frame(a)
+                        self._put(
+                            name,
+                            "heatmap",
+                            a[k : k + 1],
+                            i,
+                            rel[k : k + 1],
+                            t[k : k + 1],
+                            "heatmap",
+                        )
+                    else:
+                        self._put(name, "heatmap", a, i, rel, t, "heatmap")
+        slot = trial_slot_ns(span)
+        self.slot_ns = max(self.slot_ns, slot)
+        self.offset_ns += slot
         if self._pending >= self.max_rows:
             self.flush()
 
@@ -207,6 +263,20 @@ class RawLogger:
                 ),
                 static=True,
             )
+            centres = (
+                CYSKIN_HEX_LAYOUT - (CYSKIN_HEX_LAYOUT.min(axis=0) - 0.6)
+            ) * HEATMAP_PX_PER_PITCH
+            rec.log(
+                f"{path}/numbers",
+                rr.Points2D(
+                    centres,
+                    radii=rr.Radius.ui_points(0.0),
+                    labels=[f"taxel {j}" for j in range(len(centres))],
+                    colors=[taxel_color(j) for j in range(len(centres))],
+                    show_labels=True,
+                ),
+                static=True,
+            )
             return
         width = values.shape[1]
         if width == 1:
@@ -217,7 +287,8 @@ class RawLogger:
             names = [f"E{j + 1}" for j in range(width)]
         else:
             names = [f"{ch}[{j}]" for j in range(width)]
-        rec.log(path, rr.SeriesLines(names=names, widths=[1.0] * width), static=True)
+        colors = [taxel_color(j) for j in range(width)] if ch == "taxels" else None
+        rec.log(path, rr.SeriesLines(names=names, widths=[1.0] * width, colors=colors), static=True)
 
     # ------------------------------------------------------------------ sending
     def flush(self) -> None:
@@ -244,13 +315,13 @@ class RawLogger:
         if self.texts:
             path = entity("raw", "trials")
             n = len(self.texts)
-            start = np.asarray(self.text_times, np.int64)
+            start, offset = np.asarray(self.text_times, np.int64).reshape(-1, 2).T
             first = self.summary.trials - n
             rec.send_columns(
                 path,
                 indexes=[
                     rr.TimeColumn("trial", sequence=np.arange(first, first + n)),
-                    rr.TimeColumn("sample_time", duration=np.zeros(n, "timedelta64[ns]")),
+                    rr.TimeColumn("sample_time", duration=offset.view("timedelta64[ns]")),
                     rr.TimeColumn("time", timestamp=start.view("datetime64[ns]")),
                 ],
                 columns=rr.TextLog.columns(text=self.texts, level=["INFO"] * n),
@@ -262,7 +333,11 @@ class RawLogger:
         self.flush()
         for path, (lo, hi) in self._range.items():  # one colour scale for the whole dataset
             self.sink.rec.log(path, rr.DepthImage.from_fields(depth_range=[lo, hi]), static=True)
-        self.sink.add_view("raw", raw_view(self.summary.streams))
+        self.sink.add_view(
+            "raw",
+            raw_view(self.summary.streams, window_s=self.slot_ns / SECOND_NS),
+            timeline="sample_time",
+        )
         return self.summary
 
 
@@ -274,17 +349,24 @@ def _describe(t: Trial) -> str:
 
 
 def log_trials(
-    sink: Sink, trials: Iterable[Trial], *, heatmap: bool = True, max_rows: int = 250_000
+    sink: Sink,
+    trials: Iterable[Trial],
+    *,
+    heatmap: str | bool = "trial",
+    max_rows: int = 250_000,
 ) -> RawSummary:
-    """Log the raw streams of ``trials`` (numbered 0, 1, ... on the ``trial`` timeline)."""
+    """Log the raw streams of ``trials`` (numbered 0, 1, ... on the ``trial`` timeline);
+    ``heatmap``: ``"trial"`` (one image per trial), ``"every"`` (per frame) or ``"off"``."""
     logger = RawLogger(sink, heatmap=heatmap, max_rows=max_rows)
     for t in trials:
         logger.add(t)
     return logger.finish()
 
 
-def log_dataset(sink: Sink, path: str | os.PathLike[str], **filters: object) -> RawSummary:
+def log_dataset(
+    sink: Sink, path: str | os.PathLike[str], *, heatmap: str = "trial", **filters: object
+) -> RawSummary:
     """Read a session file or folder (decoding every frame) and log its raw streams."""
     from tacticli.store import iter_trials
 
-    return log_trials(sink, iter_trials(path, **filters))  # type: ignore[arg-type]
+    return log_trials(sink, iter_trials(path, **filters), heatmap=heatmap)  # type: ignore[arg-type]

@@ -115,3 +115,42 @@ def blueprint_views(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
             )
             out += [(k[0], (n or [""])[0]) for k, n in zip(kinds, shown, strict=True)]
     return sorted(out)
+
+
+def blueprint_parts(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """Every blueprint entity of the file (``/time_panel``, ``/view/<id>``, its
+    ``/view/<id>/PlotLegend``...) with its components (the last value of each)."""
+    reader = RrdReader(path)
+    out: dict[str, dict[str, Any]] = {}
+    for bp in reader.blueprints():
+        for chunk in reader.stream(store=bp).collect().stream():
+            batch = chunk.to_record_batch()
+            part = out.setdefault(chunk.entity_path, {})
+            for i, name in enumerate(batch.schema.names):
+                if ":" in name and not name.startswith("rerun."):
+                    values = batch.column(i).to_pylist()
+                    part[name] = values[-1] if values else None
+    return out
+
+
+def active_timeline(path: str | os.PathLike[str]) -> str | None:
+    """The timeline the file's time panel opens on (None: none chosen)."""
+    tl = blueprint_parts(path).get("/time_panel", {}).get("TimePanelBlueprint:timeline")
+    return tl[0] if tl else None
+
+
+def view_parts(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """Per view display name: its blueprint components and those of its property entities
+    (``PlotLegend:corner``, ``VisibleTimeRanges:ranges``...), merged into one mapping."""
+    parts = blueprint_parts(path)
+    out: dict[str, dict[str, Any]] = {}
+    for key, comps in parts.items():
+        if not key.startswith("/view/") or key.count("/") != 2:
+            continue
+        name = (comps.get("ViewBlueprint:display_name") or [""])[0]
+        merged = dict(comps)
+        for sub, subcomps in parts.items():
+            if sub.startswith(key + "/"):
+                merged.update(subcomps)
+        out[name] = merged
+    return out

@@ -5,6 +5,7 @@ Co-optimisation (:func:`log_coopt`), on the ``iteration`` timeline (1..T):
 - ``replay/<policy>/accuracy``: mean over seeds of the best-so-far held-out accuracy (Fig. 7's
   "highest running accuracy"); ``replay/<policy>/accuracy/p10`` and ``/p90``: its 10th and 90th
   percentiles over seeds (a band; the CLI prints the bootstrap intervals).
+- ``replay/chance``: the chance accuracy 1/K (a flat line).
 - ``replay/<policy>/chosen``: index (into the sorted pairs) of the pair seed 0 chose;
   ``replay/<policy>/log``: TextLog of seed 0's decisions (pair, its accuracy, best so far).
 - For one (policy, seed), by default the first policy's seed 0, the beliefs are rebuilt from the
@@ -13,8 +14,11 @@ Co-optimisation (:func:`log_coopt`), on the ``iteration`` timeline (1..T):
   previous choice back to normal) and its gathered trials as ``encode/<pair>/points``.
 
 Identification (:func:`log_identify`), on the ``movement`` timeline (0 = the uniform prior):
-``identify/<presentation>/posterior/<object>`` one scalar series per object, and
-``identify/log`` the decisions (movement made, claim, truth).
+``identify/<presentation>/posterior/<object>`` one scalar series per object, coloured as in
+``identify/legend``; ``identify/log`` the decisions (movement made, claim, truth);
+``identify/summary/<policy>/<arm>``: over every run's validation presentations, the fraction
+identified correctly within m movements (m = 1..budget; its last value is the accuracy), with
+``identify/summary/chance``; ``identify/table``: accuracy and mean movements per policy and arm.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import rerun as rr
 from tacticli.viz import Sink
 from tacticli.viz.beliefs import PALETTE, class_color, log_beliefs
 from tacticli.viz.blueprints import beliefs_view, entity, identify_view, replay_view
+from tacticli.viz.charts import legend
 
 if TYPE_CHECKING:
     from tacticli.replay import CooptResult, CooptRun, IdentifyResult
@@ -109,7 +114,15 @@ def log_coopt(
                 indexes=_iterations(len(text)),
                 columns=rr.TextLog.columns(text=text, level=["INFO"] * len(text)),
             )
-    sink.add_view(f"replay:{root}", replay_view(list(result.policies), root=root))
+    T = max((len(c) for c in curves.values()), default=0)
+    if T and len(data.classes):
+        chance = 1.0 / len(data.classes)
+        _series(
+            sink, f"{entity(*root.split('/'))}/chance", np.full(T, chance), "chance", [150] * 3, 1.0
+        )
+    sink.add_view(
+        f"replay:{root}", replay_view(list(result.policies), root=root), timeline="iteration"
+    )
     if show_beliefs and result.runs:
         policy, seed = beliefs_of or (result.policies[0], 0)
         run = next((r for r in result.runs_of(policy) if r.seed == seed), None)
@@ -166,7 +179,9 @@ def log_coopt_beliefs(sink: Sink, result: CooptResult, run: CooptRun) -> None:
         points(pair, t)
         previous = pair
     order = sorted(d.pairs, key=lambda p: -d.full_accuracy[list(d.pairs).index(p)])
-    sink.add_view("beliefs", beliefs_view(order))
+    sink.add_view(
+        "beliefs", beliefs_view(order, classes=len(classes)), timeline="iteration", priority=10
+    )
 
 
 # ---------------------------------------------------------------------- identification
@@ -213,6 +228,81 @@ def log_presentation(
         )
 
 
+def within_movements(presentations: Sequence[Any], budget: int) -> np.ndarray:
+    """(budget,) fraction of ``presentations`` whose claim is right and made within m movements,
+    m = 1..budget (a presentation that used more counts as not yet identified)."""
+    n = max(len(presentations), 1)
+    used = np.array([len(p.movements) for p in presentations], dtype=int)
+    right = np.array([p.claim == p.truth for p in presentations], dtype=bool)
+    m = np.arange(1, budget + 1)
+    return ((used[None, :] <= m[:, None]) & right[None, :]).sum(axis=1) / n
+
+
+def log_identify_summary(sink: Sink, result: IdentifyResult) -> list[dict[str, Any]]:
+    """Accuracy against movements per policy and arm, over every run's validation presentations."""
+    budget = int(result.options.get("budget", 0)) or max(
+        (len(p.movements) for r in result.runs for p in r.presentations), default=1
+    )
+    rows: list[dict[str, Any]] = []
+    arms = sorted(
+        {p.arm for r in result.runs for p in r.presentations}, key=lambda a: a != "corrected"
+    )
+    for j, policy in enumerate(result.policies):
+        runs = [r for r in result.runs if r.policy == policy]
+        for arm in arms:
+            ps = [p for r in runs for p in r.presentations if p.arm == arm and p.phase == "test"]
+            if not ps:
+                continue
+            curve = within_movements(ps, budget)
+            name = f"{policy} {arm}"
+            path = entity("identify", "summary", policy, arm)
+            color = PALETTE[j % len(PALETTE)].tolist()
+            sink.rec.log(
+                path,
+                rr.SeriesLines(
+                    names=[name], colors=[color], widths=[2.5 if arm == "corrected" else 1.0]
+                ),
+                static=True,
+            )
+            sink.rec.send_columns(
+                path,
+                indexes=[rr.TimeColumn("movement", sequence=np.arange(1, budget + 1))],
+                columns=rr.Scalars.columns(scalars=curve),
+            )
+            rows.append(
+                {
+                    "policy": policy,
+                    "arm": arm,
+                    "accuracy": float(curve[-1]),
+                    "movements": float(np.mean([len(p.movements) for p in ps])),
+                    "presentations": len(ps),
+                }
+            )
+    if rows and len(result.data.classes):
+        path = entity("identify", "summary", "chance")
+        sink.rec.log(path, rr.SeriesLines(names=["chance"], colors=[[150] * 3]), static=True)
+        sink.rec.send_columns(
+            path,
+            indexes=[rr.TimeColumn("movement", sequence=np.arange(1, budget + 1))],
+            columns=rr.Scalars.columns(scalars=np.full(budget, 1.0 / len(result.data.classes))),
+        )
+    table = "| policy | arm | accuracy | movements | presentations |\n|---|---|---|---|---|\n"
+    table += "\n".join(
+        f"| {r['policy']} | {r['arm']} | {r['accuracy']:.1%} | {r['movements']:.2f} |"
+        f" {r['presentations']} |"
+        for r in rows
+    )
+    sink.rec.log(
+        entity("identify", "table"),
+        rr.TextDocument(
+            "Validation over every run: accuracy, and movements per identification.\n\n" + table,
+            media_type="text/markdown",
+        ),
+        static=True,
+    )
+    return rows
+
+
 def log_identify(
     sink: Sink,
     result: IdentifyResult,
@@ -221,18 +311,28 @@ def log_identify(
     seed: int = 0,
     max_presentations: int = 20,
 ) -> list[str]:
-    """Log the validation presentations of one (policy, seed) run; returns their names.
+    """Log the summary of every run, then the validation presentations of one (policy, seed)
+    run, corrected arm first; returns the presentations' names.
 
     Needs each presentation's posterior trajectory (``Presentation.posteriors``, (S + 1, K));
     presentations without it get only their decision line.
     """
+    log_identify_summary(sink, result)
+    classes = [str(c) for c in result.data.classes]
+    legend(
+        sink.rec,
+        entity("identify", "legend"),
+        classes,
+        [class_color(k).tolist() for k in range(len(classes))],
+    )
     policy = policy or result.policies[0]
     run = next((r for r in result.runs if r.policy == policy and r.seed == seed), None)
-    if run is None:
-        return []
-    classes = [str(c) for c in result.data.classes]
     names: list[str] = []
-    for p in run.presentations[:max_presentations]:
+    if run is None:
+        sink.add_view("identify", identify_view(names, classes=len(classes)), timeline="movement")
+        return names
+    shown = sorted(run.presentations, key=lambda p: (p.arm != "corrected", p.phase != "test"))
+    for p in shown[:max_presentations]:
         name = f"{policy}-{p.arm}-{p.phase}-{p.index}"
         post = getattr(p, "posteriors", None)
         if post:
@@ -256,5 +356,5 @@ def log_identify(
                     level="INFO" if p.correct else "WARN",
                 ),
             )
-    sink.add_view("identify", identify_view(names))
+    sink.add_view("identify", identify_view(names, classes=len(classes)), timeline="movement")
     return names

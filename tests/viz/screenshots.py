@@ -1,6 +1,7 @@
-"""Regenerate the README screenshots, one per main view, from the real Scimeca 2020 data.
+"""Regenerate the README screenshots, one per main view, from the real Scimeca 2020 data (and,
+for identification, the simulated Xu 2013 rig: three days of drift).
 
-    python -m tests.viz.screenshots docs/img
+    python -m tests.viz.screenshots docs/img [raw beliefs ranking replay identify]
 
 Each view is logged to its own .rrd (so it opens on that view), served with Rerun's web viewer on
 127.0.0.1 and captured in headless Chromium by :func:`tests.viz.browser.open_in_browser`.
@@ -22,14 +23,33 @@ from tacticli.replay import replay_coopt
 from tacticli.viz import Sink
 from tacticli.viz.beliefs import log_encoding, log_ranking
 from tacticli.viz.raw import log_trials
-from tacticli.viz.replay import log_coopt
+from tacticli.viz.replay import log_coopt, log_identify
 
 from .browser import open_in_browser
 
 TASK = "texture"
 
 
-def main(out: Path) -> None:
+def identify_result():
+    from tacticli.encode.biotac import BioTacFeatures
+    from tacticli.replay import replay_identify
+    from tacticli.sim import simulate_biotac
+
+    trials = list(simulate_biotac(trials=5, sessions=3, seed=0))
+    table = BioTacFeatures().fit_transform(trials)
+    return replay_identify(
+        table,
+        ("bayes", "random", "fixed"),
+        n_seeds=3,
+        train_session="day1",
+        correct_session="day2",
+        test_session="day3",
+        density="student",
+        budget=10,
+    )
+
+
+def main(out: Path, only: set[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     trials = list(read_scimeca(datasets_dir() / "scimeca2020" / "experiment_1"))
     table = PairPCA().fit_transform(trials)
@@ -55,7 +75,12 @@ def main(out: Path) -> None:
         )
         with sink("replay", "coopt") as s:
             log_coopt(s, result, show_beliefs=False)
+        if not only or "identify" in only:
+            with sink("identify", "identify") as s:
+                log_identify(s, identify_result())
         for name, rrd in files.items():
+            if only and name not in only:
+                continue
             res = open_in_browser(rrd, out / f"{name}.png", settle_s=8.0)
             (out / f"{name}.saved.rrd").unlink(missing_ok=True)
             print(
@@ -65,4 +90,4 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/img"))
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/img"), set(sys.argv[2:]) or None)

@@ -144,16 +144,31 @@ def test_ranking_bars_and_confusion_tensors(tmp_path: Path, beliefs: PairBeliefs
     with Sink(out, command="rank") as sink:
         log_ranking(sink, ranking, classes=beliefs.classes_, beliefs=beliefs)
     c = read_rrd(out)
-    bars = c["/explore/benefit"].static["BarChart:values"][0]
-    np.testing.assert_allclose(bars["buffer"], [r.b_biased for r in ranking])
-    assert bars["buffer"] == sorted(bars["buffer"], reverse=True)
-    for r in ranking:
-        t = c[entity("explore", "confusion", r.pair)].static["Tensor:data"][0]
-        assert t["shape"] == [3, 3] and t["names"] == ["class", "versus"]
-        np.testing.assert_allclose(np.reshape(t["buffer"], (3, 3)), r.confusion)
+    bars = c["/explore/benefit/bars"].static
+    np.testing.assert_allclose(bars["value"], [r.b_biased for r in ranking])
+    assert bars["value"] == sorted(bars["value"], reverse=True)
+    # each bar is named by its pair and its value, in rank order
+    names = c["/explore/benefit/names"].static["Points2D:labels"]
+    assert bars["name"] == [r.pair for r in ranking]
+    assert names == [f"{r.pair}  {r.b_biased:.4f}" for r in ranking]
+    # bar lengths are proportional to the benefits
+    strips = bars["LineStrips2D:strips"]
+    lengths = np.array([s[1][0] - s[0][0] for s in strips])
+    np.testing.assert_allclose(
+        lengths / lengths.max(), np.array(bars["value"]) / max(bars["value"]), rtol=1e-6
+    )
+    classes = [str(k) for k in beliefs.classes_]
+    assert entity("explore", "confusion", ranking[2].pair, "image") not in c  # the best two
+    for r in ranking[:2]:
+        m = c[entity("explore", "confusion", r.pair, "image")].static
+        assert m["row"] == m["col"] == classes
+        np.testing.assert_allclose(np.reshape(m["value"], (3, 3)), r.confusion)
         # and against the confusion computed straight from the belief's moments
         want = confusion_matrix(beliefs.mean(r.pair), beliefs.covariance_of(r.pair))
-        np.testing.assert_allclose(np.reshape(t["buffer"], (3, 3)), want, rtol=1e-9)
+        np.testing.assert_allclose(np.reshape(m["value"], (3, 3)), want, rtol=1e-9)
+        # the axes carry the class names
+        rows = c[entity("explore", "confusion", r.pair, "rows")].static["Points2D:labels"]
+        assert rows == classes
     doc = c["/explore/ranking"].static["TextDocument:text"][0]
     assert doc == ranking_markdown(ranking, list(beliefs.classes_))
     assert doc.splitlines()[2].startswith(f"| 1 | {ranking[0].pair} |")
@@ -209,5 +224,13 @@ def test_evaluate_logs_every_pairs_accuracy_best_first(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, ["evaluate", str(src), "--task", "stiffness", "--rrd", str(out)])
     assert res.exit_code == 0, res.output
     expected = best_pair_accuracy(table, "stiffness")
-    bars = read_rrd(out)[entity("evaluate", "stiffness", "accuracy")].static["BarChart:values"][0]
-    np.testing.assert_allclose(bars["buffer"], [s.accuracy for s in expected.scores])
+    c = read_rrd(out)
+    bars = c[entity("evaluate", "stiffness", "accuracy", "bars")].static
+    np.testing.assert_allclose(bars["value"], [s.accuracy for s in expected.scores])
+    assert bars["name"] == [s.pair for s in expected.scores]
+    # the chance line sits at 1/K of the accuracy axis
+    line = c[entity("evaluate", "stiffness", "accuracy", "reference")].static
+    x = line["LineStrips2D:strips"][0][0][0]
+    longest = max(s[1][0] for s in bars["LineStrips2D:strips"])
+    np.testing.assert_allclose(x / longest, expected.chance / max(bars["value"]), rtol=1e-6)
+    assert line["LineStrips2D:labels"] == [f"chance {expected.chance:.3f}"]

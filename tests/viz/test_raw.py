@@ -18,6 +18,8 @@ from tacticli.viz.raw import (
     heatmap_images,
     hex_index_map,
     log_trials,
+    peak_frame,
+    trial_slot_ns,
 )
 from tacticli.viz.readback import read_rrd
 
@@ -39,8 +41,18 @@ def test_cyskin_taxels_equal_the_stored_values(tmp_path: Path, cyskin) -> None:
     rows = ent.sorted(*ORDER)
     trial = np.asarray(rows.column("trial").to_pylist())
     np.testing.assert_array_equal(trial, np.repeat(np.arange(len(cyskin)), 6))
-    sample = rows.column("sample_time").cast("int64").to_numpy()
-    np.testing.assert_array_equal(sample, np.tile(np.arange(6) * 20_000_000, len(cyskin)))
+    sample = rows.column("sample_time").cast("int64").to_numpy().reshape(len(cyskin), 6)
+    # each trial's own clock, shifted to start on a whole second after the previous trial
+    np.testing.assert_array_equal(
+        sample - sample[:, :1], np.tile(np.arange(6) * 20_000_000, (len(cyskin), 1))
+    )
+    starts = sample[:, 0]
+    slots = [
+        trial_slot_ns(int(t.streams["cyskin/0"].t_ns.max() - t.start_ns) + 20_000_000)
+        for t in cyskin
+    ]
+    np.testing.assert_array_equal(starts, np.concatenate([[0], np.cumsum(slots)[:-1]]))
+    assert np.all(starts % 1_000_000_000 == 0) and np.all(np.diff(starts) > 5 * 20_000_000)
     time = rows.column("time").cast("int64").to_numpy()
     np.testing.assert_array_equal(
         time, np.concatenate([t.streams["cyskin/0"].t_ns for t in cyskin])
@@ -75,7 +87,7 @@ def test_hex_layout_cells() -> None:
 
 
 def test_heatmap_pixels_show_the_taxel_values(tmp_path: Path, cyskin) -> None:
-    c = read_rrd(_log(tmp_path, cyskin))
+    c = read_rrd(_log(tmp_path, cyskin, heatmap="every"))
     ent = c["/raw/cyskin/0/heatmap"]
     idx = hex_index_map()
     fmt = ent.static["DepthImage:format"][0]
@@ -94,6 +106,36 @@ def test_heatmap_pixels_show_the_taxel_values(tmp_path: Path, cyskin) -> None:
     np.testing.assert_array_equal(heatmap_images(taxels[:1], idx)[0][idx == 3], taxels[0, 3])
     lo, hi = ent.static["DepthImage:depth_range"][0]
     assert (lo, hi) == (exact.min(), exact.max())
+
+
+def test_heatmap_by_default_one_image_per_trial_at_its_peak_frame(tmp_path: Path, cyskin) -> None:
+    c = read_rrd(_log(tmp_path, cyskin))
+    ent = c["/raw/cyskin/0/heatmap"]
+    idx = hex_index_map()
+    rows = ent.sorted(*ORDER)
+    assert rows.column("trial").to_pylist() == list(range(len(cyskin)))
+    imgs = [
+        np.frombuffer(bytes(b[0]), np.float16).reshape(idx.shape)
+        for b in rows.column("DepthImage:buffer").to_pylist()
+    ]
+    for img, t in zip(imgs, cyskin, strict=True):
+        x = t.streams["cyskin/0"]["taxels"].astype(float)
+        k = int(np.argmax(np.abs(x - x[0]).sum(axis=1)))  # a plain loop's peak
+        assert peak_frame(x) == k
+        for j in range(7):
+            assert np.all(img[idx == j] == np.float16(x[k, j]))
+    # the exact series stay complete
+    assert len(c["/raw/cyskin/0/taxels"].rows) == sum(len(t.streams["cyskin/0"]) for t in cyskin)
+    # and it is labelled with taxel numbers in the series' colours
+    numbers = c["/raw/cyskin/0/heatmap/numbers"].static
+    assert numbers["Points2D:labels"] == [f"taxel {j}" for j in range(7)]
+
+
+def test_heatmap_off_logs_only_the_series(tmp_path: Path, cyskin) -> None:
+    c = read_rrd(_log(tmp_path, cyskin, heatmap="off"))
+    assert "/raw/cyskin/0/heatmap" not in c and "/raw/cyskin/0/taxels" in c
+    with pytest.raises(ValueError, match="heatmap"):
+        _log(tmp_path, cyskin, heatmap="sometimes")
 
 
 def test_biotac_channels_at_their_own_rates(tmp_path: Path, biotac) -> None:

@@ -68,9 +68,11 @@ def test_accuracy_curves_are_the_mean_over_seeds(result, contents) -> None:
         ]
         assert np.all(lo <= np.asarray(want) + 1e-12) and np.all(np.asarray(want) <= hi + 1e-12)
     views = blueprint_views(path)
-    assert ("TimeSeries", "replay: best-so-far accuracy") in views
+    assert ("TimeSeries", "replay: best-so-far held-out accuracy vs iteration") in views
     assert ("TextLog", "decisions") in views
-    assert sum(k == "2D" for k, _ in views) == len(result.data.pairs)  # beliefs per pair
+    pair_views = [n for k, n in views if k == "2D" and n.split()[0] in result.data.pairs]
+    assert len(pair_views) == len(result.data.pairs)  # beliefs per pair
+    assert ("2D", "classes") in views  # and their legend
 
 
 def test_chosen_pairs_and_decision_log(result, contents) -> None:
