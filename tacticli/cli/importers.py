@@ -94,7 +94,19 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--labels",
     default=None,
-    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'.",
+    help="Path pattern naming labels, e.g. '{object}/{object}_{trial}_bio.csv'; {name:d} "
+    "matches digits, {name:a} letters ('{object}{trial:d}.csv').",
+)
+@click.option(
+    "--labels-regex",
+    default=None,
+    help="A Python regex with named groups as labels, e.g. '(?P<object>[a-z]+)(?P<trial>[0-9]+)'.",
+)
+@click.option(
+    "--labels-csv",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A mapping file: a 'file' column (path relative to it, or a file name), then labels.",
 )
 @click.option(
     "--columns",
@@ -110,9 +122,9 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @click.option(
     "--time-unit",
     type=click.Choice(["s", "ms", "us", "ns"]),
-    default="s",
-    show_default=True,
-    help="Unit of time columns named t/time/timestamp.",
+    default=None,
+    help="Unit of a time column named t/time/timestamp whose file does not say (t_ms, "
+    "'time (ms)' or a units row do); default s.",
 )
 @click.option(
     "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
@@ -128,12 +140,14 @@ def csv_(
     output: Path,
     sensor: str,
     labels: str | None,
+    labels_regex: str | None,
+    labels_csv: Path | None,
     columns: str | None,
     object_: str | None,
     movement: str | None,
     morphology: str | None,
     session: str | None,
-    time_unit: str,
+    time_unit: str | None,
     rate_hz: float | None,
     stream: str | None,
     delimiter: str | None,
@@ -141,6 +155,9 @@ def csv_(
     viz: VizTarget,
 ) -> None:
     """Per-trial CSV files matching a glob (quote it), labels parsed from their paths.
+
+    Any common dialect: , ; tab or | delimiters, a BOM, CRLF, # comments, quoted headers, a
+    units row, trailing delimiters, epoch timestamps with 9 decimals (kept exactly).
 
     \b
     tacticli import csv 'logs/*/*_bio.csv' --sensor biotac \\
@@ -155,6 +172,8 @@ def csv_(
         progress=progress,
         sensor=sensor,
         labels=labels,
+        labels_regex=labels_regex,
+        labels_csv=labels_csv,
         columns=columns,
         object=object_,
         movement=movement,

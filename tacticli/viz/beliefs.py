@@ -30,6 +30,7 @@ import rerun as rr
 
 from tacticli.viz import Sink
 from tacticli.viz.blueprints import beliefs_view, entity, evaluate_view, explore_view
+from tacticli.viz.calibration import log_reliability
 from tacticli.viz.charts import hbars, legend, matrix
 
 if TYPE_CHECKING:
@@ -375,6 +376,7 @@ def ranking_markdown(ranking: Sequence[RankedPair], classes: Sequence[str] | Non
 def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
     """Best-pair accuracy per task (``tacticli evaluate``): a bar chart of every pair's accuracy,
     best first, at ``evaluate/<task>/accuracy``, and the table as text."""
+    calibration: dict[str, Any] = {}
     for ev in evaluations:
         top = list(ev.scores)[:MAX_BARS]
         hbars(
@@ -403,7 +405,13 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
             rr.TextDocument(text, media_type="text/markdown"),
             static=True,
         )
-    sink.add_view("evaluate", evaluate_view([ev.task for ev in evaluations]))
+        if ev.best.calibration and "reliability" in ev.best.calibration:
+            root = entity("evaluate", ev.task, "calibration")
+            title = f"{ev.task}, best pair {ev.best.pair}"
+            calibration[ev.task] = log_reliability(sink, root, ev.best.calibration, title)
+    sink.add_view(
+        "evaluate", evaluate_view([ev.task for ev in evaluations], calibration=calibration)
+    )
 
 
 # ---------------------------------------------------------------------- classification
@@ -466,6 +474,12 @@ def log_classification(sink: Sink, result: dict[str, Any], task: str | None = No
             f"\n\naccuracy {result['accuracy']:.4g} over {int(counts.sum())} labelled rows"
             f" (chance {1 / len(classes):.3g})"
         )
+        if result.get("calibration"):
+            views.append(
+                log_reliability(
+                    sink, entity("classify", "calibration"), result["calibration"], "classify"
+                )
+            )
     sink.rec.log(
         entity("classify", "summary"),
         rr.TextDocument(text, media_type="text/markdown"),

@@ -168,10 +168,14 @@ def explore_view(pairs: Sequence[str], *, max_pairs: int = 2) -> rrb.Container:
     )
 
 
-def evaluate_view(tasks: Sequence[str]) -> rrb.Container:
-    """Per task: each pair's held-out accuracy as named bars, the chance line, and the table."""
-    return rrb.Vertical(
-        *[
+def evaluate_view(
+    tasks: Sequence[str], *, calibration: Mapping[str, rrb.Container] | None = None
+) -> rrb.Container:
+    """Per task: each pair's held-out accuracy as named bars, the chance line, and the table;
+    then the best pair's reliability diagram when ``calibration`` has one for the task."""
+    rows: list[rrb.Container] = []
+    for t in tasks:
+        rows.append(
             rrb.Horizontal(
                 rrb.Spatial2DView(
                     origin=entity("evaluate", t, "accuracy"),
@@ -180,10 +184,10 @@ def evaluate_view(tasks: Sequence[str]) -> rrb.Container:
                 rrb.TextDocumentView(origin=entity("evaluate", t, "table"), name="pairs"),
                 column_shares=[2, 1],
             )
-            for t in tasks
-        ],
-        name="evaluate",
-    )
+        )
+        if calibration and t in calibration:
+            rows.append(calibration[t])
+    return rrb.Vertical(*rows, name="evaluate")
 
 
 # ---------------------------------------------------------------------- replays
