@@ -166,9 +166,11 @@ def test_classify_encodes_new_mcap_trials_with_the_training_encoder(sim_sessions
     assert via_table["rows"] == doc["rows"]
 
     contents = read_rrd(rrd)
-    assert {"/classify/posterior", "/classify/summary", "/classify/confusion"} <= set(
-        contents.entities
-    )
+    assert {
+        "/classify/posterior/bars",
+        "/classify/summary",
+        "/classify/confusion/image",
+    } <= set(contents.entities)
 
 
 def test_classify_mcap_needs_an_encoder(table_path, sim_sessions, tmp_path):
