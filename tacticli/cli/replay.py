@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -11,10 +12,21 @@ from typing import Any
 import click
 
 from tacticli.beliefs import COVARIANCES, DENSITIES
-from tacticli.cli._common import echo_json, echo_table, json_option, progress, to_json
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    OutputFile,
+    echo_json,
+    echo_table,
+    json_option,
+    progress,
+    to_json,
+)
+from tacticli.cli.encode import is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
+from tacticli.fileio import write_pair
 from tacticli.parallel import BACKENDS, check_settings, runner
 from tacticli.replay import (
     COOPT_POLICIES,
@@ -108,7 +120,7 @@ def _output_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "-o",
         "--output",
-        type=click.Path(dir_okay=False),
+        type=OutputFile(),
         default=None,
         help="Results file (.json); the long table goes beside it.",
     )(f)
@@ -134,18 +146,22 @@ def _write(
     out.parent.mkdir(parents=True, exist_ok=True)
     side = _side_table(out, kind, fmt)
     payload = {**payload, "table": side.name}
-    out.write_text(to_json(jsonable(payload)) + "\n", encoding="utf-8")
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        pq.write_table(pa.Table.from_pylist(list(rows)), side)
+        sink = pa.BufferOutputStream()
+        pq.write_table(pa.Table.from_pylist(list(rows)), sink)
+        table = sink.getvalue().to_pybytes()
     else:
-        with open(side, "w", newline="", encoding="utf-8") as fh:
-            if rows:
-                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(rows)
+        buf = io.StringIO(newline="")
+        if rows:
+            w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        table = buf.getvalue().encode("utf-8")
+    # both atomically, the results file last: it names the table
+    write_pair([(side, table), (out, (to_json(jsonable(payload)) + "\n").encode("utf-8"))])
     return [out, side]
 
 
@@ -190,7 +206,7 @@ def replay() -> None:
 )
 @click.option(
     "--iterations",
-    type=click.IntRange(0),
+    type=click.IntRange(1),
     default=None,
     help="Iterations per replay (default: until every pair is exhausted).",
 )
@@ -203,7 +219,7 @@ def replay() -> None:
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for the infogain policy.",
@@ -216,7 +232,7 @@ def replay() -> None:
 )
 @click.option(
     "--tolerance",
-    type=click.FloatRange(0, 1, max_open=True),
+    type=FiniteFloatRange(0, 1, max_open=True),
     default=0.0,
     show_default=True,
     help="Pairs within this accuracy of the best count as best pairs.",
@@ -356,7 +372,15 @@ def coopt(
 
 
 @replay.command()
-@click.argument("table", type=click.Path(dir_okay=False))
+@click.argument("table", type=click.Path(exists=True))
+@click.option(
+    "--encoder",
+    type=click.Choice(["pca", "lda", "standard", "biotac"]),
+    default=None,
+    help="With trials (MCAP file or folder) and --folds: encode, fitted on each fold's "
+    "training trials.",
+)
+@click.option("--components", default=2, show_default=True, help="PCA components (--encoder pca).")
 @click.option(
     "--policy",
     "policies",
@@ -381,7 +405,7 @@ def coopt(
 @click.option("--task", default=None, help="Identify a task's classes instead of the objects.")
 @click.option(
     "--threshold",
-    type=click.FloatRange(0, 1, min_open=True),
+    type=FiniteFloatRange(0, 1, min_open=True),
     default=0.98,
     show_default=True,
     help="Stop when the max posterior reaches it.",
@@ -423,7 +447,7 @@ def coopt(
 )
 @click.option(
     "--half-life",
-    type=click.FloatRange(0, min_open=True),
+    type=FiniteFloatRange(0, min_open=True),
     default=None,
     help="Forget: the training memory's weight halves every this many sessions.",
 )
@@ -432,7 +456,7 @@ def coopt(
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for the infogain policy.",
@@ -452,6 +476,8 @@ def coopt(
 @viz_options
 def identify(
     table: str,
+    encoder: str | None,
+    components: int,
     policies: tuple[str, ...],
     train_session: str | None,
     correct_session: str | None,
@@ -497,8 +523,28 @@ def identify(
     _check_output(output)
     check_settings(jobs, backend, scheduler)
     policies = policies or ("bayes", "random", "fixed")
-    features = read_table(table)
-    _check_protocol(features, train_session, test_session, correct_session, folds)
+    trials, enc = None, None
+    if is_table(table):
+        if encoder is not None:
+            raise InputError("a features table is already encoded", field="--encoder")
+        features = read_table(table)
+    else:
+        if encoder is None or folds is None:
+            raise InputError(
+                "trials (MCAP) are replayed by k-fold with an encoder fitted in each fold: give "
+                "--folds K and --encoder (or a features table)",
+                path=table,
+                field="--encoder" if encoder is None else "--folds",
+            )
+        from tacticli.cli.evaluate import _encoder
+
+        trials = load_input(table, {})
+        enc = _encoder(encoder, components, task or "object", "first")
+        features = None
+    if features is not None:
+        _check_protocol(features, train_session, test_session, correct_session, folds)
+    elif train_session or test_session or correct_session:
+        raise InputError("--folds pools the sessions: give sessions or --folds", field="--folds")
     common = {
         "policies": policies,
         "n_seeds": seeds,
@@ -508,7 +554,9 @@ def identify(
         "n_info_samples": info_samples,
     }
     # the data is checked before the progress bar opens: an error is then one line
-    if folds is not None:
+    if trials is not None:
+        data = trials
+    elif folds is not None:
         data = pooled_identify(features, task=task, covariance=covariance, density=density)
     else:
         sessions = [train_session, test_session, *([correct_session] if correct_session else [])]
@@ -523,6 +571,10 @@ def identify(
                 folds=folds,
                 n_train=n_train,
                 test_presentations=test_presentations,
+                encoder=enc,
+                task=task,
+                covariance=covariance,
+                density=density,
                 runner=run,
                 **common,
             )
@@ -633,3 +685,13 @@ def _check_protocol(
         path=table.source or None,
         field="--train-session" if not train else "--test-session",
     )
+
+
+def _add_session() -> None:
+    # `replay session` lives beside the live loop it audits (tacticli/cli/explore.py)
+    from tacticli.cli.explore import session
+
+    replay.add_command(session)
+
+
+_add_session()
