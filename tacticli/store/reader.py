@@ -395,6 +395,8 @@ class _Assembler:
 
         The frames of the open trial, nearly every record, are filed in one tight loop (a
         method call per frame was most of the cost of reading); the rest go to ``_dispatch``.
+        Keep it in step with ``message``: a check that method makes on a frame of the open
+        trial must be made here too (or the frame sent to ``_dispatch``).
         """
         view = memoryview(data)
         try:
@@ -408,12 +410,19 @@ class _Assembler:
             if op == OP_MESSAGE and end - start >= _MSG.size and self.open is not None:
                 cid, _seq, log_time, pub_time = head(view, start)
                 ch = channels.get(cid)
-                if ch is not None and ch[0] != TRIAL_TOPIC:
+                tag = self.tag
+                body = start + _MSG.size
+                if (
+                    ch is not None
+                    and ch[0] != TRIAL_TOPIC
+                    and ch[0] not in self.record_topics
+                    and view[body : body + len(tag)] == tag
+                ):
                     if not self.skip:
                         rows = self.frames.get(ch[0])
                         if rows is None:
                             rows = self.frames[ch[0]] = []
-                        rows.append((log_time, pub_time, view[start + _MSG.size : end]))
+                        rows.append((log_time, pub_time, view[body:end]))
                     continue
             out += _dispatch(self, op, view[start:end])
         return out
