@@ -8,13 +8,14 @@ described by a ``ReadReport``. Memory is bounded by the open trial, not the file
 
 from __future__ import annotations
 
+import functools
 import json
 import mmap
 import os
 import struct
 import zlib
 from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -495,7 +496,7 @@ class _Assembler:
         self.report.frames_ok += n
         if complete:
             self.report.trials_ok += 1
-        return replace(Trial.from_header(head, decoded), complete=complete)
+        return Trial.from_header({**head, "complete": complete}, decoded)
 
     def channels_schema(self, stream: str) -> str:
         # any stream that is neither CySkin nor BioTac holds displacement frames
@@ -522,6 +523,7 @@ def _trial_tag(trial_id: str) -> bytes:
     return b"\x0a" + bytes(varint) + raw
 
 
+@functools.lru_cache(maxsize=1024)
 def topic_stream(topic: str) -> str:
     """Stream key of a topic: ``/cyskin/0/taxels`` -> ``cyskin/0``, ``/robot/x`` -> ``robot/x``."""
     parts = topic.strip("/").split("/")
