@@ -31,10 +31,32 @@ def xu_session(tmp: Path, trials: int = 3, sessions: int = 2, sent: bool = True)
     b = PairBeliefs(classes=sorted(OBJECTS)).fit(
         table.X[day1], table.object[day1], table.pair[day1]
     )
-    dur = {p: float(np.median(table.duration_s[table.pair == p])) for p in table.pairs}
     path = tmp / "xu.beliefs.npz"
-    write_beliefs(path, b, task="object", durations_s=dur, encoder=table.encoder)
+    write_beliefs(path, b, task="object", durations_s=durations(table), encoder=table.encoder)
     return recorded, table, path
+
+
+def durations(table) -> dict[str, float]:
+    return {p: float(np.median(table.duration_s[table.pair == p])) for p in table.pairs}
+
+
+def replay_memory(data, table, path: Path, *, seed: int, train: str, n_train: int, task=None):
+    """Write the beliefs ``replay identify`` fits for run 0 of ``seed`` (its memory draw, in its
+    row order: the calibration's cross-validation folds follow the row order) to ``path``."""
+    from tacticli.replay.common import children, spawn_seeds
+
+    rng = np.random.default_rng(children(spawn_seeds(seed, 1)[0], 5)[0])
+    mem = []
+    for o in range(len(data.objects)):
+        for m in range(len(data.movements)):
+            r = data.rows[(train, o, m)]
+            mem.extend(rng.permutation(r)[: min(n_train, len(r))].tolist())
+    names = np.asarray(data.movements, dtype=object)
+    b = PairBeliefs(covariance=data.covariance, density=data.density, classes=list(data.classes))
+    b.fit(data.X[mem], data.y[mem], names[data.movement[mem]])
+    meta = {"task": task or "object", "durations_s": durations(table), "encoder": table.encoder}
+    write_beliefs(path, b, **meta)
+    return path
 
 
 class BridgeThread:

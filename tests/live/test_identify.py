@@ -22,7 +22,7 @@ from tacticli.rig import emulate as em
 from tacticli.rig import serial as acq
 from tacticli.store import ReadReport, SessionWriter, iter_file, read_trials
 
-from .helpers import BridgeThread, xu_session
+from .helpers import BridgeThread, replay_memory, xu_session
 
 
 @pytest.fixture(scope="module")
@@ -43,9 +43,10 @@ def live(pools, beliefs, out, **options):
 
 @pytest.mark.parametrize("policy", ["bayes", "per_second", "fixed", "random", "infogain"])
 def test_live_identification_makes_replay_identifys_choices_and_claims(xu, tmp_path, policy):
-    recorded, table, beliefs = xu
+    recorded, table, _ = xu
     seed, per_object = 3, 2
     data = prepare_identify(table, sessions=["day1", "day2"])
+    beliefs = replay_memory(data, table, tmp_path / "m.npz", seed=seed, train="day1", n_train=3)
     rep = identify_run(
         data, policy, spawn_seeds(seed, 1)[0], train_session="day1", test_session="day2",
         n_train=3, test_presentations=per_object, threshold=0.999, budget=3,

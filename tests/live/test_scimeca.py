@@ -16,7 +16,7 @@ from tacticli.rig import emulate as em
 from tacticli.rig import serial as acq
 from tacticli.store import read_trials
 
-from .helpers import BridgeThread
+from .helpers import BridgeThread, replay_memory
 
 SESSION = "experiment_1"
 
@@ -28,7 +28,6 @@ def exp1(datasets, tmp_path_factory):
     trials = read_trials(tmp / "exp1.mcap")
     table = PairPCA().fit_transform(trials)
     y = table.y_for("texture")
-    # replay's memory with n_train = 10 is every touch of the session: fit the same
     b = PairBeliefs(classes=sorted(set(y.tolist()))).fit(table.X, y, table.pair)
     path = tmp / "texture.beliefs.npz"
     write_beliefs(path, b, task="texture", encoder=table.encoder)
@@ -37,9 +36,11 @@ def exp1(datasets, tmp_path_factory):
 
 @pytest.mark.parametrize("policy", ["bayes", "random"])
 def test_live_texture_identification_on_scimeca_touches_matches_replay(exp1, tmp_path, policy):
-    trials, table, beliefs = exp1
+    trials, table, _ = exp1
     seed = 7
     data = prepare_identify(table, sessions=[SESSION], task="texture")
+    beliefs = replay_memory(data, table, tmp_path / "m.npz", seed=seed, train=SESSION,
+                            n_train=10, task="texture")  # fmt: skip
     rep = identify_run(
         data, policy, spawn_seeds(seed, 1)[0], train_session=SESSION, test_session=SESSION,
         n_train=10, test_presentations=1, budget=5,
