@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,7 @@ from tacticli.beliefs import COVARIANCES, DENSITIES
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
+    OutputFile,
     echo_json,
     echo_table,
     json_option,
@@ -23,6 +25,7 @@ from tacticli.cli._common import (
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.features import read_table
+from tacticli.fileio import write_pair
 from tacticli.parallel import BACKENDS, check_settings, runner
 from tacticli.replay import (
     COOPT_POLICIES,
@@ -116,7 +119,7 @@ def _output_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "-o",
         "--output",
-        type=click.Path(dir_okay=False),
+        type=OutputFile(),
         default=None,
         help="Results file (.json); the long table goes beside it.",
     )(f)
@@ -142,18 +145,22 @@ def _write(
     out.parent.mkdir(parents=True, exist_ok=True)
     side = _side_table(out, kind, fmt)
     payload = {**payload, "table": side.name}
-    out.write_text(to_json(jsonable(payload)) + "\n", encoding="utf-8")
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        pq.write_table(pa.Table.from_pylist(list(rows)), side)
+        sink = pa.BufferOutputStream()
+        pq.write_table(pa.Table.from_pylist(list(rows)), sink)
+        table = sink.getvalue().to_pybytes()
     else:
-        with open(side, "w", newline="", encoding="utf-8") as fh:
-            if rows:
-                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(rows)
+        buf = io.StringIO(newline="")
+        if rows:
+            w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        table = buf.getvalue().encode("utf-8")
+    # both atomically, the results file last: it names the table
+    write_pair([(side, table), (out, (to_json(jsonable(payload)) + "\n").encode("utf-8"))])
     return [out, side]
 
 
@@ -641,3 +648,13 @@ def _check_protocol(
         path=table.source or None,
         field="--train-session" if not train else "--test-session",
     )
+
+
+def _add_session() -> None:
+    # `replay session` lives beside the live loop it audits (tacticli/cli/explore.py)
+    from tacticli.cli.explore import session
+
+    replay.add_command(session)
+
+
+_add_session()
