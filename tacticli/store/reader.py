@@ -8,13 +8,14 @@ described by a ``ReadReport``. Memory is bounded by the open trial, not the file
 
 from __future__ import annotations
 
+import functools
 import json
 import mmap
 import os
 import struct
 import zlib
 from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -395,6 +396,8 @@ class _Assembler:
 
         The frames of the open trial, nearly every record, are filed in one tight loop (a
         method call per frame was most of the cost of reading); the rest go to ``_dispatch``.
+        Keep it in step with ``message``: a check that method makes on a frame of the open
+        trial must be made here too (or the frame sent to ``_dispatch``).
         """
         view = memoryview(data)
         try:
@@ -408,12 +411,19 @@ class _Assembler:
             if op == OP_MESSAGE and end - start >= _MSG.size and self.open is not None:
                 cid, _seq, log_time, pub_time = head(view, start)
                 ch = channels.get(cid)
-                if ch is not None and ch[0] != TRIAL_TOPIC:
+                tag = self.tag
+                body = start + _MSG.size
+                if (
+                    ch is not None
+                    and ch[0] != TRIAL_TOPIC
+                    and ch[0] not in self.record_topics
+                    and view[body : body + len(tag)] == tag
+                ):
                     if not self.skip:
                         rows = self.frames.get(ch[0])
                         if rows is None:
                             rows = self.frames[ch[0]] = []
-                        rows.append((log_time, pub_time, view[start + _MSG.size : end]))
+                        rows.append((log_time, pub_time, view[body:end]))
                     continue
             out += _dispatch(self, op, view[start:end])
         return out
@@ -486,7 +496,7 @@ class _Assembler:
         self.report.frames_ok += n
         if complete:
             self.report.trials_ok += 1
-        return replace(Trial.from_header(head, decoded), complete=complete)
+        return Trial.from_header({**head, "complete": complete}, decoded)
 
     def channels_schema(self, stream: str) -> str:
         # any stream that is neither CySkin nor BioTac holds displacement frames
@@ -513,6 +523,7 @@ def _trial_tag(trial_id: str) -> bytes:
     return b"\x0a" + bytes(varint) + raw
 
 
+@functools.lru_cache(maxsize=1024)
 def topic_stream(topic: str) -> str:
     """Stream key of a topic: ``/cyskin/0/taxels`` -> ``cyskin/0``, ``/robot/x`` -> ``robot/x``."""
     parts = topic.strip("/").split("/")
