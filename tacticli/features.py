@@ -5,9 +5,16 @@ Columns (names are the on-disk format; a hand-written CSV only needs the require
 - ``object`` (required): the object's own name.
 - ``pair`` or ``movement`` (one required) and ``morphology`` (optional, default ``none``):
   a pair is ``<movement>@<morphology>``; when both are given they must agree.
-- ``f0``, ``f1``, ... (at least ``f0`` required): float features. Pairs may use different
-  numbers of dimensions: a pair uses the columns that hold a value for any of its rows, and its
-  unused columns are empty (NaN). A pair's used columns must be filled for all of its rows.
+- Features, one column per (pair, feature), named ``<pair>:<feature>`` (``a0@3mm:pc1``,
+  ``press@none:compliance``): a column holds values on its own pair's rows and is empty (NaN)
+  on every other row, so that one column means one thing; in Parquet each carries field
+  metadata (``pair``, ``feature``, ``description``). This is what tacticli writes: pandas,
+  polars and DuckDB read the file with every column named (DuckDB: quote the names,
+  ``SELECT "a0@3mm:pc1" FROM 'x.parquet'``).
+- Hand-written tables may instead give ``f0``, ``f1``, ... (at least ``f0``): float features
+  whose meaning depends on the row's pair. A pair uses the columns that hold a value for any of
+  its rows, and its unused columns are empty (NaN). Tables of earlier versions read this way.
+  Either way, a pair's used columns must be filled for all of its rows.
 - ``trial_id`` (optional, default ``row<i>``), ``session`` (default ``0``), ``duration_s``
   (the movement's robot time, default NaN), ``sensor`` (default empty).
 - Task labels: every other column is a task, named plainly (``texture``, ``stiffness``), its
@@ -350,7 +357,9 @@ def _arrow_values(name: str, col: Any) -> Any:
     """A float feature column as an array (nulls -> NaN, no Python objects), others as a list."""
     import pyarrow as pa
 
-    if pa.types.is_floating(col.type) and (name == "duration_s" or _FEATURE_RE.match(name)):
+    if pa.types.is_floating(col.type) and (
+        name == "duration_s" or _FEATURE_RE.match(name) or _wide_columns({name: 0})
+    ):
         return col.to_numpy(zero_copy_only=False).astype(float)
     return col.to_pylist()
 
@@ -388,13 +397,65 @@ def _read_csv(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
     return columns, meta
 
 
+def _wide_columns(columns: Mapping[str, Any]) -> list[str]:
+    """``<pair>:<feature>`` columns (a ``label:`` column is a task, not a feature)."""
+    return [
+        c
+        for c in columns
+        if ":" in c
+        and not c.startswith(LABEL_PREFIX)
+        and c.partition(":")[0]
+        and c.partition(":")[2]
+    ]
+
+
+def _wide_block(
+    columns: dict[str, Any], wide: list[str], pair_of_row: np.ndarray, p: Path
+) -> tuple[np.ndarray, dict[str, tuple[str, ...]]]:
+    """(N, d_max) features and each pair's names from ``<pair>:<feature>`` columns."""
+    by_pair: dict[str, list[str]] = {}
+    for c in wide:
+        by_pair.setdefault(c.partition(":")[0], []).append(c)
+    unknown = sorted(set(by_pair) - set(pair_of_row.tolist()))
+    if unknown:
+        raise FormatError(
+            f"feature column of pair {unknown[0]!r}, which no row has",
+            path=p,
+            field=by_pair[unknown[0]][0],
+        )
+    d = max((len(v) for v in by_pair.values()), default=0)
+    X = np.full((len(pair_of_row), d), np.nan)
+    for pr, cols in by_pair.items():
+        rows = pair_of_row == pr
+        for j, c in enumerate(cols):
+            v = _floats(columns[c], p, c)
+            stray = np.flatnonzero(~rows & ~np.isnan(v))
+            if len(stray):
+                raise FormatError(
+                    f"row {stray[0] + 2} holds a value, but its pair is "
+                    f"{pair_of_row[stray[0]]} (a <pair>:<feature> column is empty on other "
+                    "pairs' rows)",
+                    path=p,
+                    field=c,
+                )
+            X[rows, j] = v[rows]
+    names = {pr: tuple(c.partition(":")[2] for c in cols) for pr, cols in by_pair.items()}
+    return X, names
+
+
 def _from_columns(columns: dict[str, list[Any]], meta: dict[str, Any], p: Path) -> FeatureTable:
     fcols = sorted(
         ((int(m.group(1)), c) for c in columns if (m := _FEATURE_RE.match(c))), key=lambda t: t[0]
     )
+    wide = _wide_columns(columns)
+    if wide and not fcols:
+        return _from_wide(columns, meta, p, wide)
     if not fcols or fcols[0][0] != 0:
         raise FormatError(
-            "expected feature columns f0, f1, ... (none named f0)", path=p, field="f0"
+            "expected feature columns <pair>:<feature> (e.g. a0@3mm:pc1), or f0, f1, ... "
+            "(none named f0)",
+            path=p,
+            field="f0",
         )
     gaps = [f"f{i}" for i, (j, _) in enumerate(fcols) if i != j]
     if gaps:
@@ -407,11 +468,36 @@ def _from_columns(columns: dict[str, list[Any]], meta: dict[str, Any], p: Path) 
     X = np.empty((n, len(fcols)))
     for j, (_, c) in enumerate(fcols):
         X[:, j] = _floats(columns[c], p, c)
+    names = {str(k): tuple(v) for k, v in dict(meta.get(NAMES_KEY, {})).items()}
+    return _build(columns, meta, p, X, names, {c for _, c in fcols})
+
+
+def _from_wide(
+    columns: dict[str, list[Any]], meta: dict[str, Any], p: Path, wide: list[str]
+) -> FeatureTable:
+    if "object" not in columns:
+        raise FormatError("missing required column (the object's name)", path=p, field="object")
+    n = len(columns["object"])
+    movement, morphology = _pairs(columns, n, p)
+    pair = np.array([pair_id(m, h) for m, h in zip(movement, morphology, strict=True)])
+    X, names = _wide_block(columns, wide, pair, p)
+    return _build(columns, meta, p, X, names, set(wide))
+
+
+def _build(
+    columns: dict[str, list[Any]],
+    meta: dict[str, Any],
+    p: Path,
+    X: np.ndarray,
+    names: dict[str, tuple[str, ...]],
+    feature_cols: set[str],
+) -> FeatureTable:
+    n = len(columns["object"])
     obj = _strings(columns["object"], p, "object", required=True)
     movement, morphology = _pairs(columns, n, p)
     labels = {}
     for c in columns:
-        if c in META_COLUMNS or _FEATURE_RE.match(c):
+        if c in META_COLUMNS or c in feature_cols:
             continue
         task = c[len(LABEL_PREFIX) :] if c.startswith(LABEL_PREFIX) else c
         if not task:
@@ -434,7 +520,7 @@ def _from_columns(columns: dict[str, list[Any]], meta: dict[str, Any], p: Path) 
         if "duration_s" in columns
         else None,
         sensor=_strings(columns["sensor"], p, "sensor") if "sensor" in columns else None,
-        feature_names={str(k): tuple(v) for k, v in dict(meta.get(NAMES_KEY, {})).items()},
+        feature_names=names,
         encoder=meta.get(ENCODER_KEY),
         source=str(p),
     )
@@ -553,11 +639,56 @@ def _columns(table: FeatureTable) -> dict[str, list[Any]]:
     ]
     if clash:
         raise InputError(f"task name {clash[0]!r} clashes with a reserved column", field=clash[0])
+    clash += [t for t in table.labels if ":" in t and not t.startswith(LABEL_PREFIX)]
+    if clash:
+        raise InputError(f"task name {clash[0]!r} clashes with a feature column", field=clash[0])
     for task in table.tasks:
         cols[task] = table.labels[task].tolist()
-    for j in range(table.X.shape[1]):
-        cols[f"f{j}"] = table.X[:, j].tolist()
+    cols.update(_feature_columns(table))
     return cols
+
+
+def feature_column(pair: str, name: str) -> str:
+    """The on-disk name of feature ``name`` of ``pair``: ``<pair>:<name>``."""
+    return f"{pair}:{name}"
+
+
+def _feature_columns(table: FeatureTable) -> dict[str, list[float]]:
+    """One column per (pair, feature), NaN on other pairs' rows."""
+    out: dict[str, np.ndarray] = {}
+    pair = table.pair
+    for p in table.pairs:
+        rows = pair == p
+        for j, name in enumerate(table.names_for(p)):
+            col = feature_column(p, name)
+            if col in out:
+                raise InputError(f"pair {p}: two features named {name!r}", field=col)
+            v = np.full(len(table), np.nan)
+            v[rows] = table.X[rows, j]
+            out[col] = v.tolist()
+    return out
+
+
+def _describe(table: FeatureTable, pair: str, name: str) -> dict[bytes, bytes]:
+    """Parquet field metadata of one feature column: its pair, feature and a description."""
+    kind = (table.encoder or {}).get("kind", "")
+    text = {
+        "pca": "principal component of the pair's frames minus the first, min-max scaled with "
+        "training statistics (Scimeca eq. 1-4); dimensionless",
+        "lda": "linear discriminant of the pair's features (training classes); dimensionless",
+        "standard": "the feature standardised with training mean and deviation; dimensionless",
+    }.get(kind, "")
+    if kind == "biotac":
+        from tacticli.encode.biotac import FEATURES
+
+        base = name.split("[", 1)[0]  # fingers=each names columns texture[F0], ...
+        if base.startswith("band_"):
+            base = "pac_bands"
+        elif re.fullmatch(r"e\d+_delta", base):
+            base = "electrode_deltas"
+        text = FEATURES.get(base, "")
+    meta = {"pair": pair, "feature": name, "encoder": kind, "description": text}
+    return {k.encode(): v.encode() for k, v in meta.items()}
 
 
 def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
@@ -573,16 +704,23 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        arrays = {
-            k: pa.array(
-                v, type=pa.float64() if (k == "duration_s" or _FEATURE_RE.match(k)) else pa.string()
-            )
-            for k, v in cols.items()
+        wide = {
+            feature_column(pr, nm): (pr, nm) for pr in table.pairs for nm in table.names_for(pr)
         }
+        fields, arrays = [], []
+        for k, v in cols.items():
+            if k in wide:
+                fields.append(pa.field(k, pa.float64(), metadata=_describe(table, *wide[k])))
+                arrays.append(pa.array(v, type=pa.float64(), from_pandas=True))
+            else:
+                typ = pa.float64() if k == "duration_s" else pa.string()
+                fields.append(pa.field(k, typ))
+                arrays.append(pa.array(v, type=typ))
         meta = {NAMES_KEY: json.dumps(names)}
         if table.encoder is not None:
             meta[ENCODER_KEY] = json.dumps(table.encoder)
-        pq.write_table(pa.table(arrays).replace_schema_metadata(meta), p)
+        schema = pa.schema(fields, metadata=meta)
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), p)
     else:
         with open(p, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
