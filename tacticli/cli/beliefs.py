@@ -21,6 +21,7 @@ from tacticli.beliefs.calibration import format_rate
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
+    OutputFile,
     echo_json,
     echo_table,
     json_option,
@@ -66,7 +67,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "-o",
     "--output",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=OutputFile(),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option(
