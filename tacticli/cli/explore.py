@@ -88,6 +88,31 @@ def explore() -> None:
     show_default=True,
     help="Seconds past a movement's duration before it is aborted.",
 )
+@click.option(
+    "--robot-cmd",
+    help="Make each movement by running this command ({movement}, {kind}, {morphology}, "
+    "{presentation}, {params}, each parameter by name); no shell unless --robot-shell.",
+)
+@click.option("--robot-shell", is_flag=True, help="Run --robot-cmd through /bin/sh.")
+@click.option(
+    "--operator",
+    is_flag=True,
+    help="Ask the operator to make each movement (Enter when done, r redo, q stop).",
+)
+@click.option(
+    "--trigger",
+    type=click.Choice(["event", "contact", "duration"]),
+    default="event",
+    show_default=True,
+    help="How trials are cut (without the command channel the rig may send no events).",
+)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    default=2.0,
+    show_default=True,
+    help="Trial length in s for --trigger contact|duration.",
+)
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @json_option
 def identify(
@@ -105,17 +130,36 @@ def identify(
     phase: str,
     info_samples: int,
     timeout: float,
+    robot_cmd: str | None,
+    robot_shell: bool,
+    operator: bool,
+    trigger: str,
+    duration: float,
     baud: int,
     as_json: bool,
 ) -> None:
-    """Identify objects live (Xu 2013 online) through the rig's TSF command channel.
+    """Identify objects live (Xu 2013 online): the rig's TSF command channel, a robot command
+    or the operator makes each movement the policy picks.
 
     \b
     tacticli emulate --from day3.mcap --commands --port pty --object copper   # prints the pty
     tacticli explore identify /dev/pts/5 --sensor biotac --beliefs memory.beliefs.npz \\
         -o day3-live.mcap --threshold 0.98 --budget 8 --policy bayes
+    tacticli explore identify /dev/ttyUSB0 --sensor biotac --beliefs memory.beliefs.npz \\
+        -o day3.mcap --robot-cmd 'ros2 run touch go --movement {movement} --force {force_n}'
     """
-    from tacticli.live.identify import LiveOptions, explore_identify
+    from tacticli.live.identify import LiveOptions, Operator, RobotCommand, explore_identify
+    from tacticli.rig.serial import Trigger
+
+    if robot_cmd and operator:
+        raise InputError("give --robot-cmd or --operator, not both", field="--operator")
+    mover: Any = None
+    if robot_cmd:
+        mover = RobotCommand(robot_cmd, shell=robot_shell, timeout_s=timeout)
+    elif operator:
+        mover = Operator(
+            click.get_text_stream("stdin"), lambda s: click.echo(s, err=True, nl=False)
+        )
 
     opt = LiveOptions(
         policy=policy,
@@ -146,6 +190,8 @@ def identify(
         options=opt,
         baud=baud,
         on_presentation=show,
+        mover=mover,
+        trigger=Trigger(trigger, duration_s=duration),
     )
     d = result.summary()
     if as_json:
@@ -154,7 +200,7 @@ def identify(
         echo_table([{"field": k, "value": v} for k, v in d.items()])
     if result.stopped == "interrupted":
         sys.exit(130)
-    if result.stopped not in ("done", "refused"):
+    if result.stopped not in ("done", "refused", "quit"):
         sys.exit(1)
 
 

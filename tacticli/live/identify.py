@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import queue
+import shlex
+import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -142,6 +145,113 @@ class LiveResult:
         }
 
 
+class Quit(Exception):
+    """The operator stopped the session."""
+
+
+def drain(rec: acq.Acquisition) -> int:
+    """Drop the frames that arrived so far (an operator's redo); the frames dropped."""
+    n = len(rec._backlog)
+    rec._backlog.clear()
+    with contextlib.suppress(queue.Empty):
+        while True:
+            chunk, reason = rec.reader.queue.get_nowait()
+            if chunk is None:
+                rec.reader.queue.put((None, reason))  # the end of the stream stays
+                break
+            n += len(chunk)
+    return n
+
+
+class RobotCommand:
+    """Makes a movement by running a user command, ``{field}``s substituted: ``movement``,
+    ``kind``, ``morphology``, ``pair``, ``presentation``, ``duration_s``, ``params`` (JSON) and
+    each parameter by name (``{force_n}``). Run without a shell (the template is split like a
+    shell would, each word substituted) unless ``shell``; a non-zero exit fails the movement."""
+
+    def __init__(self, template: str, *, shell: bool = False, timeout_s: float = 60.0) -> None:
+        self.template = template
+        self.shell = shell
+        self.timeout_s = timeout_s
+        self.words = shlex.split(template)
+        if not self.words:
+            raise InputError("expected a command", field="--robot-cmd")
+
+    def fields(self, mov: Movement, morph: str, presentation: int) -> dict[str, str]:
+        f = {k: f"{float(v):g}" for k, v in mov.params.items()}
+        f.update(
+            movement=mov.id,
+            kind=mov.kind,
+            morphology=morph,
+            pair=f"{mov.id}@{morph}",
+            presentation=str(presentation),
+            duration_s=f"{mov.duration_s:g}",
+            params=json.dumps(dict(mov.params), sort_keys=True),
+        )
+        return f
+
+    def argv(self, mov: Movement, morph: str, presentation: int) -> list[str] | str:
+        f = self.fields(mov, morph, presentation)
+        try:
+            if self.shell:
+                return self.template.format_map({k: shlex.quote(v) for k, v in f.items()})
+            return [w.format_map(f) for w in self.words]
+        except (KeyError, IndexError, ValueError) as exc:
+            raise InputError(
+                f"unknown field {exc} in the command template (fields: {', '.join(sorted(f))})",
+                field="--robot-cmd",
+            ) from None
+
+    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
+        cmd = self.argv(mov, morph, presentation)
+        try:
+            done = subprocess.run(
+                cmd,
+                shell=self.shell,
+                capture_output=True,
+                text=True,
+                timeout=mov.duration_s + self.timeout_s,
+                check=False,
+            )
+        except subprocess.TimeoutExpired:
+            return "timeout", "the robot command did not finish in duration + timeout"
+        except OSError as exc:
+            return "failed", f"cannot run the robot command: {exc.strerror or exc}"
+        if done.returncode != 0:
+            tail = (done.stderr or "").strip().splitlines()[-1:] or [""]
+            return "failed", f"the robot command exited {done.returncode}: {tail[0]}".rstrip(": ")
+        return "done", ""
+
+
+class Operator:
+    """Asks the operator to make each movement: Enter when done, ``r`` redo (what came in so far
+    is dropped), ``q`` stop the session. End of input counts as ``q``."""
+
+    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
+        self.stdin = stdin
+        self.out = out
+
+    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
+        params = ", ".join(f"{k}={float(v):g}" for k, v in mov.params.items())
+        what = f"{mov.id} ({mov.kind}{': ' + params if params else ''})"
+        where = "" if morph == NO_MORPHOLOGY else f" with {morph}"
+        while True:
+            self.out(
+                f"[presentation {presentation}] make {what}{where} — "
+                "Enter when done, r: redo, q: stop > "
+            )
+            line = self.stdin.readline()
+            answer = line.strip().lower() if line else "q"
+            if answer in ("", "d", "done"):
+                return "done", ""
+            if answer in ("q", "quit", "stop"):
+                raise Quit
+            if answer in ("r", "redo"):
+                drain(rec)
+                continue
+            self.out(f"unknown answer {answer!r}\n")
+
+
 class _Refused(Exception):
     def __init__(self, status: int, text: str) -> None:
         self.status, self.text = status, text
@@ -231,9 +341,13 @@ def explore_identify(
     baud: int = 921600,
     status: Callable[[str], Any] | None = None,
     on_presentation: Callable[[dict[str, Any]], Any] | None = None,
+    mover: Any = None,
+    trigger: acq.Trigger | None = None,
 ) -> LiveResult:
     """Identify objects live on the rig at ``port`` (module docstring); the session goes to
-    ``output`` (MCAP: trials and ``/tacticli/decision``)."""
+    ``output`` (MCAP: trials and ``/tacticli/decision``). ``mover`` (a :class:`RobotCommand` or
+    an :class:`Operator`) makes the movements instead of the command channel; trials are then
+    cut by ``trigger`` (default: the rig's trial events)."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
@@ -277,7 +391,7 @@ def explore_identify(
     }
     writer = SessionWriter(output, metadata=md)
     rec = acq.Acquisition(reader, writer, [], sensor=sensor, session=session, status=status,
-                          trigger=acq.Trigger("event"), source=md["source"])  # fmt: skip
+                          trigger=trigger or acq.Trigger("event"), source=md["source"])  # fmt: skip
     chan = CommandChannel(ser)
     result = LiveResult(path=str(output))
     replies: dict[int, list[tuple[int, str]]] = {}
@@ -326,29 +440,40 @@ def explore_identify(
                     "morphology": morph,
                     "presentation": presentation,
                 }
-                state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
                 overhead = None if t_last is None else (time.perf_counter() - t_last) * 1e3
-                state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
                 n_trial += 1
                 trial_id = f"{session}-{n_trial:03d}"
                 spec = acq.TrialSpec("unknown", mov, Morphology(morph or NO_MORPHOLOGY))
                 outcome, reason, rig = "done", "", None
                 rec.collect = []
-                try:
-                    rec._record(spec, trial_id)
-                    state["wait_done"] = True
-                    if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
-                        raise _Done
-                    for f in rec._frames():
-                        rec._idle(f)
-                except _Done:
-                    rig = next((_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None)
-                except _Refused as r:
-                    outcome = "refused" if r.status == tsf.REFUSED else "failed"
-                    reason = r.text
-                except _Timeout:
-                    outcome, reason = "timeout", "no done within duration + timeout"
-                    chan.send(tsf.CMD_ABORT)
+                if mover is None:  # the bridge's command channel
+                    state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
+                    state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
+                    try:
+                        rec._record(spec, trial_id)
+                        state["wait_done"] = True
+                        if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
+                            raise _Done
+                        for f in rec._frames():
+                            rec._idle(f)
+                    except _Done:
+                        rig = next(
+                            (_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None
+                        )
+                    except _Refused as r:
+                        outcome = "refused" if r.status == tsf.REFUSED else "failed"
+                        reason = r.text
+                    except _Timeout:
+                        outcome, reason = "timeout", "no done within duration + timeout"
+                        chan.send(tsf.CMD_ABORT)
+                else:  # a robot command or the operator makes it; the rig only streams
+                    outcome, reason = mover.perform(mov, morph, presentation, rec)
+                    if outcome == "done":
+                        state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
+                        try:
+                            rec._record(spec, trial_id)
+                        except _Timeout:
+                            outcome, reason = "timeout", "no trial within duration + timeout"
                 frames, rec.collect = rec.collect or [], None
                 state.update(rid=None, deadline=None, wait_done=False)
                 recorded = bool(rec.result.trials) and rec.result.trials[-1] == trial_id
@@ -424,6 +549,8 @@ def explore_identify(
             presentation += 1
     except acq._End as end:
         result.stopped = end.reason
+    except Quit:
+        result.stopped = "quit"
     except KeyboardInterrupt:
         result.stopped = "interrupted"
     finally:
