@@ -357,6 +357,13 @@ def serial(
     help="With --commands: add this to every CySkin count (the wire's u16 cannot carry the "
     "negative counts of some recordings; frame differences, and PCA, do not change).",
 )
+@click.option(
+    "--serve/--once",
+    default=False,
+    show_default=True,
+    help="With --commands: keep serving when the host closes the port (a restarted session "
+    "reconnects), or stop.",
+)
 @json_option
 def emulate(
     sensor: str | None,
@@ -389,6 +396,7 @@ def emulate(
     phase: str,
     session_: str | None,
     taxel_offset: int,
+    serve: bool,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -404,7 +412,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json, taxel_offset)  # fmt: skip
+                as_json, taxel_offset, serve)  # fmt: skip
         return
 
     try:
@@ -464,7 +472,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool, taxel_offset: int = 0,
+    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False,
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -498,10 +506,14 @@ def _bridge(
         bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
                            gap_s=gap_s, commands=commands, taxel_offset=taxel_offset,
                            lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
-        if not commands:
-            out.wait_for_reader()
         try:
-            stats = bridge.run()
+            while True:
+                if not commands:
+                    out.wait_for_reader()
+                stats = bridge.run()
+                if not serve or stats.stopped != "reader closed":
+                    break
+                out.wait_for_reader()  # a bridge outlives its host: the next session connects
         except KeyboardInterrupt:
             stats = bridge.stats
             stats.stopped = "interrupted"

@@ -418,6 +418,7 @@ def explore_identify(
     cls = ident.classes
     try:
         presentation = 0
+        t_last = None  # when the last trial's frames were in (the loop's overhead starts)
         while opt.presentations is None or presentation < opt.presentations:
             ident.begin()
             row: dict[str, Any] = {
@@ -427,7 +428,6 @@ def explore_identify(
                 "truth": None,
             }
             refused: set[str] = set()
-            t_last = None
             while not ident.done:
                 before = ident.posterior
                 choice = ident.choose()
