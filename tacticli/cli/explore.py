@@ -8,7 +8,13 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    echo_json,
+    echo_table,
+    json_option,
+)
 from tacticli.errors import InputError
 
 
@@ -40,7 +46,7 @@ def explore() -> None:
 )
 @click.option(
     "--threshold",
-    type=click.FloatRange(0, 1, min_open=True),
+    type=FiniteFloatRange(0, 1, min_open=True),
     default=0.98,
     show_default=True,
     help="Claim when the max posterior reaches it.",
@@ -76,14 +82,14 @@ def explore() -> None:
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for infogain.",
 )
 @click.option(
     "--timeout",
-    type=click.FloatRange(min=0, min_open=True),
+    type=FiniteFloatRange(min=0, min_open=True),
     default=10.0,
     show_default=True,
     help="Seconds past a movement's duration before it is aborted.",
@@ -169,7 +175,7 @@ def identify(
 )
 @click.option(
     "--atol",
-    type=click.FloatRange(min=0),
+    type=FiniteFloatRange(min=0),
     default=1e-9,
     show_default=True,
     help="Tolerance on each posterior.",

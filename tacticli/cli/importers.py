@@ -6,7 +6,14 @@ from pathlib import Path
 
 import click
 
-from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
+from tacticli.cli._common import (
+    FiniteFloatRange,
+    OutputFile,
+    echo_json,
+    echo_table,
+    json_option,
+    progress,
+)
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.importers import ImportSummary
 
@@ -128,7 +135,10 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
     "'time (ms)' or a units row do); default s.",
 )
 @click.option(
-    "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
+    "--rate-hz",
+    type=FiniteFloatRange(min=0, min_open=True),
+    default=None,
+    help="Frame rate when there is no time column.",
 )
 @click.option("--stream", default=None, help="Stream name (default biotac/F0 or cyskin/0).")
 @click.option(
@@ -217,13 +227,13 @@ def csv_(
 )
 @click.option(
     "--trial-gap",
-    type=click.FloatRange(min=0.0, min_open=True, max=3600.0),
+    type=FiniteFloatRange(min=0.0, min_open=True, max=3600.0),
     default=None,
     help="Split trials where no BioTac is in contact for this many seconds.",
 )
 @click.option(
     "--contact-threshold",
-    type=click.FloatRange(min=0.0, min_open=True, max=4095.0),
+    type=FiniteFloatRange(min=0.0, min_open=True, max=4095.0),
     default=10.0,
     show_default=True,
     help="PDC counts above baseline that mean contact (with --trial-gap).",

@@ -81,6 +81,8 @@ def files(tmp_path_factory):
 
 # ------------------------------------------------------------------ numeric options
 _IDENTIFY = ["replay", "identify", "{table}", "--train-session", "0", "--test-session", "1"]
+_LIVE = ["explore", "identify", "/dev/null", "--beliefs", "{beliefs}", "-o", "{tmp}/s.mcap"]
+_LIVE += ["--sensor", "cyskin"]
 
 
 @pytest.mark.parametrize(
@@ -114,6 +116,8 @@ _IDENTIFY = ["replay", "identify", "{table}", "--train-session", "0", "--test-se
         (["evaluate", "{table}", "--task", "stiffness", "--seed", "-3"], "--seed"),
         (["fit", "{table}", "--task", "stiffness", "-o", "{tmp}/x.json", "--reg", "nan"], "--reg"),
         (["fit", "{table}", "--task", "stiffness", "-o", "{tmp}/x.json", "--reg", "inf"], "--reg"),
+        ([*_LIVE, "--info-samples", "100000"], "--info-samples"),
+        ([*_LIVE, "--timeout", "nan"], "--timeout"),
     ],
 )
 def test_out_of_range_options_are_usage_errors(files, tmp_path, args, needle):
