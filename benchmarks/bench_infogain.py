@@ -11,8 +11,11 @@ implementation before issue 18 (``tests.gaussians.information_gain_loop``: one p
 through ``beliefs.sample`` and ``beliefs.log_posterior``); it runs on one movement and is scaled
 by 4 (its cost per movement is constant). Both estimates and their standard errors are printed;
 "z" is the largest |new - loop| / hypot(err_new, se_loop) over the movements (agreement within
-Monte Carlo error: |z| below about 3). Targets: at K = 60, d = 47 (pooled covariance, the
-setting of issue 18's real table) >= 50x and < 50 ms per decision.
+Monte Carlo error: |z| below about 3). Times are wall and process CPU (the CPU time is what a
+decision costs one core whatever else runs on the machine). 1-D/2-D problems take the Gauss-
+Hermite rule where it costs at most 2 n draws per class (error then ~1e-4, not ~1e-2). Targets:
+at K = 60, d = 47 (pooled covariance, the setting of issue 18's real table) >= 50x and < 50 ms
+per decision.
 
 Part 2. Through the CLI (subprocesses, the path a user takes): a synthetic 60-class, 4-movement,
 47-feature table (3 sessions), `tacticli replay identify` with `--policy bayes` and with
@@ -81,11 +84,12 @@ def decision_rows(cases, repeat: int) -> list[dict]:
         ig, err = expected_information_gain(
             b, None, None, np.random.default_rng(1), N_INFO, return_error=True
         )
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ref1, se1 = information_gain_loop(
             b, pairs[:1], None, np.random.default_rng(2), N_INFO, return_error=True
         )
         t_loop = (time.perf_counter() - t0) * MOVEMENTS
+        c_loop = (time.process_time() - c0) * MOVEMENTS
         z = float(np.abs(ig[0] - ref1[0]) / np.hypot(err[0], se1[0]))
         rows.append(
             {
@@ -94,12 +98,14 @@ def decision_rows(cases, repeat: int) -> list[dict]:
                 "d": d,
                 "loop_ms": f"{1e3 * t_loop:.1f}",
                 "new_ms": f"{1e3 * t_new:.2f}",
-                "new_cpu_ms": f"{1e3 * c_new:.2f}",
                 "speedup": f"{t_loop / t_new:.0f}x",
+                "loop_cpu_ms": f"{1e3 * c_loop:.1f}",
+                "new_cpu_ms": f"{1e3 * c_new:.2f}",
+                "cpu_speedup": f"{c_loop / c_new:.0f}x",
                 "ig_new": f"{ig[0]:.3f} ± {err[0]:.3f}",
                 "ig_loop": f"{ref1[0]:.3f} ± {se1[0]:.3f}",
                 "z": f"{z:.1f}",
-                "_t": (t_loop, t_new, c_new),
+                "_t": (t_loop, t_new, c_loop, c_new),
             }
         )
     return rows
@@ -167,15 +173,16 @@ def main() -> None:
     else:
         cases = [(c, K, d) for c in ("pooled", "full") for K in (10, 60, 200) for d in (2, 8, 47)]
     rows = decision_rows(cases, repeat=3 if args.quick else 5)
-    t_loop, t_new, c_new = next(
+    t_loop, t_new, c_loop, c_new = next(
         r["_t"] for r in rows if (r["covariance"], r["K"], r["d"]) == ("pooled", 60, 47)
     )
     for r in rows:
         r.pop("_t")
     print_table(f"One decision: information gain of {MOVEMENTS} movements, n = {N_INFO}", rows)
     print(
-        f"\npooled K=60 d=47: {t_loop / t_new:.0f}x faster (target >= 50x: "
-        f"{verdict(t_loop / t_new >= 50)}), {1e3 * t_new:.1f} ms per decision wall, "
+        f"\npooled K=60 d=47: {t_loop / t_new:.0f}x faster in wall time, {c_loop / c_new:.0f}x "
+        f"in CPU time (target >= 50x: {verdict(t_loop / t_new >= 50)} wall, "
+        f"{verdict(c_loop / c_new >= 50)} CPU), {1e3 * t_new:.1f} ms per decision wall, "
         f"{1e3 * c_new:.1f} ms CPU (target < 50 ms: {verdict(t_new < 0.05)} wall, "
         f"{verdict(c_new < 0.05)} CPU; os.getloadavg() = {os.getloadavg()[0]:.1f})"
     )

@@ -31,8 +31,10 @@ standard error from the per-class sample variances. Gauss-Hermite (``quadrature`
 rule of m nodes per axis (m = 64 in 1-D, 24 in 2-D) on the standard normal ε (or ξ), for
 Gaussian densities in at most 2 effective dimensions; exact for polynomial integrands of degree
 < 2m, and for this smooth bounded integrand its error is estimated as |Q_m - Q_{m/2}| (a
-conservative estimate, not a bound). ``auto`` takes the quadrature wherever it applies, so pooled
-beliefs whose posterior rests on two or three classes, and 1-D/2-D beliefs, are deterministic.
+conservative estimate, not a bound). ``auto`` takes the quadrature where it applies and its
+nodes cost at most 2 n draws per class (the 1-D rule always at n >= 48, the 2-D rule from
+n = 360): then pooled beliefs whose posterior rests on two or three classes, and 1-D/2-D
+beliefs, are deterministic and far more accurate than n draws.
 The entropy of a Gaussian mixture has no closed form, so no rule here is exact in general.
 """
 
@@ -283,7 +285,7 @@ def information_gain(
         m, li, ld, nu = means[ix], linv[ix], logdet[ix], dof[ix]
         r = min(d, Kk - 1) if kind == "shared" else d
         is_gauss = bool(gaussian[idx].all())  # the density is one per beliefs
-        quad = _wants_quadrature(method, r, is_gauss)
+        quad = _wants_quadrature(method, r, is_gauss, n_samples)
         coords = shared_coordinates(m, li[:, 0]) if kind == "shared" else None
         if quad:
             nodes, w1, w2 = _rule(r)
@@ -331,8 +333,17 @@ def information_gain(
     return ig, err + bound, rules
 
 
-def _wants_quadrature(method: str, r: int, gaussian: bool) -> bool:
+def _rule_size(r: int) -> int:
+    """Nodes of the m-rule and the m/2-rule together."""
+    return _NODES[r] ** r + (_NODES[r] // 2) ** r
+
+
+def _wants_quadrature(method: str, r: int, gaussian: bool, n_samples: int) -> bool:
+    """``auto`` takes the rule where it applies and costs at most 2 n draws per class (1-D
+    always at the default n; 2-D from n = 360), else Monte Carlo."""
     able = gaussian and r in _NODES
+    if method == "auto":
+        return able and _rule_size(r) <= 2 * n_samples
     if method == "quadrature" and not able:
         raise InputError(
             "quadrature needs Gaussian beliefs in at most 2 effective dimensions "

@@ -472,7 +472,8 @@ def expected_information_gain(
     (all ``beliefs.pairs_``); ``prior`` (K,) or (len(pairs), K) over ``beliefs.classes_`` (the
     current posterior; default uniform); ``rng`` seeds the ``n_samples`` Monte Carlo draws per
     class (same generator state, same result); ``method`` "auto" (Gauss-Hermite quadrature where
-    the problem has at most 2 effective dimensions and Gaussian densities, else Monte Carlo),
+    the problem has at most 2 effective dimensions and Gaussian densities and the rule costs at
+    most 2 ``n_samples`` draws per class, else Monte Carlo),
     "mc" or "quadrature"; classes whose prior mass δ keeps h2(δ) + δ ln K <= ``skip_tol`` nats
     are skipped (a hard bound on the error this adds). Returns (len(pairs),) nats, and with
     ``return_error`` also (len(pairs),) errors: the Monte Carlo standard error or the quadrature

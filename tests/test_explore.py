@@ -340,7 +340,10 @@ def test_information_gain_1d_quadrature_equals_scipy_quad(sep):
 def test_information_gain_2d_quadrature_equals_scipy_dblquad():
     b = _fit_classes(np.random.default_rng(2), K=3, d=2, n=30, spread=1.2)
     prior = np.array([0.5, 0.3, 0.2])
-    ig, err = expected_information_gain(b, "p@none", prior, return_error=True)
+    ig, err = expected_information_gain(b, "p@none", prior, n_samples=360, return_error=True)
+    assert ig == expected_information_gain(b, "p@none", prior, method="quadrature")
+    with pytest.raises(InputError, match="Generator"):  # at n = 64 the rule costs more: MC
+        expected_information_gain(b, "p@none", prior, n_samples=64)
     ref = _mi_2d_quad(b, "p@none", prior)
     assert abs(ig[0] - ref) <= max(err[0], 1e-6) and err[0] < 2e-3
 
@@ -349,7 +352,7 @@ def test_pooled_beliefs_reduce_to_the_span_of_their_means():
     # 3 pooled classes in 9-D: the problem is exactly 2-D, so the quadrature applies and agrees
     # with today's Monte Carlo loop (which draws in all 9 dimensions) within its error
     b = _fit_classes(np.random.default_rng(3), K=3, d=9, n=20, spread=0.6, covariance="pooled")
-    ig, err = expected_information_gain(b, "p@none", return_error=True)
+    ig, err = expected_information_gain(b, "p@none", method="quadrature", return_error=True)
     ref, se = information_gain_loop(
         b, ["p@none"], None, np.random.default_rng(0), 6000, return_error=True
     )
