@@ -35,6 +35,7 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
+_MAX_CHUNK = 1 << 31  # bytes; tacticli writes 256 KiB chunks
 _CHUNK_HEAD = struct.Struct("<QQQI")
 
 
@@ -106,6 +107,9 @@ def _parse_chunk(content: memoryview) -> bytes:
     off += 8
     if off + n > len(content):
         raise ValueError("chunk records run past the chunk")
+    if usize > _MAX_CHUNK or (compression and usize > 1024 * n + (1 << 20)):
+        # a damaged size field must not make the reader allocate it
+        raise ValueError(f"implausible uncompressed size {usize}")
     data = bytes(content[off : off + n])
     if compression == "zstd":
         try:
@@ -273,7 +277,13 @@ class _FileScan:
             if op == OP_CHUNK:
                 try:
                     data = _parse_chunk(content)
-                except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                except (
+                    ValueError,
+                    struct.error,
+                    UnicodeDecodeError,
+                    OverflowError,
+                    MemoryError,
+                ) as exc:
                     del content
                     self._damaged(off, off + 9 + length, f"damaged chunk ({exc})", chunk=True)
                 else:
@@ -403,17 +413,24 @@ class _Assembler:
             self.report.problems.append(str(exc))
             return []
         out: list[Trial] = []
-        channels, head = self.channels, _MSG.unpack_from
+        channels, head, records = self.channels, _MSG.unpack_from, self.record_topics
         for op, start, end in spans:
             if op == OP_MESSAGE and end - start >= _MSG.size and self.open is not None:
                 cid, _seq, log_time, pub_time = head(view, start)
                 ch = channels.get(cid)
-                if ch is not None and ch[0] != TRIAL_TOPIC:
+                body = start + _MSG.size
+                if (
+                    ch is not None
+                    and ch[0] != TRIAL_TOPIC
+                    and ch[0] not in records
+                    # the frame names the open trial (else message() counts it an orphan)
+                    and view[body : body + len(self.tag)] == self.tag
+                ):
                     if not self.skip:
                         rows = self.frames.get(ch[0])
                         if rows is None:
                             rows = self.frames[ch[0]] = []
-                        rows.append((log_time, pub_time, view[start + _MSG.size : end]))
+                        rows.append((log_time, pub_time, view[body:end]))
                     continue
             out += _dispatch(self, op, view[start:end])
         return out

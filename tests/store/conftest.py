@@ -1,9 +1,13 @@
 from __future__ import annotations
 
+import json
+import struct
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+import zstandard
 
 from tacticli.records import Morphology, Movement, Stream, Trial
 from tacticli.store import write_session
@@ -81,4 +85,59 @@ def assert_same_trial(a: Trial, b: Trial) -> None:
             np.testing.assert_array_equal(v, r.fields[f])
 
 
-__all__ = ["assert_same_trial", "make_trials", "write_session"]
+@dataclass(frozen=True)
+class Record:
+    """One top-level MCAP record of a clean file: its byte range and, for a chunk, the trials
+    whose messages (start, frames, end) it holds."""
+
+    start: int
+    end: int
+    op: int
+    trials: frozenset[str]
+
+
+def record_map(path: Path) -> list[Record]:
+    """Top-level records of a clean tacticli MCAP file, walked by the MCAP spec alone (not by
+    tacticli's reader): the reference the damage tests compare against."""
+    data = Path(path).read_bytes()
+    out, off = [], 8
+    while off < len(data) - 8:
+        op, length = struct.unpack_from("<BQ", data, off)
+        end = off + 9 + length
+        trials: set[str] = set()
+        if op == 0x06:
+            pos = off + 9 + 28
+            (clen,) = struct.unpack_from("<I", data, pos)
+            pos += 4 + clen
+            (n,) = struct.unpack_from("<Q", data, pos)
+            inner = (
+                zstandard.ZstdDecompressor().decompressobj().decompress(data[pos + 8 : pos + 8 + n])
+            )
+            i = 0
+            while i < len(inner):
+                iop, ilen = struct.unpack_from("<BQ", inner, i)
+                body = inner[i + 9 + 22 : i + 9 + ilen]
+                if iop == 0x05:
+                    if body[:1] == b"{":
+                        trials.add(json.loads(body)["trial_id"])
+                    else:  # protobuf field 1 (trial_id), a one-byte length in these tests
+                        trials.add(body[2 : 2 + body[1]].decode())
+                i += 9 + ilen
+        out.append(Record(off, end, op, frozenset(trials)))
+        off = end
+    return out
+
+
+def trials_touching(records: list[Record], lo: int, hi: int) -> set[str]:
+    """Trials with a message in any record overlapping bytes lo..hi (hi exclusive)."""
+    return {t for r in records if r.start < hi and lo < r.end for t in r.trials}
+
+
+__all__ = [
+    "Record",
+    "assert_same_trial",
+    "make_trials",
+    "record_map",
+    "trials_touching",
+    "write_session",
+]

@@ -13,7 +13,7 @@ from tacticli.records import Trial
 from tacticli.store import SessionWriter, iter_file, read_trials, recover, validate
 from tacticli.store.reader import ReadReport
 
-from .conftest import assert_same_trial
+from .conftest import Record, assert_same_trial, record_map, trials_touching
 
 
 @pytest.fixture(scope="module")
@@ -59,28 +59,132 @@ def test_cut_at_any_point_keeps_all_intact_trials(
         assert vrep.finished and vrep.trials_ok == len(got)
 
 
-def test_corrupted_chunk_loses_only_its_trials(
-    session_file: Path, tmp_path: Path, trials: list[Trial]
+@pytest.fixture(scope="module")
+def records(session_file: Path) -> list[Record]:
+    return record_map(session_file)
+
+
+def _expect_back(
+    got: list[Trial], trials: list[Trial], lost: set[str], *, exact: bool = True
 ) -> None:
+    """``got`` holds the trials not in ``lost`` (all of them if ``exact``), in recorded order
+    and bit-exact: a trial missing a frame fails here."""
+    want = [t for t in trials if t.trial_id not in lost]
+    ids = [t.trial_id for t in got]
+    if exact:
+        assert ids == [t.trial_id for t in want]
+    else:
+        assert set(ids) >= {t.trial_id for t in want} and len(ids) == len(set(ids))
+    by_id = {t.trial_id: t for t in trials}
+    for t in got:
+        assert_same_trial(by_id[t.trial_id], t)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(where=st.floats(0.0, 1.0, exclude_max=True), width=st.integers(1, 16))
+def test_corrupted_chunk_loses_only_its_trials(
+    where: float,
+    width: int,
+    session_file: Path,
+    records: list[Record],
+    tmp_path: Path,
+    trials: list[Trial],
+) -> None:
+    """Bytes flipped anywhere: only trials with a message in a damaged record are lost, every
+    other one comes back whole (frame counts checked) and recover keeps exactly those."""
     data = bytearray(session_file.read_bytes())
-    # flip bytes in the middle of the file: inside some chunk's compressed data
-    mid = len(data) // 2
-    for k in range(16):
-        data[mid + k] ^= 0xFF
+    lo = 8 + int(where * (len(data) - 8 - width))
+    for k in range(lo, lo + width):
+        data[k] ^= 0xFF
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     [rep] = validate(bad)
     assert not rep.intact
-    assert rep.chunks_damaged + (rep.bytes_unreadable > 0) >= 1
+    touched = trials_touching(records, lo, lo + width)
     got = read_trials(bad)
-    assert 0 < len(got) < len(trials)
-    by_id = {t.trial_id: t for t in trials}
-    for t in got:
-        assert_same_trial(by_id[t.trial_id], t)
-    assert len(got) + len(rep.trials_incomplete) >= len(trials) - 1
+    _expect_back(got, trials, touched, exact=False)
     fixed = tmp_path / "fixed.mcap"
-    recover(bad, fixed)
-    assert [t.trial_id for t in read_trials(fixed)] == [t.trial_id for t in got]
+    if got:
+        recover(bad, fixed)
+        assert [t.trial_id for t in read_trials(fixed)] == [t.trial_id for t in got]
+
+
+def test_every_chunk_damaged_in_turn_loses_exactly_its_trials(
+    session_file: Path, records: list[Record], tmp_path: Path, trials: list[Trial]
+) -> None:
+    """A flipped byte in a chunk's compressed frames (caught by its CRC) loses exactly the
+    trials with a message in that chunk: trials whose middle frames were there too."""
+    chunks = [r for r in records if r.op == 0x06]
+    assert len(chunks) >= 6
+    for r in chunks:
+        data = bytearray(session_file.read_bytes())
+        data[(r.start + r.end) // 2] ^= 0x01
+        bad = tmp_path / "bad.mcap"
+        bad.write_bytes(bytes(data))
+        rep = ReadReport()
+        got = list(iter_file(bad, report=rep))
+        _expect_back(got, trials, set(r.trials))
+        assert rep.chunks_damaged == 1 and rep.spans_damaged == 1
+        assert sorted(rep.trials_incomplete) == sorted(r.trials)
+        # the recovered file holds the same trials, bit-exact
+        fixed = tmp_path / "fixed.mcap"
+        recover(bad, fixed)
+        _expect_back(read_trials(fixed), trials, set(r.trials))
+        # trials kept flagged incomplete hold only their own frames: none of the next trial's
+        by_id = {t.trial_id: t for t in trials}
+        for t in read_trials(fixed, partial=True):
+            for name, st_ in t.streams.items():
+                assert set(st_.t_ns.tolist()) <= set(by_id[t.trial_id].streams[name].t_ns.tolist())
+    # some chunk held only middle frames of a trial (its start and end were in the chunks
+    # either side): losing it must still lose that trial, by its frame counts
+    assert any(
+        chunks[i - 1].trials & chunks[i].trials & chunks[i + 1].trials
+        for i in range(1, len(chunks) - 1)
+    )
+
+
+def test_a_damaged_length_is_read_by_the_record_s_fields(
+    session_file: Path, records: list[Record], tmp_path: Path, trials: list[Trial]
+) -> None:
+    """Bit 17 of a chunk's length, or of the Header's or a metadata record's length, loses
+    nothing: the record's own fields give its real length (issue 16's cases)."""
+    for r in [records[0], records[1], *[r for r in records if r.op == 0x06][:3]]:
+        for bit in (0, 17, 40):
+            data = bytearray(session_file.read_bytes())
+            data[r.start + 1 + bit // 8] ^= 1 << (bit % 8)
+            bad = tmp_path / "bad.mcap"
+            bad.write_bytes(bytes(data))
+            rep = ReadReport()
+            got = list(iter_file(bad, report=rep))
+            _expect_back(got, trials, set())
+            assert not rep.intact and rep.spans_damaged == 1 and rep.bytes_unreadable == 0
+
+
+def test_frame_count_corruption_loses_exactly_that_trial(
+    tmp_path: Path, trials: list[Trial]
+) -> None:
+    """An end record that counts another number of frames than were stored: the trial is
+    incomplete (not returned as if whole), every other trial is back."""
+    path = tmp_path / "counts.mcap"
+    with SessionWriter(path, chunk_size=16 * 1024) as w:
+        for i, t in enumerate(trials):
+            if i in (1, 4):
+                w.begin_trial(t)
+                s = t.streams["cyskin/0"]
+                for j in range(len(s)):
+                    w.write_frame("cyskin/0", int(s.t_ns[j]), {"taxels": s["taxels"][j]})
+                w._counts["cyskin/0"] += 1 if i == 1 else -1  # the end record miscounts
+                w.end_trial(int(s.t_ns[-1]))
+            else:
+                w.write_trial(t)
+    rep = ReadReport()
+    got = list(iter_file(path, report=rep))
+    kept = [t.trial_id for i, t in enumerate(trials) if i not in (1, 4)]
+    assert [t.trial_id for t in got] == kept
+    assert rep.trials_incomplete == [trials[1].trial_id, trials[4].trial_id]
+    assert not rep.intact
 
 
 def test_unfinished_writer_is_recoverable(tmp_path: Path, trials: list[Trial]) -> None:
@@ -110,12 +214,20 @@ def test_unfinished_writer_is_recoverable(tmp_path: Path, trials: list[Trial]) -
     assert [t.complete for t in back] == [True, True, True, False]
 
 
-def test_garbage_between_chunks_is_skipped(session_file: Path, tmp_path: Path) -> None:
+def test_garbage_between_chunks_is_skipped(
+    session_file: Path, records: list[Record], tmp_path: Path, trials: list[Trial]
+) -> None:
     data = session_file.read_bytes()
-    # insert junk right after the header record: the scanner must resynchronise at a chunk
     junk = bytes(range(256)) * 4
-    bad = tmp_path / "junk.mcap"
-    bad.write_bytes(data[:200] + junk + data[200:])
-    shutil.copy(bad, tmp_path / "copy.mcap")
-    [rep] = validate(bad)
-    assert rep.bytes_unreadable > 0 and not rep.intact
+    # right after the header record, and between two chunks in the middle of the file
+    chunk = [r for r in records if r.op == 0x06][3]
+    for at in (200, chunk.start):
+        bad = tmp_path / "junk.mcap"
+        bad.write_bytes(data[:at] + junk + data[at:])
+        shutil.copy(bad, tmp_path / "copy.mcap")
+        [rep] = validate(bad)
+        assert rep.bytes_unreadable > 0 and not rep.intact
+        # the scanner resynchronises after the junk: every trial is back, bit-exact
+        _expect_back(read_trials(bad), trials, set())
+        if at == chunk.start:
+            assert rep.bytes_unreadable == len(junk) and rep.spans_damaged == 1
