@@ -13,7 +13,13 @@ reported separately. Target (issue 6): a replay with / without ``--rrd`` < 1.3. 
 is for information: it logs every raw frame (8640 frames, 8640 heatmap images) on top of a
 pipeline that only decodes and fits, the worst case for logging.
 
-    python benchmarks/bench_viz.py [--seeds 4] [--iterations 60] [--repeat 3]
+Recordings (issue 14 target 7), on the CLI's own path (``tacticli`` in a subprocess, alternated
+with and without ``--rrd``, median of ``--repeat``): ``acquire sim cyskin`` (Scimeca's object
+set, ``--repeats 5``: 1080 touches) and ``info`` of the file it wrote; the ``.rrd`` size over
+the MCAP's for the default ``--heatmap trial`` and for ``--heatmap every`` (the old per-frame
+images). Targets: ``.rrd`` <= 2x the MCAP, time with / without ``--rrd`` < 1.2.
+
+    python benchmarks/bench_viz.py [--seeds 4] [--iterations 60] [--repeat 3] [--only recordings]
 """
 
 from __future__ import annotations
@@ -51,12 +57,73 @@ def rerun_import_s() -> float:
     )
 
 
+SIZE_TARGET = 2.0
+OVERHEAD_TARGET = 1.2
+
+
+def _cli(*args: str) -> float:
+    t = time.perf_counter()
+    subprocess.run(["tacticli", *args], check=True, capture_output=True)
+    return time.perf_counter() - t
+
+
+def recordings(repeat: int) -> None:
+    """Recording sizes and --rrd overheads of acquire sim cyskin and info, through the CLI."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        mcap, rrd = d / "c.mcap", d / "c.rrd"
+        acquire = ["acquire", "sim", "cyskin", "-o", str(mcap), "--repeats", "5", "--seed", "0"]
+        times: dict[str, list[float]] = {k: [] for k in ("acq", "acq_rrd", "info", "info_rrd")}
+        _cli(*acquire)  # warm-up (page cache, kernels)
+        for _ in range(repeat):
+            times["acq"].append(_cli(*acquire))
+            times["acq_rrd"].append(_cli(*acquire, "--rrd", str(rrd)))
+            times["info"].append(_cli("info", str(mcap)))
+            times["info_rrd"].append(_cli("info", str(mcap), "--rrd", str(rrd)))
+        med = {k: statistics.median(v) for k, v in times.items()}
+        size = {"trial": rrd.stat().st_size}
+        _cli("info", str(mcap), "--rrd", str(rrd), "--heatmap", "every")
+        size["every"] = rrd.stat().st_size
+        m = mcap.stat().st_size
+        for mode in ("trial", "every"):
+            r = size[mode] / m
+            rows.append(
+                {
+                    "measure": f".rrd / .mcap (--heatmap {mode})",
+                    "ours": f"{size[mode] / 1e6:.1f} MB",
+                    "reference": f"{m / 1e6:.1f} MB",
+                    "ratio": round(r, 2),
+                    "target": f"<= {SIZE_TARGET}" if mode == "trial" else "(old default)",
+                    "verdict": verdict(r <= SIZE_TARGET) if mode == "trial" else "-",
+                }
+            )
+        for name, a, b in (("acquire sim cyskin", "acq_rrd", "acq"), ("info", "info_rrd", "info")):
+            r = med[a] / med[b]
+            rows.append(
+                {
+                    "measure": f"{name}: with / without --rrd",
+                    "ours": f"{med[a]:.2f} s",
+                    "reference": f"{med[b]:.2f} s",
+                    "ratio": round(r, 2),
+                    "target": f"< {OVERHEAD_TARGET}",
+                    "verdict": verdict(r < OVERHEAD_TARGET),
+                }
+            )
+    print_table(f"recordings through the CLI (median of {repeat}, 1080 CySkin touches)", rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--iterations", type=int, default=60)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", choices=("recordings", "pipelines"), default=None)
     args = ap.parse_args()
+    if args.only != "pipelines":
+        recordings(args.repeat)
+    if args.only == "recordings":
+        return
 
     t0 = time.perf_counter()
     trials = list(read_scimeca(datasets_dir() / "scimeca2020" / "experiment_1"))
