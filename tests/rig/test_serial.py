@@ -448,7 +448,7 @@ def test_closed_port_mid_trial_ends_the_trial_and_finishes_the_file(tmp_path):
 
     def half_then_close() -> None:
         em.Emulator(frames[: len(frames) // 2], pty.write, speed=np.inf).run()
-        time.sleep(0.3)  # let the reader drain, then pull the plug
+        _wait_for(lambda: port.in_waiting == 0)  # the reader has every byte: pull the plug
         pty.close()
 
     th = threading.Thread(target=half_then_close, daemon=True)
