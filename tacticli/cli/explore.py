@@ -119,6 +119,24 @@ def explore() -> None:
     show_default=True,
     help="Trial length in s for --trigger contact|duration.",
 )
+@click.option(
+    "--supervised",
+    is_flag=True,
+    help="After each claim ask the operator for the truth; the trials join the memory (the "
+    "beliefs file, rewritten atomically, with an append-only journal beside it).",
+)
+@click.option(
+    "--learn",
+    type=click.Choice(["all", "wrong"]),
+    default="all",
+    show_default=True,
+    help="With --supervised: learn from every presentation, or only from wrong claims.",
+)
+@click.option(
+    "--half-life",
+    type=click.FloatRange(min=0, min_open=True),
+    help="With --supervised: forget — the memory's weights times 0.5**(1/half-life) at the start.",
+)
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @json_option
 def identify(
@@ -141,6 +159,9 @@ def identify(
     operator: bool,
     trigger: str,
     duration: float,
+    supervised: bool,
+    learn: str,
+    half_life: float | None,
     baud: int,
     as_json: bool,
 ) -> None:
@@ -154,8 +175,17 @@ def identify(
     tacticli explore identify /dev/ttyUSB0 --sensor biotac --beliefs memory.beliefs.npz \\
         -o day3.mcap --robot-cmd 'ros2 run touch go --movement {movement} --force {force_n}'
     """
-    from tacticli.live.identify import LiveOptions, Operator, RobotCommand, explore_identify
+    from tacticli.live.identify import (
+        LiveOptions,
+        Operator,
+        RobotCommand,
+        Supervisor,
+        explore_identify,
+    )
     from tacticli.rig.serial import Trigger
+
+    def err(text: str) -> None:
+        click.echo(text, err=True, nl=False)
 
     if robot_cmd and operator:
         raise InputError("give --robot-cmd or --operator, not both", field="--operator")
@@ -163,9 +193,7 @@ def identify(
     if robot_cmd:
         mover = RobotCommand(robot_cmd, shell=robot_shell, timeout_s=timeout)
     elif operator:
-        mover = Operator(
-            click.get_text_stream("stdin"), lambda s: click.echo(s, err=True, nl=False)
-        )
+        mover = Operator(click.get_text_stream("stdin"), err)
 
     opt = LiveOptions(
         policy=policy,
@@ -177,7 +205,11 @@ def identify(
         n_info_samples=info_samples,
         presentations=presentations,
         timeout_s=timeout,
+        learn=learn,
+        half_life=half_life,
     )
+    if (half_life is not None or learn != "all") and not supervised:
+        raise InputError("--learn and --half-life need --supervised", field="--supervised")
 
     def show(row: dict[str, Any]) -> None:
         if not as_json:
@@ -198,6 +230,7 @@ def identify(
         on_presentation=show,
         mover=mover,
         trigger=Trigger(trigger, duration_s=duration),
+        supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
     )
     d = result.summary()
     if as_json:

@@ -75,6 +75,7 @@ DECISION_SCHEMA: dict[str, Any] = {
         "threshold": {"type": "number"},
         "budget": {"type": "integer", "minimum": 1},
         "n_info_samples": {"type": "integer"},
+        "half_life": {"type": ["number", "null"]},
         "durations_s": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
         "pair": {"type": "string"},
         "movement": {"type": "object"},
@@ -95,6 +96,7 @@ DECISION_SCHEMA: dict[str, Any] = {
         "claim": {"type": ["string", "null"]},
         "confident": {"type": "boolean"},
         "answer": {"type": ["string", "null"]},
+        "learned": {"type": "boolean"},
         "overhead_ms": {"type": "number"},
     },
 }
@@ -113,6 +115,8 @@ class LiveOptions:
     n_info_samples: int = 64
     presentations: int | None = None
     timeout_s: float = 10.0
+    learn: str = "all"
+    half_life: float | None = None
 
 
 @dataclass
@@ -252,6 +256,31 @@ class Operator:
             self.out(f"unknown answer {answer!r}\n")
 
 
+class Supervisor:
+    """After each claim, asks the operator for the truth: Enter if the claim is right, or the
+    true class. End of input: no answer (nothing learned)."""
+
+    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
+        self.stdin = stdin
+        self.out = out
+
+    def ask(self, claim: str, p: float, classes: Sequence[str], presentation: int) -> str | None:
+        while True:
+            self.out(
+                f"[presentation {presentation}] claim: {claim} (p={p:.4f}) — "
+                "Enter if right, or the true class > "
+            )
+            line = self.stdin.readline()
+            if not line:
+                return None
+            answer = line.strip()
+            if answer == "":
+                return claim
+            if answer in classes:
+                return answer
+            self.out(f"unknown class {answer!r}; expected one of {', '.join(classes)}\n")
+
+
 class _Refused(Exception):
     def __init__(self, status: int, text: str) -> None:
         self.status, self.text = status, text
@@ -343,17 +372,33 @@ def explore_identify(
     on_presentation: Callable[[dict[str, Any]], Any] | None = None,
     mover: Any = None,
     trigger: acq.Trigger | None = None,
+    supervisor: Any = None,
 ) -> LiveResult:
     """Identify objects live on the rig at ``port`` (module docstring); the session goes to
     ``output`` (MCAP: trials and ``/tacticli/decision``). ``mover`` (a :class:`RobotCommand` or
     an :class:`Operator`) makes the movements instead of the command channel; trials are then
-    cut by ``trigger`` (default: the rig's trial events)."""
+    cut by ``trigger`` (default: the rig's trial events). ``supervisor`` (a :class:`Supervisor`)
+    asks for the truth after each claim; the presentation's trials then join the memory
+    (``options.learn``: every time, or only when the claim was wrong), journalled and saved
+    (:mod:`tacticli.live.memory`); the beliefs as they were before the session are kept as
+    ``<beliefs>.before-<session>`` for ``replay session``."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
 
     opt = options or LiveOptions()
-    beliefs, meta = read_beliefs(beliefs_path)
+    memory = None
+    if supervisor is not None:
+        from tacticli.beliefs import write_beliefs
+        from tacticli.live.memory import open_memory
+
+        memory, _ = open_memory(beliefs_path)
+        p = Path(beliefs_path)
+        write_beliefs(p.with_name(f"{p.name}.before-{session}{p.suffix}"), memory.beliefs,
+                      **memory.meta)  # fmt: skip
+        beliefs, meta = memory.beliefs, memory.meta
+    else:
+        beliefs, meta = read_beliefs(beliefs_path)
     if not meta.get("encoder"):
         raise InputError(
             "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
@@ -378,6 +423,8 @@ def explore_identify(
         n_info_samples=opt.n_info_samples,
     )
     moves = movements_of(meta, ident.movements)
+    if memory is not None and opt.half_life is not None:
+        memory.decay(0.5 ** (1.0 / opt.half_life), learn=ident.memory.decay)
     ser = acq.open_port(port, baud) if isinstance(port, str) else port
     reader = acq.PortReader(ser, acq.make_parser("tsf"))
     md = {
@@ -428,6 +475,7 @@ def explore_identify(
                 "truth": None,
             }
             refused: set[str] = set()
+            made: list[tuple[str, np.ndarray, str]] = []
             while not ident.done:
                 before = ident.posterior
                 choice = ident.choose()
@@ -491,6 +539,14 @@ def explore_identify(
                     ident.skip()
                     after = ident.posterior
                 claim = ident.claim if ident.done else None
+                if outcome == "done":
+                    made.append((trial_id, x, choice.pair))
+                answer, learned = None, False
+                if claim is not None and supervisor is not None:
+                    answer = supervisor.ask(claim, ident.max_posterior, cls, presentation)
+                    learned = bool(
+                        answer is not None and made and (opt.learn == "all" or answer != claim)
+                    )
                 decision = {
                     "session": session,
                     "presentation": presentation,
@@ -502,6 +558,7 @@ def explore_identify(
                     "threshold": opt.threshold,
                     "budget": opt.budget,
                     "n_info_samples": opt.n_info_samples,
+                    "half_life": opt.half_life if memory is not None else None,
                     "durations_s": {k: _num(v) for k, v in durations.items()},
                     "pair": choice.pair,
                     "movement": mov.to_dict(),
@@ -514,7 +571,8 @@ def explore_identify(
                     "trial_id": trial_id if recorded else None,
                     "claim": claim,
                     "confident": bool(claim is not None and ident.max_posterior >= opt.threshold),
-                    "answer": None,
+                    "answer": answer,
+                    "learned": learned,
                 }
                 if overhead is not None:
                     decision["overhead_ms"] = overhead
@@ -522,6 +580,14 @@ def explore_identify(
                 writer.write_record(
                     DECISION_TOPIC, "tacticli.Decision", DECISION_SCHEMA, time.time_ns(), decision
                 )
+                if learned:
+                    assert memory is not None
+                    entry = {"session": session, "presentation": presentation, "label": answer,
+                             "trials": [m[0] for m in made], "pairs": [m[2] for m in made],
+                             "X": [np.asarray(m[1], float).tolist() for m in made]}  # fmt: skip
+                    memory.add(entry, learn=ident.learn)
+                if answer is not None:
+                    row["truth"] = answer
                 row["movements"].append(choice.pair)
                 row["outcomes"].append(outcome)
                 if rig and row["truth"] is None:

@@ -164,7 +164,9 @@ def replay_session(
 
     ``decisions`` are the ``/tacticli/decision`` records in order; ``features`` maps a trial id
     to its encoded row. The policy, seed, run, phase, threshold and budget are the recorded
-    ones.
+    ones. A supervised session learned from the operator's answers as it went: give the beliefs
+    as they were before it (the live loop keeps them as ``<beliefs>.before-<session>``); the
+    same trials join memory here at the same decisions.
     """
     if not decisions:
         raise InputError("the session holds no decisions", field="/tacticli/decision")
@@ -180,11 +182,15 @@ def replay_session(
     )
     problems: list[str] = []
     presentation = None
+    made: list[tuple[np.ndarray, str]] = []
+    if first.get("half_life"):
+        ident.memory.decay(0.5 ** (1.0 / float(first["half_life"])))
     for d in decisions:
         where = f"presentation {d['presentation']} step {d['step']}"
         if d["presentation"] != presentation:
             presentation = d["presentation"]
             ident.begin()
+            made = []
         choice = ident.choose()
         if choice.pair != d["pair"]:
             problems.append(f"{where}: chose {choice.pair}, the session chose {d['pair']}")
@@ -197,6 +203,7 @@ def replay_session(
             problems.append(f"{where}: trial {d['trial_id']} is not in the session")
             break
         post = ident.observe(choice, x)
+        made.append((np.asarray(x, float), choice.pair))
         want = np.array([d["posterior_after"][c] for c in ident.classes])
         if not np.allclose(post, want, rtol=0, atol=atol):
             k = int(np.argmax(np.abs(post - want)))
@@ -207,4 +214,7 @@ def replay_session(
         claim = ident.claim if ident.done else None
         if claim != d.get("claim"):
             problems.append(f"{where}: claim {claim}, the session recorded {d.get('claim')}")
+        if d.get("learned"):  # supervised: the presentation's trials joined memory
+            ident.learn(np.array([m[0] for m in made]), [d["answer"]] * len(made),
+                        [m[1] for m in made])  # fmt: skip
     return len(decisions), problems
