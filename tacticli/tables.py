@@ -35,3 +35,24 @@ def format_table(rows: Sequence[Mapping[str, Any]], columns: Iterable[str] | Non
     out = [line(cols), line(["-" * w for w in widths])]
     out += [line(row) for row in cells]
     return "\n".join(out)
+
+
+def confusion_counts(rows: Sequence[Mapping[str, Any]], classes: Sequence[Any]) -> np.ndarray:
+    """(K, K) int counts of ``classify`` rows, row = the true class, column = the predicted one;
+    rows without a truth among ``classes`` are left out."""
+    pos = {str(c): k for k, c in enumerate(classes)}
+    counts = np.zeros((len(classes), len(classes)), dtype=np.int64)
+    for r in rows:
+        t, p = r.get("true"), r.get("predicted")
+        if t is not None and str(t) in pos and str(p) in pos:
+            counts[pos[str(t)], pos[str(p)]] += 1
+    return counts
+
+
+def confusion_rows(counts: np.ndarray, classes: Sequence[Any]) -> list[dict[str, Any]]:
+    """A confusion matrix as table rows: ``true`` then one column per predicted class."""
+    names = [str(c) for c in classes]
+    return [
+        {"true \\ predicted": t, **{p: int(n) for p, n in zip(names, row, strict=True)}}
+        for t, row in zip(names, counts, strict=True)
+    ]

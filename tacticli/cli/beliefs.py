@@ -340,6 +340,11 @@ def classify(
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
         click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
+        from tacticli.tables import confusion_counts, confusion_rows
+
+        counts = confusion_counts(result["rows"], result["classes"])
+        click.echo("confusion (rows: true class, columns: predicted):")
+        echo_table(confusion_rows(counts, result["classes"]))
         cal = result["calibration"]
         brier = "" if cal["brier"] is None else f", Brier {cal['brier']:.3g}"
         click.echo(

@@ -22,12 +22,13 @@ pair chosen at that iteration with thicker lines).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
 
+from tacticli.tables import confusion_counts
 from tacticli.viz import Sink
 from tacticli.viz.blueprints import beliefs_view, entity, evaluate_view, explore_view
 from tacticli.viz.calibration import log_reliability
@@ -415,17 +416,6 @@ def log_evaluations(sink: Sink, evaluations: Sequence[Any]) -> None:
 
 
 # ---------------------------------------------------------------------- classification
-def confusion_counts(rows: Sequence[Mapping[str, Any]], classes: Sequence[str]) -> np.ndarray:
-    """(K, K) counts, rows the true class, columns the predicted one, of the rows whose truth is
-    one of ``classes``."""
-    pos = {str(c): k for k, c in enumerate(classes)}
-    counts = np.zeros((len(classes), len(classes)), dtype=np.int64)
-    for r in rows:
-        if r.get("true") is not None and str(r["true"]) in pos:
-            counts[pos[str(r["true"])], pos[str(r["predicted"])]] += 1
-    return counts
-
-
 def log_classification(sink: Sink, result: dict[str, Any], task: str | None = None) -> None:
     """``tacticli classify``: each trial's (or object's) posterior as bars named by class on the
     ``trial`` timeline (line: the uniform prior), the predictions and, with true labels, the

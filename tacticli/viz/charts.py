@@ -73,7 +73,7 @@ def hbars(
         rr.AnyValues(value=v, name=[str(x) for x in names]),  # the exact numbers, for readers
         static=static,
     )
-    # one label per bar, "name  value", centred on the bar (a label is centred on its anchor
+    # one label per bar, "name  value", on the bar (a label is drawn centred just below its anchor
     # and sized in screen pixels, so no anchor left of the axis keeps a long name off the bar)
     texts = [
         f"{x}  {fmt.format(val) if np.isfinite(val) else 'n/a'}"
@@ -82,7 +82,7 @@ def hbars(
     rec.log(
         f"{path}/names",
         rr.Points2D(
-            np.stack([np.maximum(ok * scale, 0.25 * width) / 2, rows], axis=1),
+            np.stack([np.maximum(ok * scale, 0.25 * width) / 2, rows - 0.45], axis=1),
             radii=rr.Radius.ui_points(0.0),
             show_labels=True,
             labels=texts,

@@ -267,3 +267,26 @@ def test_fit_shows_the_auto_choice_and_classify_reports_calibration(table_path, 
     bins = logged[entity("classify", "calibration") + "/bins"].static
     pts = np.asarray(bins["Points2D:positions"])
     np.testing.assert_allclose(pts, np.c_[rel["confidence"], rel["accuracy"]], rtol=1e-6)
+
+
+def test_classify_reports_accuracy_and_confusion_on_the_object_task(table_path, tmp_path):
+    from sklearn.metrics import confusion_matrix
+
+    beliefs = tmp_path / "obj.beliefs.json"
+    assert _run("fit", table_path, "--task", "object", "-o", beliefs).exit_code == 0
+    doc = json.loads(_run("classify", beliefs, table_path, "--json").stdout)
+    assert all(r["true"] is not None for r in doc["rows"])  # the object column is the truth
+    true = [r["true"] for r in doc["rows"]]
+    pred = [r["predicted"] for r in doc["rows"]]
+    assert doc["accuracy"] == pytest.approx(np.mean([t == p for t, p in zip(true, pred)]))
+    res = _run("classify", beliefs, table_path)
+    assert res.exit_code == 0, res.output
+    assert f"accuracy {doc['accuracy']:.4g} over {len(true)} labelled trials" in res.output
+    # the confusion table: rows true, columns predicted, against scikit-learn's count
+    want = confusion_matrix(true, pred, labels=doc["classes"])
+    lines = res.output.split("confusion (rows: true class, columns: predicted):")[1].splitlines()
+    header = next(ln for ln in lines if ln.startswith("true"))
+    assert header.split()[3:] == doc["classes"]  # "true \ predicted" then the classes
+    body = [ln.split() for ln in lines if ln.split() and ln.split()[0] in doc["classes"]]
+    got = np.array([[int(v) for v in row[1 : 1 + len(doc["classes"])]] for row in body])
+    np.testing.assert_array_equal(got, want)
