@@ -278,7 +278,9 @@ def test_classify_reports_accuracy_and_confusion_on_the_object_task(table_path, 
     assert all(r["true"] is not None for r in doc["rows"])  # the object column is the truth
     true = [r["true"] for r in doc["rows"]]
     pred = [r["predicted"] for r in doc["rows"]]
-    assert doc["accuracy"] == pytest.approx(np.mean([t == p for t, p in zip(true, pred)]))
+    assert doc["accuracy"] == pytest.approx(
+        np.mean([t == p for t, p in zip(true, pred, strict=True)])
+    )
     res = _run("classify", beliefs, table_path)
     assert res.exit_code == 0, res.output
     assert f"accuracy {doc['accuracy']:.4g} over {len(true)} labelled trials" in res.output
