@@ -184,3 +184,15 @@ def test_trials_refit_the_encoder_on_each_folds_training_trials(tmp_path):
     assert json.loads(r.stdout)["summary"][0]["accuracy"] > 0.9
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 2 and "give --folds K and --encoder" in r.output
+
+
+def test_a_presentation_never_counts_a_trial_twice():
+    """10 trials, 5 folds: 2 test trials per object and movement. With a budget of 10 and a
+    threshold never reached, the old draw reused them; now a presentation ends once it has used
+    every test trial of the movements the policy asks for."""
+    res = replay_identify_folds(
+        one_session(sep=0.0), policies=["fixed"], n_seeds=1, folds=5, budget=10, threshold=1.0
+    )
+    for run in res.runs:
+        for p in run.presentations:
+            assert len(p.rows) == len(set(p.rows)) <= 4  # 2 movements x 2 test trials

@@ -12,7 +12,11 @@ Protocol, ``K`` folds:
   ``test_presentations`` times (default: its fewest test trials under a movement) and draws its
   trials from fold ``f`` only, exactly as :func:`tacticli.replay.identify.identify_run` does with
   a test session (a pool per object and movement, reshuffled once used up, counted as
-  ``reused``). No learning: the supervised correction needs a later session.
+  ``reused``), except that a presentation never uses a trial twice: it ends when the policy asks
+  for a movement whose test trials of the object it has all used (with 2 test trials per fold,
+  reusing them counted the same evidence again and again: at 0.98 on phac2-hold 19.5 % of the
+  claims were wrong, against none without reuse). No learning: the supervised correction needs
+  a later session.
 - Every fold runs every policy over the same ``n_seeds`` seeds (run ``i`` of every fold and policy
   uses child ``i`` of ``SeedSequence(seed)``). The summary pools the K x ``n_seeds`` runs of a
   policy: accuracy, movements and seconds as means over runs with 95 % bootstrap intervals; the
@@ -187,6 +191,7 @@ def replay_identify_folds(
             "n_train": most if n_train is None else n_train,
             "test_presentations": per if test_presentations is None else test_presentations,
             "compare_uncorrected": False,
+            "distinct": True,
             **options,
         }
         tasks += [(d, pol, s, i, opts, f) for pol in policies for i, s in enumerate(seeds)]

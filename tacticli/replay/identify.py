@@ -215,15 +215,23 @@ class _Pools:
         self.left: dict[tuple[int, int], list[int]] = {}
         self.reused = 0
 
-    def draw(self, o: int, m: int) -> int:
+    def draw(self, o: int, m: int, exclude: Sequence[int] = ()) -> int:
+        """The next unused trial; with ``exclude`` (this presentation's rows) one not in it,
+        reshuffling early if the pool holds only excluded ones."""
         key = (o, m)
-        if not self.left.get(key):
-            if key in self.left:
-                self.reused += 1
-            self.left[key] = [
-                int(r) for r in self.rng.permutation(self.data.rows[(self.session, o, m)])
-            ]
-        return self.left[key].pop()
+        for _ in range(2):
+            if not self.left.get(key):
+                if key in self.left:
+                    self.reused += 1
+                self.left[key] = [
+                    int(r) for r in self.rng.permutation(self.data.rows[(self.session, o, m)])
+                ]
+            left = self.left[key]
+            for j in range(len(left) - 1, -1, -1):
+                if left[j] not in exclude:
+                    return left.pop(j)
+            left.clear()
+        raise AssertionError("no trial outside the presentation")  # callers check first
 
 
 class _Memory:
@@ -290,9 +298,12 @@ def _identify_one(
     threshold: float,
     budget: int,
     n_info_samples: int,
+    distinct: bool = False,
 ) -> tuple[int, list[int], list[int], float, int, np.ndarray]:
     """(claim class index, movement indices, rows, max posterior, reused, posteriors (S+1, K))
-    of one presentation."""
+    of one presentation. ``distinct``: the presentation ends when the policy asks for a
+    movement all of whose trials of the object it has used already (a trial's evidence counted
+    twice would make the posterior overconfident)."""
     K = len(data.classes)
     lp = np.full(K, -np.log(K))
     movs: list[int] = []
@@ -303,7 +314,9 @@ def _identify_one(
         m, _ = score_movements(
             memory, policy, np.exp(lp), len(movs), data.durations, rng, n_info_samples
         )
-        r = pools.draw(o, m)
+        if distinct and movs.count(m) >= len(data.rows[(pools.session, o, m)]):
+            break
+        r = pools.draw(o, m, rows if distinct else ())
         lp = memory.beliefs.log_posterior(data.X[r : r + 1], data.movements[m], log_prior=lp)[0]
         movs.append(m)
         rows.append(r)
@@ -351,6 +364,7 @@ def identify_run(
     compare_uncorrected: bool = True,
     n_info_samples: int = 64,
     seed_index: int = 0,
+    distinct: bool = False,
 ) -> IdentifyRun:
     """One identification replay: train, correct, validate (module docstring)."""
     if policy not in IDENTIFY_POLICIES:
@@ -413,8 +427,9 @@ def identify_run(
         pools = _Pools(data, session, rng_seq)
         for i, o in enumerate(order):
             claim, movs, rows, pmax, reused, post = _identify_one(
-                data, memory, int(o), pools, policy, prng, threshold, budget, n_info_samples
-            )
+                data, memory, int(o), pools, policy, prng, threshold, budget, n_info_samples,
+                distinct,
+            )  # fmt: skip
             truth = int(data.object_class[o])
             out.append(
                 Presentation(
