@@ -6,13 +6,20 @@ from pathlib import Path
 
 import click
 
-from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option, progress
-from tacticli.cli.viz import VizTarget, viz_options
+from tacticli.cli._common import (
+    FiniteFloatRange,
+    OutputFile,
+    echo_json,
+    echo_table,
+    json_option,
+    progress,
+)
+from tacticli.cli.viz import VizTarget, raw_viz_options
 from tacticli.importers import ImportSummary
 
 
 def _report(summary: ImportSummary, as_json: bool, viz: VizTarget, output: Path) -> None:
-    viz.log("import", "tacticli.viz.raw:log_dataset", output)
+    viz.log_raw("import", output)
     if as_json:
         echo_json(summary.as_dict())
         return
@@ -46,7 +53,7 @@ def import_group() -> None:
     help="A .mcap file (every session in it) or a folder (one <session>.mcap per experiment).",
 )
 @json_option
-@viz_options
+@raw_viz_options
 def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
     """Scimeca 2020 CySkin HDF5: an experiment_N folder, or the folder holding several.
 
@@ -68,7 +75,7 @@ def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
 )
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
-@viz_options
+@raw_viz_options
 def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTarget) -> None:
     """PHAC-2 BioTac .mat files ({object}_{id}_{trial}_{PROCEDURE}.mat): a folder or one file.
 
@@ -128,14 +135,17 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
     "'time (ms)' or a units row do); default s.",
 )
 @click.option(
-    "--rate-hz", type=float, default=None, help="Frame rate when there is no time column."
+    "--rate-hz",
+    type=FiniteFloatRange(min=0, min_open=True),
+    default=None,
+    help="Frame rate when there is no time column.",
 )
 @click.option("--stream", default=None, help="Stream name (default biotac/F0 or cyskin/0).")
 @click.option(
     "--delimiter", default=None, help="Field delimiter (default: guessed from the header)."
 )
 @json_option
-@viz_options
+@raw_viz_options
 def csv_(
     pattern: str,
     output: Path,
@@ -217,19 +227,19 @@ def csv_(
 )
 @click.option(
     "--trial-gap",
-    type=click.FloatRange(min=0.0, min_open=True, max=3600.0),
+    type=FiniteFloatRange(min=0.0, min_open=True, max=3600.0),
     default=None,
     help="Split trials where no BioTac is in contact for this many seconds.",
 )
 @click.option(
     "--contact-threshold",
-    type=click.FloatRange(min=0.0, min_open=True, max=4095.0),
+    type=FiniteFloatRange(min=0.0, min_open=True, max=4095.0),
     default=10.0,
     show_default=True,
     help="PDC counts above baseline that mean contact (with --trial-gap).",
 )
 @json_option
-@viz_options
+@raw_viz_options
 def rosbag(
     bags: tuple[Path, ...],
     output: Path,
@@ -274,7 +284,7 @@ def rosbag(
     for line in report.warnings():
         click.echo(f"warning: {line}", err=True)
     if as_json:
-        viz.log("import", "tacticli.viz.raw:log_dataset", output)
+        viz.log_raw("import", output)
         echo_json({**summary.as_dict(), "topics": report.topics, "left_out": report.unplugged})
         return
     _report(summary, as_json, viz, output)
