@@ -340,17 +340,17 @@ def classify(
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
         click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
-        from tacticli.tables import confusion_counts, confusion_rows
-
-        counts = confusion_counts(result["rows"], result["classes"])
-        click.echo("confusion (rows: true class, columns: predicted):")
-        echo_table(confusion_rows(counts, result["classes"]))
         cal = result["calibration"]
         brier = "" if cal["brier"] is None else f", Brier {cal['brier']:.3g}"
         click.echo(
             f"wrong claims at p >= {cal['threshold']:g}: {format_rate(cal)} (95 % CI); "
             f"ECE {cal['ece']:.3g}{brier}"
         )
+        from tacticli.tables import confusion_counts, confusion_rows
+
+        counts = confusion_counts(result["rows"], result["classes"])
+        click.echo("confusion (rows: true class, columns: predicted):")
+        echo_table(confusion_rows(counts, result["classes"]))
 
 
 def _classify_input(

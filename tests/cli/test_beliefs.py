@@ -77,8 +77,9 @@ def test_fit_rank_classify(table_path, tmp_path):
 
     res = _run("classify", out, table_path)
     assert res.exit_code == 0, res.output
-    assert "accuracy" in res.output.splitlines()[-2]  # with the calibration beside it
-    assert "wrong claims at p >= 0.98" in res.output.splitlines()[-1]
+    lines = res.output.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("accuracy"))
+    assert lines[at + 1].startswith("wrong claims at p >= 0.98")  # calibration beside accuracy
     res = _run("classify", out, table_path, "--per-object", "--json")
     doc = json.loads(res.output)
     assert doc["accuracy"] == 1.0
