@@ -12,8 +12,10 @@ Columns (names are the on-disk format; a hand-written CSV only needs the require
   polars and DuckDB read the file with every column named (DuckDB: quote the names,
   ``SELECT "a0@3mm:pc1" FROM 'x.parquet'``).
 - Hand-written tables may instead give ``f0``, ``f1``, ... (at least ``f0``): float features
-  whose meaning depends on the row's pair. A pair uses the columns that hold a value for any of
-  its rows, and its unused columns are empty (NaN). Tables of earlier versions read this way.
+  whose meaning depends on the row's pair; tacticli writes this compact layout itself only for
+  tables too large to widen (more than ``WIDE_MAX_CELLS`` cells, e.g. thousands of pairs).
+  A pair uses the columns that hold a value for any of its rows, and its unused columns are
+  empty (NaN). Tables of earlier versions read this way.
   Either way, a pair's used columns must be filled for all of its rows.
 - ``trial_id`` (optional, default ``row<i>``), ``session`` (default ``0``), ``duration_s``
   (the movement's robot time, default NaN), ``sensor`` (default empty).
@@ -662,8 +664,24 @@ def _columns(table: FeatureTable) -> dict[str, list[Any]]:
         raise InputError(f"task name {clash[0]!r} clashes with a feature column", field=clash[0])
     for task in table.tasks:
         cols[task] = table.labels[task].tolist()
-    cols.update(_feature_columns(table))
+    if wide_layout(table):
+        cols.update(_feature_columns(table))
+    else:
+        for j in range(table.X.shape[1]):
+            cols[f"f{j}"] = table.X[:, j].tolist()
     return cols
+
+
+# A wide table holds N x (features of all pairs) cells, mostly empty: 2,700 pairs x 2 PCs x 216k
+# trials would be 1.2e9 cells (9 GB in memory) for 432k values. Past this many cells tables are
+# written in the compact f0.. layout (feature names still in the metadata).
+WIDE_MAX_CELLS = 20_000_000
+
+
+def wide_layout(table: FeatureTable) -> bool:
+    """Whether ``table`` is written with one column per (pair, feature)."""
+    n_cols = sum(table.n_features(p) for p in table.pairs)
+    return len(table) * n_cols <= WIDE_MAX_CELLS
 
 
 def feature_column(pair: str, name: str) -> str:
@@ -722,16 +740,18 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        wide = {
-            feature_column(pr, nm): (pr, nm) for pr in table.pairs for nm in table.names_for(pr)
-        }
+        wide = (
+            {feature_column(pr, nm): (pr, nm) for pr in table.pairs for nm in table.names_for(pr)}
+            if wide_layout(table)
+            else {}
+        )
         fields, arrays = [], []
         for k, v in cols.items():
             if k in wide:
                 fields.append(pa.field(k, pa.float64(), metadata=_describe(table, *wide[k])))
                 arrays.append(pa.array(v, type=pa.float64(), from_pandas=True))
             else:
-                typ = pa.float64() if k == "duration_s" else pa.string()
+                typ = pa.float64() if (k == "duration_s" or _FEATURE_RE.match(k)) else pa.string()
                 fields.append(pa.field(k, typ))
                 arrays.append(pa.array(v, type=typ))
         meta = {NAMES_KEY: json.dumps(names)}
