@@ -322,6 +322,16 @@ def concat_features(blocks: Mapping[str, np.ndarray], pair: np.ndarray) -> np.nd
 
 
 # ---------------------------------------------------------------------------------------- read
+def not_a_table_message(path: str | os.PathLike[str]) -> str:
+    """What to say of a file given where a features table was expected."""
+    if str(path).lower().endswith((".beliefs.json", ".beliefs.npz", ".json", ".npz")):
+        return (
+            "is a beliefs file, not a features table: rank and classify take beliefs; fit, "
+            "evaluate and replay take a table (.parquet or .csv) from `tacticli encode`"
+        )
+    return "expected a .parquet or .csv features table; run `tacticli encode` first"
+
+
 def read_table(path: str | os.PathLike[str]) -> FeatureTable:
     """Read a features table (``.parquet`` or ``.csv``); errors name the file and the column."""
     p = Path(path)
@@ -333,7 +343,7 @@ def read_table(path: str | os.PathLike[str]) -> FeatureTable:
     elif suffix == ".csv":
         columns, meta = _read_csv(p)
     else:
-        raise InputError("expected a .parquet or .csv features table", path=p)
+        raise InputError(not_a_table_message(p), path=p)
     return _from_columns(columns, meta, p)
 
 

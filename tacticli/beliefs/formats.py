@@ -37,6 +37,7 @@ def write_beliefs(path: Any, beliefs: PairBeliefs, **meta: Any) -> None:
 
 def read_beliefs(path: Any) -> tuple[PairBeliefs, dict[str, Any]]:
     """(beliefs, meta) from a file written by :func:`write_beliefs` (``.npz`` or JSON)."""
+    _not_a_table(path)
     doc = _read_npz(path) if _is_npz(path) else _read_json(path)
     try:
         beliefs = PairBeliefs.from_dict(doc["beliefs"])
@@ -155,6 +156,22 @@ def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.nda
             a = getattr(grp, name)
             members[f"{name}_{d}"] = a if same else a[rs]
     return members
+
+
+def _not_a_table(path: Any) -> None:
+    """A features table (Parquet magic, or a .parquet/.csv name) where beliefs were expected is
+    a one-line error that says what to do, not a JSON decoding error."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError:
+        return  # the reader says why it cannot be read
+    if magic == b"PAR1" or str(path).lower().endswith((".parquet", ".csv")):
+        raise InputError(
+            "is a features table, not beliefs; fit beliefs on it first: "
+            f"tacticli fit {path} --task TASK -o x.beliefs.json",
+            path=path,
+        )
 
 
 def _load_json(path: Any) -> Any:

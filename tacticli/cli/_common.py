@@ -29,10 +29,13 @@ class OutputFile(click.Path):
     """An ``-o`` file checked before any work (:func:`tacticli.fileio.check_output`): a folder,
     or a file where a folder should be, is a one-line error, not a traceback after the work."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, suffixes: tuple[str, ...] = (), **kwargs: Any) -> None:
         super().__init__(dir_okay=False, **kwargs)
+        self.suffixes = suffixes  # the names the writer understands (".json", ".npz"...)
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        from pathlib import Path
+
         from tacticli.errors import InputError
         from tacticli.fileio import check_output
 
@@ -41,6 +44,16 @@ class OutputFile(click.Path):
             check_output(value, create=False)
         except InputError as exc:
             self.fail(str(exc), param, ctx)
+        p = Path(value)
+        if self.suffixes and not p.name.lower().endswith(self.suffixes):
+            self.fail(f"{p}: expected a {' or '.join(self.suffixes)} file name", param, ctx)
+        parent = p.parent
+        if not parent.is_dir():  # never make folders the user did not ask for
+            self.fail(
+                f"{p}: folder does not exist: {parent} (create it first: mkdir -p {parent})",
+                param,
+                ctx,
+            )
         return value
 
 

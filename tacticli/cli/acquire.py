@@ -95,7 +95,9 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 
 
 @sim.command("cyskin")
-@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file.")
+@click.option(
+    "-o", "--output", required=True, type=OutputFile(suffixes=(".mcap",)), help="MCAP file."
+)
 @click.option(
     "--objects", default="scimeca2020", show_default=True, help="Object set or YAML file."
 )

@@ -36,14 +36,12 @@ from tacticli.cli.encode import (
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
 from tacticli.explore import rank as rank_pairs
-from tacticli.features import FeatureTable
+from tacticli.features import FeatureTable, not_a_table_message
 
 
 def _table(path: str, filters: dict[str, Any]):
     if not is_table(path):
-        raise InputError(
-            "expected a features table (.parquet or .csv); run `tacticli encode` first", path=path
-        )
+        raise InputError(not_a_table_message(path), path=path)
     return load_input(path, filters)
 
 
@@ -67,7 +65,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "-o",
     "--output",
     required=True,
-    type=OutputFile(),
+    type=OutputFile(suffixes=(".json", ".npz")),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option(
@@ -339,12 +337,12 @@ def classify(
     if result["accuracy"] is not None:
         scored = sum(r["true"] is not None for r in result["rows"])
         what = "objects" if per_object else "trials"
-        click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
         from tacticli.tables import confusion_counts, confusion_rows
 
         counts = confusion_counts(result["rows"], result["classes"])
-        click.echo("confusion (rows: true class, columns: predicted):")
+        click.echo("\nconfusion (rows: true class, columns: predicted):")
         echo_table(confusion_rows(counts, result["classes"]))
+        click.echo(f"\naccuracy {result['accuracy']:.4g} over {scored} labelled {what}")
         cal = result["calibration"]
         brier = "" if cal["brier"] is None else f", Brier {cal['brier']:.3g}"
         click.echo(

@@ -81,7 +81,7 @@ def common_options(f: Callable) -> Callable:
         "-o",
         "--output",
         required=True,
-        type=OutputFile(),
+        type=OutputFile(suffixes=(".parquet", ".csv")),
         help="Features table to write (.parquet or .csv).",
     )(f)
     f = filter_options(f)

@@ -71,7 +71,11 @@ def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
 @import_group.command("phac")
 @click.argument("src", type=click.Path(path_type=Path))
 @click.option(
-    "-o", "--output", required=True, type=OutputFile(path_type=Path), help="A .mcap file."
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",), path_type=Path),
+    help="A .mcap file.",
 )
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
@@ -90,7 +94,11 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 @import_group.command("csv")
 @click.argument("pattern")
 @click.option(
-    "-o", "--output", required=True, type=OutputFile(path_type=Path), help="A .mcap file."
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",), path_type=Path),
+    help="A .mcap file.",
 )
 @click.option(
     "--sensor",

@@ -49,7 +49,13 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.argument("port")
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), help="Sensor of the session.")
-@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file to write.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",)),
+    help="MCAP file to write.",
+)
 @click.option("--session", help="Session label (default: today's date, or the plan's).")
 @click.option("--object", "obj", help="Object of every trial (without --plan).")
 @click.option("--movement", help="Movement id of every trial (without --plan).")

@@ -98,7 +98,9 @@ def validate(path: str, as_json: bool) -> None:
 
 @click.command()
 @click.argument("path", type=click.Path())
-@click.option("-o", "--output", required=True, type=OutputFile(), help="The finished file.")
+@click.option(
+    "-o", "--output", required=True, type=OutputFile(suffixes=(".mcap",)), help="The finished file."
+)
 @json_option
 def recover(path: str, output: str, as_json: bool) -> None:
     """Rewrite every intact trial of an unfinished or damaged file into a finished one.

@@ -95,9 +95,9 @@ def viz_options(f: Callable[..., Any]) -> Callable[..., Any]:
     wrapper = click.option(
         "--rrd",
         metavar="PATH",
-        type=OutputFile(),
+        type=OutputFile(suffixes=(".rrd",)),
         default=None,
-        help="Save results as a Rerun file.",
+        help="Save results as a Rerun file (.rrd).",
     )(wrapper)
     return wrapper
 
