@@ -445,7 +445,7 @@ def emulate(
             device_start_us=device_start_us,
         )
     faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed, fault_events)
-    out = em.PtyPort() if port == "pty" else em.SerialPort(port, baud)
+    out = em.PtyPort(drop_unread=not wait) if port == "pty" else em.SerialPort(port, baud)
     with _sigterm_as_interrupt(), out:
         click.echo(f"{'pty' if port == 'pty' else 'port'}: {out.path}")
         sys.stdout.flush()

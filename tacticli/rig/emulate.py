@@ -470,10 +470,14 @@ class PtyPort:
 
     The slave is put in raw mode (no echo, no CR/LF translation) and closed, so the master
     reports a hang-up until a reader opens it: ``wait_for_reader`` uses that to start streaming
-    only once someone listens (pyserial flushes the input queue when it opens a port).
+    only once someone listens (pyserial flushes the input queue when it opens a port). With
+    ``drop_unread``, what is written before any reader opened it is dropped (``unread_bytes``)
+    instead of waiting for one.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, drop_unread: bool = False) -> None:
+        self.drop_unread = drop_unread
+        self.unread_bytes = 0
         self.master, slave = os.openpty()
         os.set_blocking(self.master, False)
         self.path = os.ttyname(slave)
@@ -518,6 +522,10 @@ class PtyPort:
             if events & select.POLLHUP:
                 if self._reader_seen:
                     raise ReaderGone("the reader closed the pty", path=self.path)
+                if self.drop_unread:
+                    # no one has opened the pty (--no-wait): a rig streams into the void
+                    self.unread_bytes += len(view)
+                    return
             else:
                 self._reader_seen = True
             if not events & select.POLLOUT:

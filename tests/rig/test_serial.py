@@ -301,6 +301,16 @@ def test_emulate_cli_errors():
     assert r.exit_code == 2 and "--speed" in r.output
 
 
+def test_emulate_no_wait_without_a_reader_finishes():
+    # no one ever opens the pty: a rig streams into the void, and the emulator ends
+    r = CliRunner().invoke(
+        cli, ["emulate", "biotac", "--no-wait", "--trials", "1", "--speed", "max", "--json"]
+    )
+    assert r.exit_code == 0, r.output
+    stats = json.loads(r.output[r.output.index("{") :])
+    assert stats["stopped"] == "done" and stats["sent"] == stats["frames"] > 0
+
+
 def _wait_for(pred, timeout: float = 30.0) -> None:
     end = time.monotonic() + timeout
     while not pred():
@@ -439,16 +449,38 @@ def test_results_are_written_with_the_session_metadata(tmp_path: Path):
     )
 
 
+class CountingPort:
+    """A pyserial port that counts the bytes read through it."""
+
+    def __init__(self, port) -> None:
+        self.p, self.n, self.port = port, 0, port.port
+
+    def read(self, k: int = 1) -> bytes:
+        data = self.p.read(k)
+        self.n += len(data)
+        return data
+
+    @property
+    def in_waiting(self) -> int:
+        return self.p.in_waiting
+
+    def cancel_read(self) -> None:
+        self.p.cancel_read()
+
+    def close(self) -> None:
+        self.p.close()
+
+
 def test_closed_port_mid_trial_ends_the_trial_and_finishes_the_file(tmp_path):
     trials = biotac_trials(n=1, frames=300)
     frames = list(em.session_frames(trials))
     out = tmp_path / "closed.mcap"
     pty = em.PtyPort()
-    port = acq.open_port(pty.path)
+    port = CountingPort(acq.open_port(pty.path))
 
     def half_then_close() -> None:
-        em.Emulator(frames[: len(frames) // 2], pty.write, speed=np.inf).run()
-        _wait_for(lambda: port.in_waiting == 0)  # the reader has every byte: pull the plug
+        st = em.Emulator(frames[: len(frames) // 2], pty.write, speed=np.inf).run()
+        _wait_for(lambda: port.n == st.bytes)  # the reader has every byte: pull the plug
         pty.close()
 
     th = threading.Thread(target=half_then_close, daemon=True)
