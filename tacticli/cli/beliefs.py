@@ -36,14 +36,12 @@ from tacticli.cli.encode import (
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
 from tacticli.explore import rank as rank_pairs
-from tacticli.features import FeatureTable
+from tacticli.features import FeatureTable, not_a_table_message
 
 
 def _table(path: str, filters: dict[str, Any]):
     if not is_table(path):
-        raise InputError(
-            "expected a features table (.parquet or .csv); run `tacticli encode` first", path=path
-        )
+        raise InputError(not_a_table_message(path), path=path)
     return load_input(path, filters)
 
 
@@ -67,7 +65,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     "-o",
     "--output",
     required=True,
-    type=OutputFile(),
+    type=OutputFile(suffixes=(".json", ".npz")),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
 @click.option(
