@@ -134,22 +134,49 @@ def fit_temperature(
     rows = np.arange(N)
     Wr = np.bincount(r, weights=w, minlength=R)
 
-    def grad(beta_rows: np.ndarray) -> np.ndarray:
-        lp = log_softmax(beta_rows[:, None] * L, axis=1)
-        # d/dβ log softmax(βL)[k] = L_k - E_p[L]
-        g = L[rows, k] - np.einsum("nk,nk->n", np.exp(lp), L)
-        return np.bincount(r, weights=w * g, minlength=R)
+    def derivatives(beta_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First and second derivative in β of each row's Σ w log softmax(βL)[k]; one
+        softmax pass gives both (d/dβ = L_k - E_p[L], d²/dβ² = -Var_p[L] <= 0: concave)."""
+        p = np.exp(log_softmax(beta_rows[:, None] * L, axis=1))
+        mean = np.einsum("nk,nk->n", p, L)
+        var = np.einsum("nk,nk->n", p, L * L) - mean * mean
+        g = np.bincount(r, weights=w * (L[rows, k] - mean), minlength=R)
+        h = -np.bincount(r, weights=w * np.maximum(var, 0.0), minlength=R)
+        return g, h
 
     beta = np.ones(R)
     if calibrate and N:
-        lo, hi = np.full(R, np.log(BETA_MIN)), np.zeros(R)
-        g1 = grad(beta[r])
-        soften = g1 < 0  # the log-probability still rises as β falls below 1
-        for _ in range(64):  # bisection in log β on the (monotone) derivative, to rounding
-            mid = 0.5 * (lo + hi)
-            gm = grad(np.exp(mid)[r])
-            lo, hi = np.where(gm > 0, mid, lo), np.where(gm > 0, hi, mid)
-        beta = np.where(soften, np.exp(0.5 * (lo + hi)), 1.0)
+        g, h = derivatives(beta[r])
+        soften = g < 0  # the log-probability still rises as β falls below 1
+        lo, hi = np.full(R, BETA_MIN), np.ones(R)
+        g_lo, _ = derivatives(lo[r])
+        at_bound = soften & (g_lo <= 0)  # still rising at the bound: T = 1 / BETA_MIN
+        active = soften & ~at_bound
+        beta = np.where(at_bound, BETA_MIN, 1.0)
+        # Bisection in log β narrows each bracket to a factor of ~1.0017 (12 steps), then
+        # Newton on the concave objective, kept inside the bracket (bisection where a step
+        # would leave it), finishes to 1e-10 in a few passes: ~16 softmax passes, not 64.
+        llo, lhi = np.log(lo), np.log(hi)
+        for _ in range(12):
+            mid = 0.5 * (llo + lhi)
+            g, _ = derivatives(np.exp(mid)[r])
+            llo, lhi = np.where(g > 0, mid, llo), np.where(g > 0, lhi, mid)
+        lo, hi = np.exp(llo), np.exp(lhi)
+        b = np.where(active, 0.5 * (lo + hi), 1.0)
+        for _ in range(60):
+            if not active.any():
+                break
+            g, h = derivatives(b[r])
+            lo = np.where(active & (g > 0), b, lo)
+            hi = np.where(active & (g <= 0), b, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = b - g / h
+            inside = (step >= lo) & (step <= hi) & np.isfinite(step)
+            nxt = np.where(inside, step, 0.5 * (lo + hi))
+            done = active & (np.abs(nxt - b) <= 1e-10 * b)
+            b = np.where(active, nxt, b)
+            active &= ~done
+        beta = np.where(soften & ~at_bound, b, beta)
     lp = log_softmax(beta[r][:, None] * L, axis=1)[rows, k]
     score = np.bincount(r, weights=w * lp, minlength=R) / np.where(Wr > 0, Wr, 1.0)
     return beta, score
