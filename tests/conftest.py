@@ -88,4 +88,5 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         "allow-list entries: add a CLI test that checks the option's effect "
         "(tests/option_coverage.py)"
     )
-    session.exitstatus = pytest.ExitCode.TESTS_FAILED
+    if option_coverage.FAIL_SESSION or config.getoption("option_coverage"):
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

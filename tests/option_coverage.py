@@ -26,6 +26,11 @@ from click.core import ParameterSource
 
 ALLOW_LIST = Path(__file__).parent / "cli" / "unexercised_options.txt"
 
+# Whether a complete run fails when an option is never passed (else it only lists them).
+# False until the allow-list has been filled from a complete run (see the issue 19 note);
+# ``pytest --option-coverage`` always fails.
+FAIL_SESSION = False
+
 # click's own option; test_help covers it for every command
 IGNORED = {"--help"}
 
@@ -155,9 +160,9 @@ def seen() -> set[tuple[str, str]]:
     for cid, name in _seen_commands:
         if cid not in paths:
             continue  # a command object that is not part of the tree (a test's own)
-        cmd = _commands_by_id[cid]
-        opt = next(p for p in cmd.params if p.name == name)
-        out.add((paths[cid], option_label(opt)))
+        opt = next((p for p in _commands_by_id[cid].params if p.name == name), None)
+        if opt is not None:  # None: click's own --help, which is not in ``params``
+            out.add((paths[cid], option_label(opt)))
     return out
 
 
