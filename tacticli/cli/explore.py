@@ -8,7 +8,13 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import echo_json, echo_table, json_option
+from tacticli.cli._common import (
+    MAX_INFO_SAMPLES,
+    FiniteFloatRange,
+    echo_json,
+    echo_table,
+    json_option,
+)
 from tacticli.errors import InputError
 
 
@@ -40,7 +46,7 @@ def explore() -> None:
 )
 @click.option(
     "--threshold",
-    type=click.FloatRange(0, 1, min_open=True),
+    type=FiniteFloatRange(0, 1, min_open=True),
     default=0.98,
     show_default=True,
     help="Claim when the max posterior reaches it.",
@@ -76,17 +82,60 @@ def explore() -> None:
 )
 @click.option(
     "--info-samples",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_INFO_SAMPLES),
     default=64,
     show_default=True,
     help="Monte Carlo draws per class for infogain.",
 )
 @click.option(
     "--timeout",
-    type=click.FloatRange(min=0, min_open=True),
+    type=FiniteFloatRange(min=0, min_open=True),
     default=10.0,
     show_default=True,
     help="Seconds past a movement's duration before it is aborted.",
+)
+@click.option(
+    "--robot-cmd",
+    help="Make each movement by running this command ({movement}, {kind}, {morphology}, "
+    "{presentation}, {params}, each parameter by name); no shell unless --robot-shell.",
+)
+@click.option("--robot-shell", is_flag=True, help="Run --robot-cmd through /bin/sh.")
+@click.option(
+    "--operator",
+    is_flag=True,
+    help="Ask the operator to make each movement (Enter when done, r redo, q stop).",
+)
+@click.option(
+    "--trigger",
+    type=click.Choice(["event", "contact", "duration"]),
+    default="event",
+    show_default=True,
+    help="How trials are cut (without the command channel the rig may send no events).",
+)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    default=2.0,
+    show_default=True,
+    help="Trial length in s for --trigger contact|duration.",
+)
+@click.option(
+    "--supervised",
+    is_flag=True,
+    help="After each claim ask the operator for the truth; the trials join the memory (the "
+    "beliefs file, rewritten atomically, with an append-only journal beside it).",
+)
+@click.option(
+    "--learn",
+    type=click.Choice(["all", "wrong"]),
+    default="all",
+    show_default=True,
+    help="With --supervised: learn from every presentation, or only from wrong claims.",
+)
+@click.option(
+    "--half-life",
+    type=click.FloatRange(min=0, min_open=True),
+    help="With --supervised: forget — the memory's weights times 0.5**(1/half-life) at the start.",
 )
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @json_option
@@ -105,17 +154,46 @@ def identify(
     phase: str,
     info_samples: int,
     timeout: float,
+    robot_cmd: str | None,
+    robot_shell: bool,
+    operator: bool,
+    trigger: str,
+    duration: float,
+    supervised: bool,
+    learn: str,
+    half_life: float | None,
     baud: int,
     as_json: bool,
 ) -> None:
-    """Identify objects live (Xu 2013 online) through the rig's TSF command channel.
+    """Identify objects live (Xu 2013 online): the rig's TSF command channel, a robot command
+    or the operator makes each movement the policy picks.
 
     \b
     tacticli emulate --from day3.mcap --commands --port pty --object copper   # prints the pty
     tacticli explore identify /dev/pts/5 --sensor biotac --beliefs memory.beliefs.npz \\
         -o day3-live.mcap --threshold 0.98 --budget 8 --policy bayes
+    tacticli explore identify /dev/ttyUSB0 --sensor biotac --beliefs memory.beliefs.npz \\
+        -o day3.mcap --robot-cmd 'ros2 run touch go --movement {movement} --force {force_n}'
     """
-    from tacticli.live.identify import LiveOptions, explore_identify
+    from tacticli.live.identify import (
+        LiveOptions,
+        Operator,
+        RobotCommand,
+        Supervisor,
+        explore_identify,
+    )
+    from tacticli.rig.serial import Trigger
+
+    def err(text: str) -> None:
+        click.echo(text, err=True, nl=False)
+
+    if robot_cmd and operator:
+        raise InputError("give --robot-cmd or --operator, not both", field="--operator")
+    mover: Any = None
+    if robot_cmd:
+        mover = RobotCommand(robot_cmd, shell=robot_shell, timeout_s=timeout)
+    elif operator:
+        mover = Operator(click.get_text_stream("stdin"), err)
 
     opt = LiveOptions(
         policy=policy,
@@ -127,7 +205,11 @@ def identify(
         n_info_samples=info_samples,
         presentations=presentations,
         timeout_s=timeout,
+        learn=learn,
+        half_life=half_life,
     )
+    if (half_life is not None or learn != "all") and not supervised:
+        raise InputError("--learn and --half-life need --supervised", field="--supervised")
 
     def show(row: dict[str, Any]) -> None:
         if not as_json:
@@ -146,6 +228,9 @@ def identify(
         options=opt,
         baud=baud,
         on_presentation=show,
+        mover=mover,
+        trigger=Trigger(trigger, duration_s=duration),
+        supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
     )
     d = result.summary()
     if as_json:
@@ -154,7 +239,7 @@ def identify(
         echo_table([{"field": k, "value": v} for k, v in d.items()])
     if result.stopped == "interrupted":
         sys.exit(130)
-    if result.stopped not in ("done", "refused"):
+    if result.stopped not in ("done", "refused", "quit"):
         sys.exit(1)
 
 
@@ -169,7 +254,7 @@ def identify(
 )
 @click.option(
     "--atol",
-    type=click.FloatRange(min=0),
+    type=FiniteFloatRange(min=0),
     default=1e-9,
     show_default=True,
     help="Tolerance on each posterior.",

@@ -49,7 +49,13 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.argument("port")
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
 @click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), help="Sensor of the session.")
-@click.option("-o", "--output", required=True, type=OutputFile(), help="MCAP file to write.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",)),
+    help="MCAP file to write.",
+)
 @click.option("--session", help="Session label (default: today's date, or the plan's).")
 @click.option("--object", "obj", help="Object of every trial (without --plan).")
 @click.option("--movement", help="Movement id of every trial (without --plan).")
@@ -357,6 +363,13 @@ def serial(
     help="With --commands: add this to every CySkin count (the wire's u16 cannot carry the "
     "negative counts of some recordings; frame differences, and PCA, do not change).",
 )
+@click.option(
+    "--serve/--once",
+    default=False,
+    show_default=True,
+    help="With --commands: keep serving when the host closes the port (a restarted session "
+    "reconnects), or stop.",
+)
 @json_option
 def emulate(
     sensor: str | None,
@@ -389,6 +402,7 @@ def emulate(
     phase: str,
     session_: str | None,
     taxel_offset: int,
+    serve: bool,
     as_json: bool,
 ) -> None:
     """Stream a simulated or recorded session as TSF frames into a pty or serial port.
@@ -404,7 +418,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json, taxel_offset)  # fmt: skip
+                as_json, taxel_offset, serve)  # fmt: skip
         return
 
     try:
@@ -437,7 +451,7 @@ def emulate(
             device_start_us=device_start_us,
         )
     faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed, fault_events)
-    out = em.PtyPort() if port == "pty" else em.SerialPort(port, baud)
+    out = em.PtyPort(drop_unread=not wait) if port == "pty" else em.SerialPort(port, baud)
     with _sigterm_as_interrupt(), out:
         click.echo(f"{'pty' if port == 'pty' else 'port'}: {out.path}")
         sys.stdout.flush()
@@ -464,7 +478,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool, taxel_offset: int = 0,
+    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False,
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -498,10 +512,14 @@ def _bridge(
         bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
                            gap_s=gap_s, commands=commands, taxel_offset=taxel_offset,
                            lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
-        if not commands:
-            out.wait_for_reader()
         try:
-            stats = bridge.run()
+            while True:
+                if not commands:
+                    out.wait_for_reader()
+                stats = bridge.run()
+                if not serve or stats.stopped != "reader closed":
+                    break
+                out.wait_for_reader()  # a bridge outlives its host: the next session connects
         except KeyboardInterrupt:
             stats = bridge.stats
             stats.stopped = "interrupted"

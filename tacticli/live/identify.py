@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import queue
+import shlex
+import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -72,6 +75,7 @@ DECISION_SCHEMA: dict[str, Any] = {
         "threshold": {"type": "number"},
         "budget": {"type": "integer", "minimum": 1},
         "n_info_samples": {"type": "integer"},
+        "half_life": {"type": ["number", "null"]},
         "durations_s": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
         "pair": {"type": "string"},
         "movement": {"type": "object"},
@@ -92,6 +96,7 @@ DECISION_SCHEMA: dict[str, Any] = {
         "claim": {"type": ["string", "null"]},
         "confident": {"type": "boolean"},
         "answer": {"type": ["string", "null"]},
+        "learned": {"type": "boolean"},
         "overhead_ms": {"type": "number"},
     },
 }
@@ -110,6 +115,8 @@ class LiveOptions:
     n_info_samples: int = 64
     presentations: int | None = None
     timeout_s: float = 10.0
+    learn: str = "all"
+    half_life: float | None = None
 
 
 @dataclass
@@ -140,6 +147,138 @@ class LiveResult:
             "reason": self.reason,
             "overhead_ms_median": float(np.median(self.overhead_ms)) if self.overhead_ms else None,
         }
+
+
+class Quit(Exception):
+    """The operator stopped the session."""
+
+
+def drain(rec: acq.Acquisition) -> int:
+    """Drop the frames that arrived so far (an operator's redo); the frames dropped."""
+    n = len(rec._backlog)
+    rec._backlog.clear()
+    with contextlib.suppress(queue.Empty):
+        while True:
+            chunk, reason = rec.reader.queue.get_nowait()
+            if chunk is None:
+                rec.reader.queue.put((None, reason))  # the end of the stream stays
+                break
+            n += len(chunk)
+    return n
+
+
+class RobotCommand:
+    """Makes a movement by running a user command, ``{field}``s substituted: ``movement``,
+    ``kind``, ``morphology``, ``pair``, ``presentation``, ``duration_s``, ``params`` (JSON) and
+    each parameter by name (``{force_n}``). Run without a shell (the template is split like a
+    shell would, each word substituted) unless ``shell``; a non-zero exit fails the movement."""
+
+    def __init__(self, template: str, *, shell: bool = False, timeout_s: float = 60.0) -> None:
+        self.template = template
+        self.shell = shell
+        self.timeout_s = timeout_s
+        self.words = shlex.split(template)
+        if not self.words:
+            raise InputError("expected a command", field="--robot-cmd")
+
+    def fields(self, mov: Movement, morph: str, presentation: int) -> dict[str, str]:
+        f = {k: f"{float(v):g}" for k, v in mov.params.items()}
+        f.update(
+            movement=mov.id,
+            kind=mov.kind,
+            morphology=morph,
+            pair=f"{mov.id}@{morph}",
+            presentation=str(presentation),
+            duration_s=f"{mov.duration_s:g}",
+            params=json.dumps(dict(mov.params), sort_keys=True),
+        )
+        return f
+
+    def argv(self, mov: Movement, morph: str, presentation: int) -> list[str] | str:
+        f = self.fields(mov, morph, presentation)
+        try:
+            if self.shell:
+                return self.template.format_map({k: shlex.quote(v) for k, v in f.items()})
+            return [w.format_map(f) for w in self.words]
+        except (KeyError, IndexError, ValueError) as exc:
+            raise InputError(
+                f"unknown field {exc} in the command template (fields: {', '.join(sorted(f))})",
+                field="--robot-cmd",
+            ) from None
+
+    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
+        cmd = self.argv(mov, morph, presentation)
+        try:
+            done = subprocess.run(
+                cmd,
+                shell=self.shell,
+                capture_output=True,
+                text=True,
+                timeout=mov.duration_s + self.timeout_s,
+                check=False,
+            )
+        except subprocess.TimeoutExpired:
+            return "timeout", "the robot command did not finish in duration + timeout"
+        except OSError as exc:
+            return "failed", f"cannot run the robot command: {exc.strerror or exc}"
+        if done.returncode != 0:
+            tail = (done.stderr or "").strip().splitlines()[-1:] or [""]
+            return "failed", f"the robot command exited {done.returncode}: {tail[0]}".rstrip(": ")
+        return "done", ""
+
+
+class Operator:
+    """Asks the operator to make each movement: Enter when done, ``r`` redo (what came in so far
+    is dropped), ``q`` stop the session. End of input counts as ``q``."""
+
+    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
+        self.stdin = stdin
+        self.out = out
+
+    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
+        params = ", ".join(f"{k}={float(v):g}" for k, v in mov.params.items())
+        what = f"{mov.id} ({mov.kind}{': ' + params if params else ''})"
+        where = "" if morph == NO_MORPHOLOGY else f" with {morph}"
+        while True:
+            self.out(
+                f"[presentation {presentation}] make {what}{where} — "
+                "Enter when done, r: redo, q: stop > "
+            )
+            line = self.stdin.readline()
+            answer = line.strip().lower() if line else "q"
+            if answer in ("", "d", "done"):
+                return "done", ""
+            if answer in ("q", "quit", "stop"):
+                raise Quit
+            if answer in ("r", "redo"):
+                drain(rec)
+                continue
+            self.out(f"unknown answer {answer!r}\n")
+
+
+class Supervisor:
+    """After each claim, asks the operator for the truth: Enter if the claim is right, or the
+    true class. End of input: no answer (nothing learned)."""
+
+    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
+        self.stdin = stdin
+        self.out = out
+
+    def ask(self, claim: str, p: float, classes: Sequence[str], presentation: int) -> str | None:
+        while True:
+            self.out(
+                f"[presentation {presentation}] claim: {claim} (p={p:.4f}) — "
+                "Enter if right, or the true class > "
+            )
+            line = self.stdin.readline()
+            if not line:
+                return None
+            answer = line.strip()
+            if answer == "":
+                return claim
+            if answer in classes:
+                return answer
+            self.out(f"unknown class {answer!r}; expected one of {', '.join(classes)}\n")
 
 
 class _Refused(Exception):
@@ -231,15 +370,35 @@ def explore_identify(
     baud: int = 921600,
     status: Callable[[str], Any] | None = None,
     on_presentation: Callable[[dict[str, Any]], Any] | None = None,
+    mover: Any = None,
+    trigger: acq.Trigger | None = None,
+    supervisor: Any = None,
 ) -> LiveResult:
     """Identify objects live on the rig at ``port`` (module docstring); the session goes to
-    ``output`` (MCAP: trials and ``/tacticli/decision``)."""
+    ``output`` (MCAP: trials and ``/tacticli/decision``). ``mover`` (a :class:`RobotCommand` or
+    an :class:`Operator`) makes the movements instead of the command channel; trials are then
+    cut by ``trigger`` (default: the rig's trial events). ``supervisor`` (a :class:`Supervisor`)
+    asks for the truth after each claim; the presentation's trials then join the memory
+    (``options.learn``: every time, or only when the claim was wrong), journalled and saved
+    (:mod:`tacticli.live.memory`); the beliefs as they were before the session are kept as
+    ``<beliefs>.before-<session>`` for ``replay session``."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
 
     opt = options or LiveOptions()
-    beliefs, meta = read_beliefs(beliefs_path)
+    memory = None
+    if supervisor is not None:
+        from tacticli.beliefs import write_beliefs
+        from tacticli.live.memory import open_memory
+
+        memory, _ = open_memory(beliefs_path)
+        p = Path(beliefs_path)
+        write_beliefs(p.with_name(f"{p.name}.before-{session}{p.suffix}"), memory.beliefs,
+                      **memory.meta)  # fmt: skip
+        beliefs, meta = memory.beliefs, memory.meta
+    else:
+        beliefs, meta = read_beliefs(beliefs_path)
     if not meta.get("encoder"):
         raise InputError(
             "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
@@ -264,6 +423,8 @@ def explore_identify(
         n_info_samples=opt.n_info_samples,
     )
     moves = movements_of(meta, ident.movements)
+    if memory is not None and opt.half_life is not None:
+        memory.decay(0.5 ** (1.0 / opt.half_life), learn=ident.memory.decay)
     ser = acq.open_port(port, baud) if isinstance(port, str) else port
     reader = acq.PortReader(ser, acq.make_parser("tsf"))
     md = {
@@ -277,7 +438,7 @@ def explore_identify(
     }
     writer = SessionWriter(output, metadata=md)
     rec = acq.Acquisition(reader, writer, [], sensor=sensor, session=session, status=status,
-                          trigger=acq.Trigger("event"), source=md["source"])  # fmt: skip
+                          trigger=trigger or acq.Trigger("event"), source=md["source"])  # fmt: skip
     chan = CommandChannel(ser)
     result = LiveResult(path=str(output))
     replies: dict[int, list[tuple[int, str]]] = {}
@@ -304,6 +465,7 @@ def explore_identify(
     cls = ident.classes
     try:
         presentation = 0
+        t_last = None  # when the last trial's frames were in (the loop's overhead starts)
         while opt.presentations is None or presentation < opt.presentations:
             ident.begin()
             row: dict[str, Any] = {
@@ -313,7 +475,7 @@ def explore_identify(
                 "truth": None,
             }
             refused: set[str] = set()
-            t_last = None
+            made: list[tuple[str, np.ndarray, str]] = []
             while not ident.done:
                 before = ident.posterior
                 choice = ident.choose()
@@ -326,29 +488,40 @@ def explore_identify(
                     "morphology": morph,
                     "presentation": presentation,
                 }
-                state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
                 overhead = None if t_last is None else (time.perf_counter() - t_last) * 1e3
-                state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
                 n_trial += 1
                 trial_id = f"{session}-{n_trial:03d}"
                 spec = acq.TrialSpec("unknown", mov, Morphology(morph or NO_MORPHOLOGY))
                 outcome, reason, rig = "done", "", None
                 rec.collect = []
-                try:
-                    rec._record(spec, trial_id)
-                    state["wait_done"] = True
-                    if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
-                        raise _Done
-                    for f in rec._frames():
-                        rec._idle(f)
-                except _Done:
-                    rig = next((_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None)
-                except _Refused as r:
-                    outcome = "refused" if r.status == tsf.REFUSED else "failed"
-                    reason = r.text
-                except _Timeout:
-                    outcome, reason = "timeout", "no done within duration + timeout"
-                    chan.send(tsf.CMD_ABORT)
+                if mover is None:  # the bridge's command channel
+                    state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
+                    state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
+                    try:
+                        rec._record(spec, trial_id)
+                        state["wait_done"] = True
+                        if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
+                            raise _Done
+                        for f in rec._frames():
+                            rec._idle(f)
+                    except _Done:
+                        rig = next(
+                            (_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None
+                        )
+                    except _Refused as r:
+                        outcome = "refused" if r.status == tsf.REFUSED else "failed"
+                        reason = r.text
+                    except _Timeout:
+                        outcome, reason = "timeout", "no done within duration + timeout"
+                        chan.send(tsf.CMD_ABORT)
+                else:  # a robot command or the operator makes it; the rig only streams
+                    outcome, reason = mover.perform(mov, morph, presentation, rec)
+                    if outcome == "done":
+                        state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
+                        try:
+                            rec._record(spec, trial_id)
+                        except _Timeout:
+                            outcome, reason = "timeout", "no trial within duration + timeout"
                 frames, rec.collect = rec.collect or [], None
                 state.update(rid=None, deadline=None, wait_done=False)
                 recorded = bool(rec.result.trials) and rec.result.trials[-1] == trial_id
@@ -366,6 +539,14 @@ def explore_identify(
                     ident.skip()
                     after = ident.posterior
                 claim = ident.claim if ident.done else None
+                if outcome == "done":
+                    made.append((trial_id, x, choice.pair))
+                answer, learned = None, False
+                if claim is not None and supervisor is not None:
+                    answer = supervisor.ask(claim, ident.max_posterior, cls, presentation)
+                    learned = bool(
+                        answer is not None and made and (opt.learn == "all" or answer != claim)
+                    )
                 decision = {
                     "session": session,
                     "presentation": presentation,
@@ -377,6 +558,7 @@ def explore_identify(
                     "threshold": opt.threshold,
                     "budget": opt.budget,
                     "n_info_samples": opt.n_info_samples,
+                    "half_life": opt.half_life if memory is not None else None,
                     "durations_s": {k: _num(v) for k, v in durations.items()},
                     "pair": choice.pair,
                     "movement": mov.to_dict(),
@@ -389,7 +571,8 @@ def explore_identify(
                     "trial_id": trial_id if recorded else None,
                     "claim": claim,
                     "confident": bool(claim is not None and ident.max_posterior >= opt.threshold),
-                    "answer": None,
+                    "answer": answer,
+                    "learned": learned,
                 }
                 if overhead is not None:
                     decision["overhead_ms"] = overhead
@@ -397,6 +580,14 @@ def explore_identify(
                 writer.write_record(
                     DECISION_TOPIC, "tacticli.Decision", DECISION_SCHEMA, time.time_ns(), decision
                 )
+                if learned:
+                    assert memory is not None
+                    entry = {"session": session, "presentation": presentation, "label": answer,
+                             "trials": [m[0] for m in made], "pairs": [m[2] for m in made],
+                             "X": [np.asarray(m[1], float).tolist() for m in made]}  # fmt: skip
+                    memory.add(entry, learn=ident.learn)
+                if answer is not None:
+                    row["truth"] = answer
                 row["movements"].append(choice.pair)
                 row["outcomes"].append(outcome)
                 if rig and row["truth"] is None:
@@ -424,6 +615,8 @@ def explore_identify(
             presentation += 1
     except acq._End as end:
         result.stopped = end.reason
+    except Quit:
+        result.stopped = "quit"
     except KeyboardInterrupt:
         result.stopped = "interrupted"
     finally:

@@ -36,6 +36,7 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
+_MAX_CHUNK = 1 << 31  # bytes; tacticli writes 256 KiB chunks
 _CHUNK_HEAD = struct.Struct("<QQQI")
 
 
@@ -107,6 +108,9 @@ def _parse_chunk(content: memoryview) -> bytes:
     off += 8
     if off + n > len(content):
         raise ValueError("chunk records run past the chunk")
+    if usize > _MAX_CHUNK or (compression and usize > 1024 * n + (1 << 20)):
+        # a damaged size field must not make the reader allocate it
+        raise ValueError(f"implausible uncompressed size {usize}")
     data = bytes(content[off : off + n])
     if compression == "zstd":
         try:
@@ -274,7 +278,13 @@ class _FileScan:
             if op == OP_CHUNK:
                 try:
                     data = _parse_chunk(content)
-                except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                except (
+                    ValueError,
+                    struct.error,
+                    UnicodeDecodeError,
+                    OverflowError,
+                    MemoryError,
+                ) as exc:
                     del content
                     self._damaged(off, off + 9 + length, f"damaged chunk ({exc})", chunk=True)
                 else:
