@@ -16,6 +16,7 @@ recording), ``iteration`` (replays) and ``movement`` (identifications).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -31,7 +32,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from tacticli import __version__
-from tacticli.errors import InputError
+from tacticli.errors import InputError, OutputError
+from tacticli.fileio import TempFile, output_error
 
 APPLICATION_ID = "tacticli"
 TIMELINES = ("trial", "sample_time", "time", "iteration", "movement")
@@ -87,14 +89,26 @@ class Sink:
             application_id, recording_id=recording_id or uuid.uuid4().hex, send_properties=True
         )
         sinks: list[Any] = []
+        self._tmp: TempFile | None = None
         if self.path is not None:
-            sinks.append(rr.FileSink(str(self.path)))
+            # written under a unique name beside the target and renamed when finished: a
+            # failed or interrupted command leaves the previous .rrd as it was
+            try:
+                self._tmp = TempFile(self.path)
+            except OSError as exc:
+                raise output_error(exc, self.path) from None
+            os.close(self._tmp.fd)
+            sinks.append(rr.FileSink(self._tmp.path))
         if spawn:
             spawn_viewer(port=spawn_port)
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{spawn_port}/proxy"))
         if connect is not None:
             sinks.append(rr.GrpcSink(connect))
-        self.rec.set_sinks(*sinks)
+        try:
+            self.rec.set_sinks(*sinks)
+        except RuntimeError as exc:  # rerun writes the file's header here (a full disk)
+            self._discard()
+            raise OutputError(f"cannot write: {exc}", path=self.path) from None
         self.rec.send_recording_name(f"tacticli {command}")
         self.rec.send_property("tacticli", rr.AnyValues(version=__version__, command=command))
 
@@ -121,16 +135,55 @@ class Sink:
         if self.closed:
             return
         self.closed = True
-        if self.views:
-            self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
-        self.rec.flush()
-        self.rec.disconnect()  # finalises the file (footer) now, not at garbage collection
+        try:
+            if self.views:
+                self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+            self.rec.flush()
+            self.rec.disconnect()  # finalises the file (footer) now, not at garbage collection
+            if self._tmp is not None:
+                fd = os.open(self._tmp.path, os.O_RDONLY)
+                try:
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+                os.replace(self._tmp.path, self._tmp.target)
+                self._tmp = None
+        except (RuntimeError, OSError) as exc:
+            # rerun's file writer stops on a full disk or an I/O error ("shut down prematurely")
+            with contextlib.suppress(Exception):
+                self.rec.disconnect()
+            self._discard()
+            if self.path is None:
+                raise
+            reason = exc.strerror if isinstance(exc, OSError) else "the file writer failed"
+            raise OutputError(
+                f"cannot write: {reason} (disk full?)"
+                if not isinstance(exc, OSError)
+                else f"cannot write: {reason}",
+                path=self.path,
+            ) from None
+        except BaseException:
+            self._discard()
+            raise
+
+    def _discard(self) -> None:
+        if self._tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._tmp.path)
+            self._tmp = None
 
     def __enter__(self) -> Sink:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+            return
+        # the command failed: end the recording and leave no half-written file
+        self.closed = True
+        with contextlib.suppress(Exception):
+            self.rec.disconnect()
+        self._discard()
 
 
 # ---------------------------------------------------------------------- viewers
