@@ -2,7 +2,7 @@
 
 Every command that writes a file goes through here: ``write_atomic`` for content made in one
 go, ``atomic_output`` for a file handle written as work proceeds, ``TempFile`` for writers that
-own their file (the MCAP writer, the Rerun file sink). Each writes a uniquely named temporary
+own their file (the MCAP writer). Each writes a uniquely named temporary
 file beside the target, syncs it and renames it onto the target; any failure, Ctrl-C included,
 removes the temporary file and leaves the target as it was. ``check_output`` turns a target that
 cannot be a file (a folder, a missing or unwritable place) into a one-line error before any work.

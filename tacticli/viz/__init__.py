@@ -32,8 +32,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from tacticli import __version__
-from tacticli.errors import InputError, OutputError
-from tacticli.fileio import TempFile, output_error
+from tacticli.errors import InputError
+from tacticli.fileio import atomic_output
 
 APPLICATION_ID = "tacticli"
 TIMELINES = ("trial", "sample_time", "time", "iteration", "movement")
@@ -89,26 +89,20 @@ class Sink:
             application_id, recording_id=recording_id or uuid.uuid4().hex, send_properties=True
         )
         sinks: list[Any] = []
-        self._tmp: TempFile | None = None
+        # the .rrd is recorded into rerun's in-memory stream and written by tacticli's own
+        # atomic writer on close: rerun's FileSink thread could hang (and hold Ctrl-C) on a full
+        # disk. The viewers (--spawn, --connect) are streamed to as the data come.
+        self._stream: Any = None
         if self.path is not None:
-            # written under a unique name beside the target and renamed when finished: a
-            # failed or interrupted command leaves the previous .rrd as it was
-            try:
-                self._tmp = TempFile(self.path)
-            except OSError as exc:
-                raise output_error(exc, self.path) from None
-            os.close(self._tmp.fd)
-            sinks.append(rr.FileSink(self._tmp.path))
+            self._stream = self.rec.binary_stream()
+            sinks.append(self._stream)
         if spawn:
             spawn_viewer(port=spawn_port)
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{spawn_port}/proxy"))
         if connect is not None:
             sinks.append(rr.GrpcSink(connect))
-        try:
+        if len(sinks) > 1 or self._stream is None:
             self.rec.set_sinks(*sinks)
-        except RuntimeError as exc:  # rerun writes the file's header here (a full disk)
-            self._discard()
-            raise OutputError(f"cannot write: {exc}", path=self.path) from None
         self.rec.send_recording_name(f"tacticli {command}")
         self.rec.send_property("tacticli", rr.AnyValues(version=__version__, command=command))
 
@@ -135,42 +129,31 @@ class Sink:
         if self.closed:
             return
         self.closed = True
+        failed: BaseException | None = None
         try:
             if self.views:
                 self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
             self.rec.flush()
-            self.rec.disconnect()  # finalises the file (footer) now, not at garbage collection
-            if self._tmp is not None:
-                fd = os.open(self._tmp.path, os.O_RDONLY)
-                try:
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
-                os.replace(self._tmp.path, self._tmp.target)
-                self._tmp = None
-        except (RuntimeError, OSError) as exc:
-            # rerun's file writer stops on a full disk or an I/O error ("shut down prematurely")
-            with contextlib.suppress(Exception):
-                self.rec.disconnect()
-            self._discard()
-            if self.path is None:
-                raise
-            reason = exc.strerror if isinstance(exc, OSError) else "the file writer failed"
-            raise OutputError(
-                f"cannot write: {reason} (disk full?)"
-                if not isinstance(exc, OSError)
-                else f"cannot write: {reason}",
-                path=self.path,
-            ) from None
+        except RuntimeError as exc:  # a viewer that cannot be reached: the file is still written
+            failed = exc
         except BaseException:
-            self._discard()
+            self._end()
             raise
+        stream = self._end()
+        if stream is not None and self.path is not None:
+            data = stream.read(flush=False) or b""
+            del stream  # rerun's buffer is drained: one copy of the recording at a time
+            with atomic_output(self.path, binary=True) as fh:
+                fh.write(data)
+        if failed is not None:
+            raise failed
 
-    def _discard(self) -> None:
-        if self._tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self._tmp.path)
-            self._tmp = None
+    def _end(self) -> Any:
+        """Disconnect (this ends the recording: the file's footer); return the file's stream."""
+        with contextlib.suppress(Exception):
+            self.rec.disconnect()
+        stream, self._stream = self._stream, None
+        return stream
 
     def __enter__(self) -> Sink:
         return self
@@ -179,11 +162,9 @@ class Sink:
         if exc_type is None:
             self.close()
             return
-        # the command failed: end the recording and leave no half-written file
+        # the command failed: end the recording and write no file
         self.closed = True
-        with contextlib.suppress(Exception):
-            self.rec.disconnect()
-        self._discard()
+        self._end()
 
 
 # ---------------------------------------------------------------------- viewers

@@ -169,6 +169,50 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_half_file(
     assert sorted(p.name for p in full_disk.iterdir()) == ["filler", target.name]
 
 
+@pytest.fixture(scope="module")
+def beliefs(src: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Beliefs fitted on ``src`` (for ``rank``)."""
+    folder = tmp_path_factory.mktemp("beliefs")
+    table, path = folder / "t.csv", folder / "b.json"
+    for argv in (
+        ["encode", "pca", str(src), "-o", str(table)],
+        ["fit", str(table), "--task", "texture", "-o", str(path)],
+    ):
+        res = CliRunner().invoke(cli, argv)
+        assert res.exit_code == 0, res.output
+    return path
+
+
+@pytest.mark.parametrize("name", ["rank", "info"])
+def test_an_rrd_onto_a_full_disk_fails_fast_with_one_line_and_leaves_no_file(
+    name: str, src: Path, beliefs: Path, full_disk: Path
+) -> None:
+    # each recording is ~200 kB, more than the ~150 kB left; rerun's own file writer used to
+    # hang here (4 of 7 tries, Ctrl-C ignored) or rename a cut file into place with exit 0
+    target = full_disk / "x.rrd"
+    argv = {"rank": ["rank", str(beliefs)], "info": ["info", str(src)]}[name]
+    for _ in range(3):
+        child = subprocess.Popen(
+            [sys.executable, "-m", "tacticli.cli.main", *argv, "--rrd", str(target)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            # click's deprecation notices (shown for __main__) are not the command's output
+            env={**os.environ, "PYTHONWARNINGS": "ignore::DeprecationWarning"},
+        )
+        try:
+            code = child.wait(60)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+            pytest.fail(f"{name} --rrd onto a full disk hung")
+        err = child.stderr.read()
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 5, err
+        assert lines == [f"error: {target}: cannot write: no space left on device"], err
+        assert sorted(p.name for p in full_disk.iterdir()) == ["filler"]
+
+
 def test_recover_that_recovers_nothing_leaves_the_output_alone(tmp_path: Path) -> None:
     junk = tmp_path / "cut.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\0" * 100)
