@@ -26,13 +26,16 @@ Columns (names are the on-disk format; a hand-written CSV only needs the require
 Fitted encoders travel with the table so new trials encode the same way: in Parquet as the
 key-value metadata ``tacticli.encoder`` (JSON), for CSV in a sidecar ``<name>.encoder.json``
 beside the file (``xu.features.csv`` -> ``xu.features.encoder.json``).
-``tacticli.feature_names`` (JSON: pair -> names of its columns) is stored the same way.
+``tacticli.feature_names`` (JSON: pair -> names of its columns) is stored the same way, and
+``tacticli.fingerprint``: a short hash of the encoder (:func:`encoding_fingerprint`), which
+``fit`` saves in the beliefs so that ``classify`` can refuse a table encoded another way.
 """
 
 from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import io
 import json
 import os
@@ -61,6 +64,7 @@ META_COLUMNS = (
 LABEL_PREFIX = "label:"
 ENCODER_KEY = "tacticli.encoder"
 NAMES_KEY = "tacticli.feature_names"
+FINGERPRINT_KEY = "tacticli.fingerprint"
 _FEATURE_RE = re.compile(r"^f(\d+)$")
 
 
@@ -268,6 +272,11 @@ class FeatureTable:
                 cols[f"{p}:{name}"] = v
         return pd.DataFrame(cols)
 
+    @functools.cached_property
+    def fingerprint(self) -> str | None:
+        """:func:`encoding_fingerprint` of the table's encoder; None without one (hand-written)."""
+        return encoding_fingerprint(self.encoder)
+
     def summary(self) -> dict[str, Any]:
         """Counts for a CLI summary."""
         return {
@@ -277,6 +286,71 @@ class FeatureTable:
             "tasks": self.tasks,
             "dims": {p: self.n_features(p) for p in self.pairs},
         }
+
+
+def encoding_fingerprint(encoder: Mapping[str, Any] | None) -> str | None:
+    """16 hex digits of the sha256 of the encoder's canonical JSON (kind, parameters, fitted
+    state, the source column names); None without an encoder. The feature names of each pair
+    follow from it; they are not hashed on their own because a table of new trials names only
+    the pairs it holds, a subset of the training table's."""
+    if not encoder:
+        return None
+    text = json.dumps(encoder, sort_keys=True, separators=(",", ":"), default=_plain)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar or array as the JSON value it is written as (so the hash survives a
+    write and read)."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def describe_encoder(encoder: Mapping[str, Any] | None) -> str:
+    """``pca(n_components=3; fit on 48 trials)``: kind and a short summary of the parameters."""
+    if not encoder:
+        return "no encoder"
+    params = dict(encoder.get("params") or {})
+    shown = ", ".join(f"{k}={v}" for k, v in sorted(params.items()) if v is not None)
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    n = len(encoder.get("fit_trial_ids") or ())
+    fitted = f"; fit on {n} trials" if n else ""
+    return f"{encoder.get('kind', '?')}({shown}{fitted})"
+
+
+def check_encoding(
+    table: FeatureTable, meta: Mapping[str, Any], beliefs_path: Any = None
+) -> str | None:
+    """Check that ``table`` was encoded as the beliefs' training table (``meta`` of the beliefs).
+
+    Raises InputError when the fingerprints differ; returns a one-line warning when the table
+    has none (hand-written); None when they agree or the beliefs predate fingerprints.
+    """
+    expected = meta.get("fingerprint")
+    if not expected:
+        return None
+    where = table.source or "the table"
+    if table.fingerprint is None:
+        return (
+            f"warning: {where} carries no encoding fingerprint (hand-written?); "
+            "its columns are taken to mean what the beliefs' training table's meant"
+        )
+    if table.fingerprint == expected:
+        return None
+    ours, theirs = describe_encoder(table.encoder), describe_encoder(meta.get("encoder"))
+    same = " (same kind and parameters, fitted on other trials)" if ours == theirs else ""
+    training = meta.get("source") or "TRAINING.features.parquet"
+    kind = (meta.get("encoder") or {}).get("kind", "<kind>")
+    raise InputError(
+        f"encoded with {ours} [{table.fingerprint}], but the beliefs"
+        f"{' ' + str(beliefs_path) if beliefs_path else ''} were fit on a table encoded with "
+        f"{theirs} [{expected}]{same}: the columns mean other things; "
+        f"re-encode with the training table's encoder: tacticli encode {kind} NEW.mcap "
+        f"--using {training} -o new.features.parquet",
+        path=table.source or None,
+    )
 
 
 def _str_array(values: Any, n: int, name: str, default: str | None = None) -> np.ndarray:
@@ -767,6 +841,8 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         meta = {NAMES_KEY: json.dumps(names)}
         if table.encoder is not None:
             meta[ENCODER_KEY] = json.dumps(table.encoder)
+        if table.fingerprint is not None:
+            meta[FINGERPRINT_KEY] = table.fingerprint
         schema = pa.schema(fields, metadata=meta)
         with atomic_output(p, binary=True) as fh:
             pq.write_table(pa.Table.from_arrays(arrays, schema=schema), fh)
@@ -785,6 +861,11 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
             )
         data = buf.getvalue().encode("utf-8")
         # the sidecar pins the CSV's row count: a cut CSV is refused on reading
-        side_doc = {"encoder": table.encoder, "feature_names": names, "rows": len(table.trial_id)}
+        side_doc = {
+            "encoder": table.encoder,
+            "feature_names": names,
+            "fingerprint": table.fingerprint,
+            "rows": len(table.trial_id),
+        }
         write_pair([(sidecar_path(p), json.dumps(side_doc, indent=1).encode()), (p, data)])
     return p

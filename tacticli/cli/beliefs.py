@@ -36,7 +36,7 @@ from tacticli.cli.encode import (
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
 from tacticli.explore import rank as rank_pairs
-from tacticli.features import FeatureTable, not_a_table_message
+from tacticli.features import FeatureTable, check_encoding, not_a_table_message
 
 
 def _table(path: str, filters: dict[str, Any]):
@@ -147,7 +147,13 @@ def fit(
     )
     durations = ft.durations(beliefs.pairs_.tolist())
     write_beliefs(
-        output, beliefs, task=task, source=str(table), durations_s=durations, encoder=ft.encoder
+        output,
+        beliefs,
+        task=task,
+        source=str(table),
+        durations_s=durations,
+        encoder=ft.encoder,
+        fingerprint=ft.fingerprint,
     )
     viz.log("fit", "tacticli.viz.beliefs:log_fit", ft, task, beliefs)
     counts = beliefs.counts_
@@ -357,6 +363,9 @@ def _classify_input(
     """A features table as it is, or MCAP trials encoded with the training table's encoder."""
     data = load_input(source, filters)
     if isinstance(data, FeatureTable) and using is None:
+        warning = check_encoding(data, meta, beliefs_file)
+        if warning:
+            click.echo(warning, err=True)
         return data
     if using is not None:
         encoder = saved_encoder(using)
@@ -378,4 +387,7 @@ def _classify_input(
             path=beliefs_file,
             field="meta.encoder",
         )
-    return encode_with(encoder, data, fit=False)
+    table = encode_with(encoder, data, fit=False)
+    if using is not None:  # the beliefs' own encoder agrees by construction
+        check_encoding(table, meta, beliefs_file)
+    return table

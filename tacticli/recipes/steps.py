@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.errors import RecipeError
-from tacticli.features import FeatureTable, read_table, write_table
+from tacticli.errors import InputError, RecipeError
+from tacticli.features import FeatureTable, check_encoding, read_table, write_table
 from tacticli.fileio import write_atomic
 from tacticli.recipes.spec import STEP_KINDS, Option, RunContext, Step, StepKind, step_kind
 from tacticli.records import Trial
@@ -62,6 +63,7 @@ class Beliefs:
     durations_s: dict[str, float]
     path: str | None = None
     encoder: dict[str, Any] | None = None  # the training table's, for classifying new trials
+    fingerprint: str | None = None  # the training table's encoding (tacticli.features)
 
     def summary(self) -> dict[str, Any]:
         b = self.beliefs
@@ -503,8 +505,9 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
             source=step.params.get("input"),
             durations_s=durations,
             encoder=table.encoder,
+            fingerprint=table.fingerprint,
         )
-    return Beliefs(beliefs, task, durations, _name(step), table.encoder)
+    return Beliefs(beliefs, task, durations, _name(step), table.encoder, table.fingerprint)
 
 
 step_kind(
@@ -534,7 +537,14 @@ def _beliefs_of(ctx: RunContext, step: Step, name: str) -> Beliefs:
 
         beliefs, meta = read_beliefs(value)
         durations = dict(meta.get("durations_s") or {})
-        return Beliefs(beliefs, str(meta.get("task")), durations, str(value), meta.get("encoder"))
+        return Beliefs(
+            beliefs,
+            str(meta.get("task")),
+            durations,
+            str(value),
+            meta.get("encoder"),
+            meta.get("fingerprint"),
+        )
     if not isinstance(value, Beliefs):
         raise RecipeError(f"{step.mark}: {step.id}.{name}: expected a fit step or beliefs file")
     return value
@@ -577,6 +587,13 @@ def _run_classify(ctx: RunContext, step: Step) -> Classification:
         value = Table(read_table(value))
     if isinstance(value, Table):
         table = value.table
+        meta = {"fingerprint": b.fingerprint, "encoder": b.encoder}
+        try:
+            warning = check_encoding(table, meta)
+        except InputError as exc:
+            raise RecipeError(f"{step.mark}: {step.id}: {exc}") from None
+        if warning:
+            print(f"{step.mark}: {step.id}: {warning}", file=sys.stderr)
     else:  # new trials: encode them as the training table was
         trials = _trials_of(ctx, step)
         if not b.encoder:
