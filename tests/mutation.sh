@@ -10,7 +10,7 @@
 set -euo pipefail
 
 declare -A TESTS=(
-  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py"
+  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_serial.py"
   [tacticli/recipes/cache.py]="tests/recipes/test_cache.py tests/recipes/test_recipes.py"
   [tacticli/explore.py]="tests/test_explore.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py"
