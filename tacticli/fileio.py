@@ -95,14 +95,27 @@ def write_atomic(
     Any error, Ctrl-C included, removes the temporary file and leaves ``path`` as it was;
     an ``OSError`` reaches the caller, which knows what to call the file in its message.
     """
-    tmp = TempFile(path)
-    fh = _open(tmp, binary, newline)
+    tmp, fh = _create(path, binary, newline)
     try:
         write(fh)
         tmp.commit(fh)
     except BaseException:
         tmp.discard(fh)
         raise
+
+
+def _create(
+    path: str | os.PathLike[str], binary: bool, newline: str | None
+) -> tuple[TempFile, IO[Any]]:
+    """A temporary file beside ``path`` and its handle, made with Ctrl-C held back: a Ctrl-C
+    just after the file appeared would otherwise leave it behind with nobody to remove it."""
+    with _interrupts_held(raise_after=False) as held:
+        tmp = TempFile(path)
+        fh = _open(tmp, binary, newline)
+    if held:
+        tmp.discard(fh)
+        raise KeyboardInterrupt
+    return tmp, fh
 
 
 @contextlib.contextmanager
@@ -117,10 +130,9 @@ def atomic_output(
     ``OSError`` (disk full, no permission, no such folder) becomes a one-line
     :class:`OutputError` naming ``p``."""
     try:
-        tmp = TempFile(path)
+        tmp, fh = _create(path, binary, newline)
     except OSError as exc:
         raise output_error(exc, path, what) from None
-    fh = _open(tmp, binary, newline)
     try:
         yield fh
         tmp.commit(fh)
@@ -141,8 +153,9 @@ def write_pair(files: list[tuple[str | os.PathLike[str], bytes]]) -> None:
     try:
         for path, data in files:
             current = path
-            tmp = TempFile(path)
-            temps.append(tmp)
+            with _interrupts_held():  # the file is in ``temps`` (removed below) before Ctrl-C
+                tmp = TempFile(path)
+                temps.append(tmp)
             view = memoryview(data)
             while view:
                 view = view[os.write(tmp.fd, view) :]
@@ -160,21 +173,22 @@ def write_pair(files: list[tuple[str | os.PathLike[str], bytes]]) -> None:
 
 
 @contextlib.contextmanager
-def _interrupts_held() -> Iterator[None]:
-    """Ctrl-C during the block is raised after it (main thread only; elsewhere a no-op)."""
+def _interrupts_held(*, raise_after: bool = True) -> Iterator[list[int]]:
+    """Ctrl-C during the block is raised after it (main thread only; elsewhere a no-op).
+    With ``raise_after=False`` it is only noted in the yielded list, for the caller to raise."""
     import signal
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
     got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
     previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
     try:
-        yield
+        yield got
     finally:
         signal.signal(signal.SIGINT, previous)
-    if got:
+    if got and raise_after:
         raise KeyboardInterrupt
 
 

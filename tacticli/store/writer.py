@@ -21,7 +21,7 @@ from mcap.writer import CompressionType, Writer
 
 from tacticli import __version__
 from tacticli.errors import InputError, OutputError, StoreError
-from tacticli.fileio import TempFile, check_output, output_error
+from tacticli.fileio import TempFile, _interrupts_held, check_output, output_error
 from tacticli.records import BIOTAC_CHANNELS, Stream, Trial, dumps
 from tacticli.store import bulk, schemas
 
@@ -103,19 +103,24 @@ class SessionWriter:
             raise ValueError(f"on_error must be 'finish' or 'discard', not {on_error!r}")
         self.path = check_output(path)
         self.on_error = on_error
+        self._closed = True
+        tmp: TempFile | None = None
         try:
-            self._tmp = TempFile(self.path, suffix=".partial")
-        except OSError as exc:
-            raise output_error(exc, self.path) from None
-        self.partial_path = Path(self._tmp.path)
-        self._fh = _Output(self._tmp, self.path)
-        self._closed = False
-        try:
+            # Ctrl-C held back until the partial file is owned (a Ctrl-C just after it is
+            # made would leave it behind with nobody to remove it); raised below, not lost
+            with _interrupts_held():
+                try:
+                    tmp = self._tmp = TempFile(self.path, suffix=".partial")
+                except OSError as exc:
+                    raise output_error(exc, self.path) from None
+                self.partial_path = Path(tmp.path)
+                self._fh = _Output(tmp, self.path)
             self._start(metadata, chunk_size)
         except BaseException:
-            self._closed = True
-            self._tmp.discard(self._fh.raw)
+            if tmp is not None:
+                tmp.discard(self._fh.raw if hasattr(self, "_fh") else None)
             raise
+        self._closed = False
 
     def _start(self, metadata: Mapping[str, Any] | None, chunk_size: int) -> None:
         self._mcap = Writer(

@@ -2,11 +2,13 @@
 complete, never anything else; a full disk is a one-line error naming the file, nothing left.
 
 Kills wait on a condition (the child has used a drawn share of the CPU time a clean run
-took), never a fixed sleep. Disk-full cases run on a 2 MB tmpfs (needs root and mount).
+took, or a file appears or changes in its output folder), never a fixed sleep. Disk-full
+cases run on a 2 MB tmpfs (needs root and mount).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import resource
@@ -16,9 +18,11 @@ import sys
 import time
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
+from tacticli.beliefs import read_beliefs
 from tacticli.cli.main import cli
 from tacticli.features import read_table
 from tacticli.store import validate
@@ -38,7 +42,24 @@ def src(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _commands(src: Path, datasets: Path, out: Path) -> dict[str, tuple[list[str], str]]:
+@pytest.fixture(scope="module")
+def table(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small simulated feature table with 3 trials per object and pair (for fit, replay)."""
+    folder = tmp_path_factory.mktemp("table")
+    session, path = folder / "s.mcap", folder / "t.csv"
+    for argv in (
+        ["acquire", "sim", "cyskin", "-o", str(session), "--repeats", "3",
+         "--morphologies", "0mm", "--Ax=-2.5,0,2.5", "--Ay", "0", "--objects", "scimeca2020"],
+        ["encode", "pca", str(session), "-o", str(path)],
+    ):  # fmt: skip
+        res = CliRunner().invoke(cli, argv)
+        assert res.exit_code == 0, res.output
+    return path
+
+
+def _commands(
+    src: Path, datasets: Path, out: Path, table: Path | None = None
+) -> dict[str, tuple[list[str], str]]:
     """name -> (argv, what the output is)."""
     return {
         "acquire sim": (
@@ -61,7 +82,29 @@ def _commands(src: Path, datasets: Path, out: Path) -> dict[str, tuple[list[str]
         ),
         "recover": (["recover", str(src), "-o", str(out / "o.mcap")], "mcap"),
         "encode": (["encode", "pca", str(src), "-o", str(out / "o.csv")], "csv"),
+        "fit": (["fit", str(table), "--task", "texture", "-o", str(out / "o.json")], "beliefs"),
+        "replay coopt": (
+            [
+                "replay",
+                "coopt",
+                str(table),
+                "--task",
+                "texture",
+                "--runs",
+                "3",
+                "-o",
+                str(out / "o.json"),
+            ],
+            "replay",
+        ),
     }
+
+
+def _outputs(target: Path, kind: str) -> list[Path]:
+    """The files a command writes, the one written last first (a replay's JSON names its table)."""
+    if kind == "replay":
+        return [target, target.with_name(f"{target.stem}.iterations.parquet")]
+    return [target]
 
 
 def _target(argv: list[str]) -> Path:
@@ -72,6 +115,15 @@ def _complete(path: Path, kind: str) -> bool:
     if kind == "mcap":
         [rep] = validate(path)
         return rep.intact and rep.trials_ok > 0
+    if kind == "beliefs":
+        return len(read_beliefs(path)[0].pairs_) > 0
+    if kind == "replay":
+        if path.suffix == ".json":
+            try:
+                return bool(json.loads(path.read_text())["table"])
+            except (ValueError, KeyError):
+                return False
+        return pq.read_table(path).num_rows > 0
     return len(read_table(path).trial_id) > 0
 
 
@@ -79,6 +131,13 @@ def _cpu_s(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as fh:
         fields = fh.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _unchanged(folder: Path, seen: dict[str, int]) -> bool:
+    try:
+        return {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == seen
+    except FileNotFoundError:  # a temporary file renamed while we looked: a change
+        return False
 
 
 def _run(argv: list[str]) -> subprocess.Popen:
@@ -91,34 +150,50 @@ def _run(argv: list[str]) -> subprocess.Popen:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc to time kills")
-@pytest.mark.parametrize("name", ["acquire sim", "import phac", "recover", "encode"])
+@pytest.mark.parametrize(
+    "name", ["acquire sim", "import phac", "recover", "encode", "fit", "replay coopt"]
+)
 def test_a_kill_at_any_moment_leaves_the_previous_output_or_the_new_one(
-    name: str, src: Path, datasets: Path, tmp_path: Path
+    name: str, src: Path, datasets: Path, table: Path, tmp_path: Path
 ) -> None:
-    argv, kind = _commands(src, datasets, tmp_path)[name]
+    argv, kind = _commands(src, datasets, tmp_path, table)[name]
     target = _target(argv)
+    files = _outputs(target, kind)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     first = _run(argv)
     assert first.wait(120) == 0, first.stderr.read()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     clean_cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
-    previous = target.read_bytes()
+    previous = [f.read_bytes() for f in files]
     rng = random.Random(f"{name}-kills")
-    for sig in (signal.SIGINT, signal.SIGKILL, signal.SIGINT, signal.SIGKILL):
+    kills = [(signal.SIGINT, "cpu"), (signal.SIGKILL, "cpu")] * 2
+    kills += [(signal.SIGINT, "file"), (signal.SIGKILL, "file")]
+    for attempt, (sig, when) in enumerate(kills):
         share = rng.uniform(0.2, 1.0)
-        child = _run(argv)
+        seen = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+        # a replay on another seed: its new results differ from the previous ones, so a
+        # results file of one run beside the table of another would show
+        child = _run([*argv, "--seed", str(attempt + 1)] if kind == "replay" else argv)
         deadline = time.monotonic() + 120
-        while child.poll() is None and _cpu_s(child.pid) < share * clean_cpu:
+        # "cpu": once the child has used a drawn share of a clean run's CPU time; "file": as
+        # soon as it starts writing (a file appears or changes in the output folder)
+        while child.poll() is None and (
+            _cpu_s(child.pid) < share * clean_cpu if when == "cpu" else _unchanged(tmp_path, seen)
+        ):
             assert time.monotonic() < deadline, "child made no progress"
-            time.sleep(0.005)  # polling interval of the condition, not a wait for the child
+            time.sleep(0.001)  # polling interval of the condition, not a wait for the child
         if child.poll() is None:
             child.send_signal(sig)
         code = child.wait(60)
         err = child.stderr.read()
         assert "Traceback" not in err, err
-        now = target.read_bytes()
+        now = [f.read_bytes() for f in files]
         # the previous file, byte for byte, or a complete new one: never a part
-        assert now == previous or _complete(target, kind), (sig, share, code)
+        for f, old, new in zip(files, previous, now, strict=True):
+            assert new == old or _complete(f, kind), (f.name, sig, share, code)
+        # the file written last is new only if the others are new too
+        if now[0] != previous[0]:
+            assert all(n != o for n, o in zip(now, previous, strict=True)), (sig, share, code)
         left = [p.name for p in tmp_path.iterdir() if p.name.endswith((".tmp", ".partial"))]
         if sig == signal.SIGINT or code == 0:
             assert not left, left  # Ctrl-C cleans up after itself
