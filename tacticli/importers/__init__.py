@@ -11,6 +11,7 @@ session metadata records the source dataset, the importer and the number of file
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -142,9 +143,42 @@ class Timer:
         self.seconds = time.perf_counter() - self.t0
 
 
-def source_str(path: str | os.PathLike[str]) -> str:
-    """How a source file is recorded in ``Trial.source``: its absolute path."""
-    return str(Path(path).resolve())
+def source_str(
+    path: str | os.PathLike[str], root: str | os.PathLike[str], *, digest: bool = True
+) -> str:
+    """How a source file is recorded in ``Trial.source``: ``<path relative to root>#sha256:<16
+    hex>``, the hash of the file's bytes (of a folder's files, names and bytes, for a folder
+    such as a rosbag2 bag), never an absolute path (files get shared). ``root`` is the import
+    root the user named: the folder given, a glob's fixed prefix, or a single file's folder.
+    ``digest=False`` leaves the hash out (a whole dataset folder in the session metadata)."""
+    p, r = Path(path).resolve(), Path(root).resolve()
+    rel = Path(os.path.relpath(p, r)).as_posix() if p != r else p.name
+    return f"{rel}#sha256:{content_hash(p)}" if digest else rel
+
+
+def content_hash(path: str | os.PathLike[str]) -> str:
+    """First 16 hex digits of the sha256 of a file's bytes (streamed), or of a folder's files
+    (relative names and bytes, sorted by name)."""
+    p = Path(path)
+    h = hashlib.sha256()
+    files = [p] if p.is_file() else sorted(f for f in p.rglob("*") if f.is_file())
+    for f in files:
+        if f != p:
+            h.update(f.relative_to(p).as_posix().encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()[:16]
+
+
+def source_pattern(pattern: str, root: str | os.PathLike[str]) -> str:
+    """A glob as the session metadata records it: from its root's own name on, not absolute."""
+    r = Path(root)
+    try:
+        rest = Path(pattern).relative_to(r)
+    except ValueError:
+        return pattern if not Path(pattern).is_absolute() else Path(pattern).name
+    return (Path(r.resolve().name) / rest).as_posix()
 
 
 __all__ = [
@@ -152,6 +186,8 @@ __all__ = [
     "Progress",
     "SessionSummary",
     "Timer",
+    "content_hash",
+    "source_pattern",
     "source_str",
     "with_progress",
     "write_counted",

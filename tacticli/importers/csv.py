@@ -55,6 +55,7 @@ from tacticli.importers import (
     ImportSummary,
     Progress,
     Timer,
+    source_pattern,
     source_str,
     with_progress,
     write_counted,
@@ -634,7 +635,7 @@ def read_csv_trials(
             labels=dict(sorted(trial_labels.items())),
             start_ns=start,
             streams=streams,
-            source=source_str(path),
+            source=source_str(path, root),
         )
         prev_end = trial.end_ns
         yield trial
@@ -649,13 +650,13 @@ def import_csv(
     **options: Any,
 ) -> ImportSummary:
     """Import per-trial CSV files into one MCAP file (options as in ``read_csv_trials``)."""
-    files, _root = csv_files(pattern)
+    files, root = csv_files(pattern)
     out = Path(out)
     summary = ImportSummary(importer="csv", source=pattern, files_read=len(files))
     meta = {
         "sensor": sensor,
         "source_dataset": "csv",
-        "source": pattern,
+        "source": source_pattern(pattern, root),
         "importer": "tacticli.importers.csv",
         "file_count": len(files),
         "labels_pattern": options.get("labels") or "",

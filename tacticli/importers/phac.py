@@ -165,7 +165,9 @@ def mat_files(src: str | os.PathLike[str]) -> list[Path]:
     return files
 
 
-def read_trial(path: Path, start_ns: int, session: str) -> Trial:
+def read_trial(
+    path: Path, start_ns: int, session: str, root: str | os.PathLike[str] | None = None
+) -> Trial:
     info = parse_name(path)
     rel = read_mat(path)
     streams = {k: Stream(t_ns=start_ns + s.t_ns, fields=s.fields) for k, s in rel.items()}
@@ -187,7 +189,7 @@ def read_trial(path: Path, start_ns: int, session: str) -> Trial:
         labels=labels,
         start_ns=start_ns,
         streams=streams,
-        source=source_str(path),
+        source=source_str(path, root or Path(path).parent),
     )
 
 
@@ -197,9 +199,10 @@ def read_phac(
     """Trials of a PHAC-2 folder (or one file), by file name; placed back to back in time."""
     files = mat_files(src) if files is None else files
     sess = session or (Path(src).name if Path(src).is_dir() else Path(src).parent.name)
+    root = Path(src) if Path(src).is_dir() else Path(src).parent
     start = 0
     for f in files:
-        t = read_trial(f, start, sess)
+        t = read_trial(f, start, sess, root)
         yield t
         start = t.end_ns + FRAME_PERIOD_NS + TRIAL_GAP_NS
 
@@ -221,7 +224,7 @@ def import_phac(
         "sensor": SENSOR,
         "source_dataset": DATASET,
         "source_url": SOURCE_URL,
-        "source": source_str(src),
+        "source": source_str(src, src, digest=False),
         "importer": "tacticli.importers.phac",
         "file_count": len(files),
         "rates_hz": {f"biotac/{f}": BIOTAC_FRAME_HZ for f in FINGERS}

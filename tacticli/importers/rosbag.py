@@ -555,7 +555,7 @@ def read_rosbag(
             labels={"object": obj, **labels},
             start_ns=start,
             streams=parts,
-            source=source_str(path),
+            source=source_str(path, Path(path).parent),
         )
     if report is not None:
         report.dropped_frames += sum(len(s) for s in streams.values()) - kept
@@ -584,7 +584,7 @@ def import_rosbag(
 
     meta = {
         "importer": "tacticli.importers.rosbag",
-        "source": ",".join(source_str(p) for p in paths),
+        "source": ",".join(source_str(p, p.parent, digest=False) for p in paths),
         "file_count": len(paths),
         "timing": "log times are the bags' own receive times (wall clock)",
     }

@@ -292,12 +292,15 @@ def touches(exp: Experiment) -> list[tuple[str, int, int]]:
 
 
 def read_experiment(
-    exp: Experiment, order: Sequence[tuple[str, int, int]] | None = None
+    exp: Experiment,
+    order: Sequence[tuple[str, int, int]] | None = None,
+    root: str | os.PathLike[str] | None = None,
 ) -> Iterator[Trial]:
-    """Trials of one experiment in recording order; start_ns = recording index x 14 s."""
+    """Trials of one experiment in recording order; start_ns = recording index x 14 s.
+    Sources are recorded relative to ``root`` (default: the experiment's folder)."""
     steps = np.arange(exp.frame_shape[0], dtype=np.int64) * FRAME_PERIOD_NS
     label_cache: dict[str, dict[str, str]] = {}
-    base = source_str(exp.folder)
+    root = exp.folder if root is None else root
     for k, (obj, aid, sample) in enumerate(touches(exp) if order is None else order):
         path = exp.file(obj, aid, sample)
         frames = read_touch(path, exp.frame_shape)
@@ -315,14 +318,14 @@ def read_experiment(
             labels=labels,
             start_ns=start,
             streams={STREAM: Stream(t_ns=start + steps, fields={"taxels": frames})},
-            source=os.path.join(base, path.name),
+            source=source_str(path, root),
         )
 
 
 def read_scimeca(src: str | os.PathLike[str]) -> Iterator[Trial]:
     """Every trial of an experiment folder, or of each experiment under a parent folder."""
     for folder in experiment_folders(src):
-        yield from read_experiment(load_experiment(folder))
+        yield from read_experiment(load_experiment(folder), root=src)
 
 
 def recording_index(trial: Trial) -> int:
@@ -336,7 +339,7 @@ def _metadata(src: Path, exps: Iterable[Experiment], n_files: int) -> dict[str, 
         "sensor": SENSOR,
         "source_dataset": DATASET,
         "source_url": SOURCE_URL,
-        "source": source_str(src),
+        "source": source_str(src, src, digest=False),
         "importer": "tacticli.importers.scimeca",
         "file_count": n_files,
         "sessions": [e.session for e in exps],
@@ -368,7 +371,7 @@ def import_scimeca(
 
     def trials() -> Iterator[Trial]:
         for e, order in plans:
-            yield from read_experiment(e, order)
+            yield from read_experiment(e, order, root=src)
 
     with Timer() as timer, with_progress(trials(), progress, total, "scimeca") as bar:
         if single:

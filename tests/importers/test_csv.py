@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -80,7 +81,8 @@ def test_recognised_biotac_columns_round_trip_exactly(tmp_path, run):
         assert t.object == t.trial_id.split("/")[0]
         assert t.labels == {"object": t.object}
         assert t.movement.id == "slide" and t.movement.kind == "slide"
-        assert t.source == str(path.resolve())
+        rel = path.relative_to(tmp_path / "logs").as_posix()
+        assert t.source == f"{rel}#sha256:{hashlib.sha256(path.read_bytes()).hexdigest()[:16]}"
     starts = [t.start_ns for t in trials]
     assert all(b > a.end_ns for a, b in zip(trials, starts[1:], strict=False))
     with open(out, "rb") as f:
@@ -247,3 +249,34 @@ def test_label_patterns_and_column_specs():
     }
     with pytest.raises(InputError, match="expected field=column-glob"):
         parse_columns("electrodes")
+
+
+def test_no_absolute_path_is_recorded(tmp_path, run):
+    """Issue 17: sources are relative to the import root plus a content hash; nothing in the
+    file (trial headers, session metadata) names the importer's folders."""
+    from mcap.reader import make_reader
+
+    rng = np.random.default_rng(2)
+    path = tmp_path / "logs" / "wood" / "wood_01_bio.csv"
+    write_csv(path, biotac_columns(rng, 20, "e"))
+    out = tmp_path / "one.mcap"
+    r = run(
+        "import", "csv", str(tmp_path / "logs" / "*" / "*_bio.csv"), "--sensor", "biotac",
+        "--object", "wood", "--movement", "slide", "-o", out,
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    (t,) = read_trials(out)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    assert t.source == f"wood/wood_01_bio.csv#sha256:{digest}"
+    forbidden = [str(p).encode() for p in (tmp_path, tmp_path.resolve(), Path.home())]
+    seen = 0
+    with open(out, "rb") as fh:
+        reader = make_reader(fh)
+        for meta in reader.iter_metadata():
+            text = json.dumps(meta.metadata).encode()
+            assert not any(f in text for f in forbidden), text
+            seen += "source" in text.decode()
+        for _schema, channel, message in reader.iter_messages():
+            assert not any(f in message.data for f in forbidden), channel.topic
+            assert not any(f in json.dumps(channel.metadata).encode() for f in forbidden)
+    assert seen

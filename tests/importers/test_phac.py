@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import hashlib
 import json
 from collections import Counter
 from pathlib import Path
@@ -72,7 +73,8 @@ def test_values_round_trip_bit_exactly(trials, mats, datasets):
         d = t.streams["robot/displacement"]
         assert d["disp_m"].tobytes() == np.ascontiguousarray(m["JPos"].T).tobytes()
         assert d["effort"].tobytes() == np.ascontiguousarray(m["JEff"].T).tobytes()
-        assert Path(t.source) == (datasets / "phac2-hold" / f"{t.trial_id}_HOLD.mat").resolve()
+        f = datasets / "phac2-hold" / f"{t.trial_id}_HOLD.mat"
+        assert t.source == f"{f.name}#sha256:{hashlib.sha256(f.read_bytes()).hexdigest()[:16]}"
 
 
 def test_labels_and_compliance(trials):

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import hashlib
 import json
 from collections import Counter
 from pathlib import Path
@@ -70,7 +71,10 @@ def test_every_taxel_round_trips_bit_exactly(datasets, exp1_trials, exp1_raw):
         taxels = t.streams["cyskin/0"]["taxels"]
         assert taxels.dtype == np.int32 and raw.dtype == np.int32
         assert np.array_equal(taxels, raw.reshape(4, 7))
-        assert Path(t.source) == (folder / (t.trial_id.split("/", 1)[1] + ".h5")).resolve()
+        f = folder / (t.trial_id.split("/", 1)[1] + ".h5")
+        name, digest = t.source.split("#sha256:")
+        assert Path(name).name == f.name and not Path(name).is_absolute()
+        assert digest == hashlib.sha256(f.read_bytes()).hexdigest()[:16]
     assert len(exp1_raw) == len(exp1_trials)
 
 
