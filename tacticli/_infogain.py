@@ -276,7 +276,13 @@ def information_gain(
         if cand.size:
             offdiag = ~np.eye(d, dtype=bool)
             diag[cand] = ~np.any(linv[cand][:, :, offdiag] != 0.0, axis=(1, 2))
-    kinds = (("shared", shared), ("diag", diag), ("full", ~shared & ~diag))
+    # Gaussian and Student-t pairs apart: `fit --covariance auto` chooses the density per pair
+    # (a kind group of both drew χ² scales with ν = inf for the Gaussian ones: NaN)
+    kinds = [("shared", shared)] + [
+        (kind, sel & dens)
+        for kind, sel in (("diag", diag), ("full", ~shared & ~diag))
+        for dens in (gaussian, ~gaussian)
+    ]
     for kind, sel in kinds:
         idx = np.flatnonzero(sel)
         if idx.size == 0:
@@ -284,7 +290,7 @@ def information_gain(
         ix = slice(None) if idx.size == P else idx  # views in the common one-kind case
         m, li, ld, nu = means[ix], linv[ix], logdet[ix], dof[ix]
         r = min(d, Kk - 1) if kind == "shared" else d
-        is_gauss = bool(gaussian[idx].all())  # the density is one per beliefs
+        is_gauss = bool(gaussian[idx].all())  # one density per group (above)
         quad = _wants_quadrature(method, r, is_gauss, n_samples)
         coords = shared_coordinates(m, li[:, 0]) if kind == "shared" else None
         if quad:
