@@ -231,3 +231,14 @@ def test_electrodes_are_checked_when_the_recipe_loads(tmp_path: Path) -> None:
     # unquoted in a flow mapping the comma splits it: a clean error, not a YAML traceback
     msg = problems(tmp_path, head + step.format("E7,E8"))
     assert "steps[1].encode.E8: unknown option" in msg
+
+
+def test_classify_step_refuses_a_table_encoded_on_its_own(tmp_path: Path) -> None:
+    """Issue 17: a PCA fitted on the new trials alone means other coordinates: refused."""
+    text = CLASSIFY.replace("repeats: 3", "repeats: 2").replace(
+        "  - classify:\n      beliefs: fit\n      input: day2\n",
+        "  - encode:\n      id: alone\n      method: pca\n      input: day2\n"
+        "  - classify:\n      beliefs: fit\n      input: alone\n",
+    )
+    with pytest.raises(RecipeError, match=r"encoded with pca\(.*--using"):
+        run_recipe(load_recipe(write(tmp_path, text.format(out=tmp_path / "out"))), echo=print)
