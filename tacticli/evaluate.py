@@ -28,8 +28,9 @@ K-fold over trials (:func:`kfold_accuracy`; DESIGN §6 "One session"), for the t
 2. Fold f: beliefs (and, with trials, a clone of the encoder) are fitted on the other folds'
    trials and give every trial of fold f its posterior (uniform prior) and claim (the arg-max).
 3. A pair's accuracy is the mean over folds; its calibration pools the K folds' posteriors: the
-   wrong-claim rate of the claims at max posterior >= ``threshold`` with its 95 % Wilson interval,
-   the expected calibration error and the Brier score (:mod:`tacticli.replay.statistics`).
+   wrong-claim rate of the claims at max posterior >= ``threshold`` with its 95 %
+   Clopper-Pearson interval, the expected calibration error and the Brier score
+   (:mod:`tacticli.replay.statistics`).
    For a task other than ``object`` every object is in training and test folds alike: this
    measures recognising new trials of known objects, not generalising to new objects.
 """

@@ -14,7 +14,7 @@ from tacticli.beliefs import PairBeliefs
 from tacticli.cli.main import cli
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable, write_table
-from tacticli.replay import claim_calibration, replay_identify_folds, wilson_interval
+from tacticli.replay import claim_calibration, replay_identify_folds
 from tacticli.replay.folds import TEST, TRAIN, assign_folds, fold_data, pooled_identify
 
 
@@ -90,12 +90,18 @@ def test_separable_objects_are_identified_and_noise_is_not():
     assert noise.summary[0]["accuracy"] < 0.6  # chance is 0.25
 
 
-@pytest.mark.parametrize(("k", "n"), [(0, 10), (3, 40), (40, 40), (7, 200), (1, 3)])
-def test_wilson_interval_matches_scipy(k, n):
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    p, lo, hi = wilson_interval(k, n)
-    assert p == k / n and lo == pytest.approx(ci.low, abs=1e-12)
-    assert hi == pytest.approx(ci.high, abs=1e-12)
+@pytest.mark.parametrize(("k", "n"), [(0, 50), (3, 40), (17, 17), (5, 600)])
+def test_wrong_claim_interval_is_exact_clopper_pearson(k, n):
+    """One interval everywhere: claim_calibration's is beliefs.calibration's (exact)."""
+    P = np.zeros((n, 2))
+    P[:, 0] = 0.99
+    P[:, 1] = 0.01
+    y = np.array([1] * k + [0] * (n - k))  # k wrong claims of n
+    cal = claim_calibration(P, y, threshold=0.98)
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    assert (cal["claims"], cal["wrong_claims"]) == (n, k)
+    assert cal["wrong_claim_lo"] == pytest.approx(ci.low, abs=1e-12)
+    assert cal["wrong_claim_hi"] == pytest.approx(ci.high, abs=1e-12)
 
 
 def test_calibration_metrics_by_brute_force():

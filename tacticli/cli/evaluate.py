@@ -120,7 +120,8 @@ def evaluate(
 
     Every combination of held-out objects (one per class) is evaluated and averaged. The task
     object (identification) and --folds K use stratified k-fold over trials instead, and report
-    calibration: the wrong-claim rate at --threshold with its 95% Wilson interval, ECE, Brier.
+    calibration: the wrong-claim rate at --threshold with its 95% Clopper-Pearson interval,
+    ECE, Brier.
 
     \b
     tacticli evaluate scimeca.features.parquet --task texture

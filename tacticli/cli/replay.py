@@ -640,7 +640,8 @@ def identify(
         else f"validation on session {test_session}"
     )
     click.echo(
-        f"{where}; intervals: 95% percentile bootstrap over runs, Wilson for the wrong-claim rate"
+        f"{where}; intervals: 95% percentile bootstrap over runs, Clopper-Pearson for the "
+        "wrong-claim rate"
     )
     for p in written:
         click.echo(f"wrote {p}")

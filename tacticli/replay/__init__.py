@@ -51,7 +51,6 @@ from tacticli.replay.statistics import (
     claim_calibration,
     mean_interval,
     ratio_interval,
-    wilson_interval,
 )
 
 __all__ = [
@@ -84,5 +83,4 @@ __all__ = [
     "spawn_seeds",
     "summarize_coopt",
     "summarize_identify",
-    "wilson_interval",
 ]

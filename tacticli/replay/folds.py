@@ -20,7 +20,7 @@ Protocol, ``K`` folds:
 - Every fold runs every policy over the same ``n_seeds`` seeds (run ``i`` of every fold and policy
   uses child ``i`` of ``SeedSequence(seed)``). The summary pools the K x ``n_seeds`` runs of a
   policy: accuracy, movements and seconds as means over runs with 95 % bootstrap intervals; the
-  confusion matrix and the calibration (wrong-claim rate at the threshold with its Wilson
+  confusion matrix and the calibration (wrong-claim rate at the threshold with its Clopper-Pearson
   interval, ECE, Brier score) over all presentations.
 
 Encoding. With a features table the encoding is fixed: BioTac features learn nothing from the

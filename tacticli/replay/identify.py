@@ -590,7 +590,7 @@ def summarize_identify(
     """Rows per (policy, arm) on the validation phase: per-seed metrics averaged, 95 % intervals,
     and, pooled over seeds, the confusion matrix and the calibration of the final posteriors
     (:func:`tacticli.replay.statistics.claim_calibration`: the wrong-claim rate at the
-    threshold with its Wilson interval, ECE, Brier score)."""
+    threshold with its exact (Clopper-Pearson) interval, ECE, Brier score)."""
     rows = []
     for pol in policies:
         rs = [r for r in runs if r.policy == pol]

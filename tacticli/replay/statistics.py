@@ -2,7 +2,8 @@
 
 Intervals: 95 % percentile bootstrap of the mean over seeds (``scipy.stats.bootstrap``, 9999
 resamples, fixed seed); ratios of means use the paired bootstrap over seeds. Proportions (the
-wrong-claim rate at the threshold): the 95 % Wilson score interval.
+wrong-claim rate at the threshold): the 95 % exact (Clopper-Pearson) interval, as everywhere
+in tacticli (tacticli.beliefs.calibration).
 
 Calibration (DESIGN §5): of the claims at max posterior >= τ, the share that were wrong (a
 calibrated model keeps it at or below 1 - τ); the expected calibration error over 10 bins of the
@@ -72,27 +73,21 @@ def ratio_interval(
 
 
 # ---------------------------------------------------------------------------------- calibration
-def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float, float]:
-    """(k/n, low, high): Wilson score interval of a binomial proportion (NaN if n = 0)."""
-    if n <= 0:
-        return float("nan"), float("nan"), float("nan")
-    z = float(stats.norm.ppf(0.5 + confidence / 2))
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return float(p), float(max(0.0, mid - half)), float(min(1.0, mid + half))
-
-
 def claim_calibration(
     posteriors: Any, truth: Any, threshold: float = 0.98, bins: int = 10, claimed: Any = None
 ) -> dict[str, Any]:
     """Calibration of final posteriors (N, K) against true class indices (N,): the claims at
     max posterior >= ``threshold``, how many were wrong and the wrong-claim rate with its 95 %
-    Wilson interval; the expected calibration error (max posterior in ``bins`` equal-width bins,
+    Clopper-Pearson interval; the expected calibration error (max posterior in ``bins`` bins,
     |accuracy - confidence| weighted by the bin's share); the Brier score (mean squared error of
     the posterior vector against the one-hot truth). ``claimed`` (N,) overrides which rows are
     claims (an identification claims when it stops at the threshold)."""
+    from tacticli.beliefs.calibration import (
+        brier_score,
+        expected_calibration_error,
+        wrong_claim_rate,
+    )
+
     P = np.asarray(posteriors, dtype=float)
     y = np.asarray(truth, dtype=int)
     n = len(y)
@@ -102,24 +97,18 @@ def claim_calibration(
                 "wrong_claim_hi": nan, "ece": nan, "brier": nan}  # fmt: skip
     conf = P.max(axis=1)
     correct = P.argmax(axis=1) == y
-    claimed = conf >= threshold if claimed is None else np.asarray(claimed, dtype=bool)
-    wrong = int(np.sum(claimed & ~correct))
-    rate, lo, hi = wilson_interval(wrong, int(claimed.sum()))
-    edges = np.linspace(0.0, 1.0, bins + 1)
-    which = np.clip(np.digitize(conf, edges[1:-1], right=True), 0, bins - 1)
-    ece = 0.0
-    for b in range(bins):
-        m = which == b
-        if m.any():
-            ece += m.mean() * abs(correct[m].mean() - conf[m].mean())
-    onehot = np.zeros_like(P)
-    onehot[np.arange(n), y] = 1.0
+    if claimed is not None:  # an identification claims when it stops at the threshold
+        conf_claim = np.where(np.asarray(claimed, dtype=bool), 1.0, 0.0)
+        w = wrong_claim_rate(conf_claim, correct, threshold=0.5)
+    else:
+        w = wrong_claim_rate(conf, correct, threshold=threshold)
+    nan = float("nan")
     return {
-        "claims": int(claimed.sum()),
-        "wrong_claims": wrong,
-        "wrong_claim_rate": rate,
-        "wrong_claim_lo": lo,
-        "wrong_claim_hi": hi,
-        "ece": float(ece),
-        "brier": float(np.mean(np.sum((P - onehot) ** 2, axis=1))),
+        "claims": w["claims"],
+        "wrong_claims": w["wrong"],
+        "wrong_claim_rate": nan if w["rate"] is None else w["rate"],
+        "wrong_claim_lo": nan if w["ci_low"] is None else w["ci_low"],
+        "wrong_claim_hi": nan if w["ci_high"] is None else w["ci_high"],
+        "ece": expected_calibration_error(conf, correct, bins),
+        "brier": brier_score(P, y),
     }
