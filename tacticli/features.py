@@ -246,7 +246,7 @@ class FeatureTable:
         """A pandas DataFrame, one row per trial: the id columns, one column per task, and one
         column per (pair, feature) named ``<pair>:<feature>`` (e.g. ``a0@3mm:pc1``,
         ``press@none:compliance``), empty (NaN) on the rows of other pairs, so that each
-        column means one thing. Needs pandas (``pip install pandas``)."""
+        column means one thing."""
         try:
             import pandas as pd
         except ImportError as exc:
