@@ -162,12 +162,13 @@ class Evaluations:
                 "best_accuracy": round(e.best.accuracy, 4),
                 "mean_accuracy": round(e.mean_accuracy, 4),
                 "chance": round(e.chance, 4),
+                "protocol": f"{e.folds}-fold over trials" if e.folds else "Table I",
                 "combinations": len(e.combinations),
                 **_calibration_cells(e.best.calibration),
             }
             for e in self.evaluations
         ]
-        tables = {"best-pair accuracy (Table I protocol)": rows}
+        tables = {"best-pair accuracy": rows}
         for e in self.evaluations:
             if e.best.calibration and "reliability" in e.best.calibration:
                 name = f"reliability of {e.best.pair} ({e.task})"
@@ -494,6 +495,9 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
         covariance=ctx.param(step, "covariance"),
         density=ctx.param(step, "density"),
         half_life=ctx.param(step, "half_life"),
+        calibration=ctx.param(step, "calibration"),
+        shrinkage=ctx.param(step, "shrinkage"),
+        reg=ctx.param(step, "reg"),
     )
     durations = table.durations(beliefs.pairs_.tolist())
     path = _out(ctx, step)
@@ -523,6 +527,9 @@ step_kind(
             ),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "half_life": Option("float", None, min=0),
+            "calibration": Option("str", "temperature", choices=("temperature", "none")),
+            "shrinkage": Option("float", None, min=0, max=1),
+            "reg": Option("float", 1e-6, min=0),
             **_COMMON,
         },
         run=_run_fit,
@@ -629,15 +636,38 @@ step_kind(
 
 
 def _run_evaluate(ctx: RunContext, step: Step) -> Evaluations:
-    from tacticli.evaluate import best_pair_accuracy, n_combinations
+    from tacticli.evaluate import best_pair_accuracy, kfold_accuracy, n_combinations
 
     table = _table_of(ctx, step)
     evals = []
+    common = {"covariance": ctx.param(step, "covariance"), "density": ctx.param(step, "density")}
     for task in _tasks(ctx, step, table):
-        with ctx.progress(n_combinations(table, task), f"evaluate {task}") as bar:
+        # as `tacticli evaluate`: the object task (and `folds`) by stratified k-fold over trials
+        k = ctx.param(step, "folds") or (5 if task == "object" else None)
+        if k is not None:
+            with ctx.progress(k, f"evaluate {task}") as bar:
+                evals.append(
+                    kfold_accuracy(
+                        table,
+                        task,
+                        folds=k,
+                        seed=ctx.param(step, "seed"),
+                        threshold=ctx.param(step, "threshold"),
+                        progress=bar.update,
+                        **common,
+                    )
+                )
+            continue
+        most = ctx.param(step, "max_combinations")
+        with ctx.progress(n_combinations(table, task, most), f"evaluate {task}") as bar:
             evals.append(
                 best_pair_accuracy(
-                    table, task, covariance=ctx.param(step, "covariance"), progress=bar.update
+                    table,
+                    task,
+                    max_combinations=most,
+                    rng=np.random.default_rng(ctx.param(step, "seed")),
+                    progress=bar.update,
+                    **common,
                 )
             )
     return Evaluations(tuple(evals))
@@ -647,13 +677,19 @@ step_kind(
     StepKind(
         name="evaluate",
         log=_logger("tacticli.viz.beliefs:log_evaluations", lambda r: ((r.evaluations,), {})),
-        help="Best-pair accuracy, Scimeca Table I protocol (tacticli evaluate).",
+        help="Best-pair accuracy: Scimeca's Table I protocol, or k-fold over trials for the "
+        "object task and with folds (tacticli evaluate).",
         options={
             "input": Option("step|path", required=True),
             "task": Option("list[str]", required=True),
             "covariance": Option(
                 "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
             ),
+            "density": Option("str", "gaussian", choices=("gaussian", "student")),
+            "folds": Option("int", None, min=2),
+            "max_combinations": Option("int", None, min=1),
+            "seed": Option("int", 0, min=0),
+            "threshold": Option("float", 0.98, min=0, max=1),
         },
         run=_run_evaluate,
     )

@@ -104,6 +104,7 @@ def claim_calibration(
         w = wrong_claim_rate(conf, correct, threshold=threshold)
     nan = float("nan")
     return {
+        "threshold": float(threshold),
         "claims": w["claims"],
         "wrong_claims": w["wrong"],
         "wrong_claim_rate": nan if w["rate"] is None else w["rate"],
