@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.errors import RecipeError
-from tacticli.features import FeatureTable, read_table, write_table
+from tacticli.errors import InputError, RecipeError
+from tacticli.features import FeatureTable, check_encoding, read_table, write_table
 from tacticli.fileio import write_atomic
 from tacticli.recipes.spec import STEP_KINDS, Option, RunContext, Step, StepKind, step_kind
 from tacticli.records import Trial
@@ -62,6 +63,7 @@ class Beliefs:
     durations_s: dict[str, float]
     path: str | None = None
     encoder: dict[str, Any] | None = None  # the training table's, for classifying new trials
+    fingerprint: str | None = None  # the training table's encoding (tacticli.features)
 
     def summary(self) -> dict[str, Any]:
         b = self.beliefs
@@ -160,12 +162,13 @@ class Evaluations:
                 "best_accuracy": round(e.best.accuracy, 4),
                 "mean_accuracy": round(e.mean_accuracy, 4),
                 "chance": round(e.chance, 4),
+                "protocol": f"{e.folds}-fold over trials" if e.folds else "Table I",
                 "combinations": len(e.combinations),
                 **_calibration_cells(e.best.calibration),
             }
             for e in self.evaluations
         ]
-        tables = {"best-pair accuracy (Table I protocol)": rows}
+        tables = {"best-pair accuracy": rows}
         for e in self.evaluations:
             if e.best.calibration and "reliability" in e.best.calibration:
                 name = f"reliability of {e.best.pair} ({e.task})"
@@ -492,6 +495,9 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
         covariance=ctx.param(step, "covariance"),
         density=ctx.param(step, "density"),
         half_life=ctx.param(step, "half_life"),
+        calibration=ctx.param(step, "calibration"),
+        shrinkage=ctx.param(step, "shrinkage"),
+        reg=ctx.param(step, "reg"),
     )
     durations = table.durations(beliefs.pairs_.tolist())
     path = _out(ctx, step)
@@ -503,8 +509,9 @@ def _run_fit(ctx: RunContext, step: Step) -> Beliefs:
             source=step.params.get("input"),
             durations_s=durations,
             encoder=table.encoder,
+            fingerprint=table.fingerprint,
         )
-    return Beliefs(beliefs, task, durations, _name(step), table.encoder)
+    return Beliefs(beliefs, task, durations, _name(step), table.encoder, table.fingerprint)
 
 
 step_kind(
@@ -520,6 +527,9 @@ step_kind(
             ),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "half_life": Option("float", None, min=0),
+            "calibration": Option("str", "temperature", choices=("temperature", "none")),
+            "shrinkage": Option("float", None, min=0, max=1),
+            "reg": Option("float", 1e-6, min=0),
             **_COMMON,
         },
         run=_run_fit,
@@ -534,7 +544,14 @@ def _beliefs_of(ctx: RunContext, step: Step, name: str) -> Beliefs:
 
         beliefs, meta = read_beliefs(value)
         durations = dict(meta.get("durations_s") or {})
-        return Beliefs(beliefs, str(meta.get("task")), durations, str(value), meta.get("encoder"))
+        return Beliefs(
+            beliefs,
+            str(meta.get("task")),
+            durations,
+            str(value),
+            meta.get("encoder"),
+            meta.get("fingerprint"),
+        )
     if not isinstance(value, Beliefs):
         raise RecipeError(f"{step.mark}: {step.id}.{name}: expected a fit step or beliefs file")
     return value
@@ -577,6 +594,13 @@ def _run_classify(ctx: RunContext, step: Step) -> Classification:
         value = Table(read_table(value))
     if isinstance(value, Table):
         table = value.table
+        meta = {"fingerprint": b.fingerprint, "encoder": b.encoder}
+        try:
+            warning = check_encoding(table, meta)
+        except InputError as exc:
+            raise RecipeError(f"{step.mark}: {step.id}: {exc}") from None
+        if warning:
+            print(f"{step.mark}: {step.id}: {warning}", file=sys.stderr)
     else:  # new trials: encode them as the training table was
         trials = _trials_of(ctx, step)
         if not b.encoder:
@@ -612,15 +636,38 @@ step_kind(
 
 
 def _run_evaluate(ctx: RunContext, step: Step) -> Evaluations:
-    from tacticli.evaluate import best_pair_accuracy, n_combinations
+    from tacticli.evaluate import best_pair_accuracy, kfold_accuracy, n_combinations
 
     table = _table_of(ctx, step)
     evals = []
+    common = {"covariance": ctx.param(step, "covariance"), "density": ctx.param(step, "density")}
     for task in _tasks(ctx, step, table):
-        with ctx.progress(n_combinations(table, task), f"evaluate {task}") as bar:
+        # as `tacticli evaluate`: the object task (and `folds`) by stratified k-fold over trials
+        k = ctx.param(step, "folds") or (5 if task == "object" else None)
+        if k is not None:
+            with ctx.progress(k, f"evaluate {task}") as bar:
+                evals.append(
+                    kfold_accuracy(
+                        table,
+                        task,
+                        folds=k,
+                        seed=ctx.param(step, "seed"),
+                        threshold=ctx.param(step, "threshold"),
+                        progress=bar.update,
+                        **common,
+                    )
+                )
+            continue
+        most = ctx.param(step, "max_combinations")
+        with ctx.progress(n_combinations(table, task, most), f"evaluate {task}") as bar:
             evals.append(
                 best_pair_accuracy(
-                    table, task, covariance=ctx.param(step, "covariance"), progress=bar.update
+                    table,
+                    task,
+                    max_combinations=most,
+                    rng=np.random.default_rng(ctx.param(step, "seed")),
+                    progress=bar.update,
+                    **common,
                 )
             )
     return Evaluations(tuple(evals))
@@ -630,13 +677,19 @@ step_kind(
     StepKind(
         name="evaluate",
         log=_logger("tacticli.viz.beliefs:log_evaluations", lambda r: ((r.evaluations,), {})),
-        help="Best-pair accuracy, Scimeca Table I protocol (tacticli evaluate).",
+        help="Best-pair accuracy: Scimeca's Table I protocol, or k-fold over trials for the "
+        "object task and with folds (tacticli evaluate).",
         options={
             "input": Option("step|path", required=True),
             "task": Option("list[str]", required=True),
             "covariance": Option(
                 "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
             ),
+            "density": Option("str", "gaussian", choices=("gaussian", "student")),
+            "folds": Option("int", None, min=2),
+            "max_combinations": Option("int", None, min=1),
+            "seed": Option("int", 0, min=0),
+            "threshold": Option("float", 0.98, min=0, max=1),
         },
         run=_run_evaluate,
     )
