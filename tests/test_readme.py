@@ -1,11 +1,12 @@
 """The README's shell examples run as written (issue 17 part 5, issue 15).
 
 Every ```bash block of README.md runs in order, one command at a time, with `bash -e` in one fresh
-folder, so a command can use the files earlier commands made. The datasets path `../shared` becomes
-`$TACTICLI_SHARED` and the repository's `recipes/` is linked into the folder. A block whose first
-line is `# needs ...` (a rig, a display, a Dask scheduler) is skipped with that reason; so are the
-set-up and development commands (`pip install`, the suite itself, ruff, benchmarks). Recipe runs go
-through `--dry-run` (validation and plan; tests/recipes runs the recipes themselves).
+folder (then every ```python block, in the same folder), so a command can use the files earlier
+commands made. The datasets path `../shared` becomes `$TACTICLI_SHARED` and the repository's
+`recipes/` is linked into the folder. A block whose first line is `# needs ...` (a rig, a display,
+a Dask scheduler) is skipped with that reason; so are the set-up and development commands
+(`pip install`, the suite itself, ruff, benchmarks). Recipe runs go through `--dry-run`
+(validation and plan; tests/recipes runs the recipes themselves).
 """
 
 from __future__ import annotations
@@ -130,4 +131,18 @@ def test_readme_commands_run_as_written(tmp_path: Path) -> None:
         assert r.returncode == 0, (
             f"README command failed (exit {r.returncode}): {cmd}\n"
             f"{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+        )
+    # the Python examples run too, in the same folder, as a user would paste them
+    for block in re.finditer(r"^```python\n(.*?)^```", README.read_text(), re.M | re.S):
+        r = subprocess.run(
+            [sys.executable, "-c", block.group(1)],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, (
+            f"README Python block failed:\n{block.group(1)}\n{r.stderr[-2000:]}"
         )
