@@ -209,7 +209,11 @@ def csv_(
 @import_group.command("rosbag")
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option(
-    "-o", "--output", required=True, type=click.Path(path_type=Path), help="A .mcap file."
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",), path_type=Path),
+    help="A .mcap file.",
 )
 @click.option(
     "--topic",
