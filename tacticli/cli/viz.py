@@ -22,6 +22,7 @@ import dataclasses
 import functools
 import importlib
 import signal
+import subprocess
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -152,5 +153,11 @@ def view(
     try:
         proc.wait()
     finally:
+        # SIGTERM, then SIGKILL: a busy server can outlast a grace period, and must never
+        # outlive `tacticli view` (it would keep both ports)
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
