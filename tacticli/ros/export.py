@@ -22,7 +22,7 @@ import numpy as np
 
 from tacticli.errors import InputError, StoreError
 from tacticli.records import Trial, dumps
-from tacticli.store.writer import TRIAL_TOPIC, topic_for
+from tacticli.store.writer import TRIAL_TOPIC, _index_of, topic_for
 
 MSG_TYPES = {
     "tacticli.BioTacFrame": "tacticli_msgs/msg/BioTacFrame",
@@ -30,11 +30,6 @@ MSG_TYPES = {
     "tacticli.Displacement": "tacticli_msgs/msg/Displacement",
 }
 TRIAL_TYPE = "tacticli_msgs/msg/TrialEvent"
-
-
-def _index(stream: str) -> int:
-    digits = "".join(ch for ch in stream.rsplit("/", 1)[-1] if ch.isdigit())
-    return int(digits) if digits else 0
 
 
 class _Builder:
@@ -67,7 +62,7 @@ class _Builder:
         s = trial.streams[stream]
         dev_us = (s.t_ns if s.device_t_ns is None else s.device_t_ns) // 1000
         f = s.fields
-        idx = _index(stream)
+        idx = _index_of(stream)
         for i in range(len(s)):
             t = int(s.t_ns[i])
             common = {
