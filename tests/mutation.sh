@@ -10,7 +10,7 @@
 set -euo pipefail
 
 declare -A TESTS=(
-  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_serial.py"
+  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_tsf_reference.py"
   [tacticli/recipes/cache.py]="tests/recipes/test_cache.py tests/recipes/test_recipes.py"
   [tacticli/explore.py]="tests/test_explore.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py"
@@ -22,8 +22,9 @@ ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticl
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="${MUTATION_DIR:-/tmp/tacticli-mutation}"
-children="${MUTATION_CHILDREN:-$(nproc)}"
-export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
+children="${MUTATION_CHILDREN:-2}"
+nice="${MUTATION_NICE:-15}"
+export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 TACTICLI_CACHE="$work/cache"
 # the mutated copy must be the one imported: no worktree on the path
 export PYTHONPATH=""
 python -c "import mutmut" 2>/dev/null || { echo "mutmut missing: pip install -e '.[dev]'" >&2; exit 2; }
@@ -50,6 +51,8 @@ text = re.sub(r"(?ms)^\[tool\.mutmut\]\n.*?(?=^\[|\Z)", "", text)
 text += (
     "\n[tool.mutmut]\n"
     'source_paths = ["tacticli/"]\n'
+    # tests read shipped recipes, datasets' manifests and docs relative to the checkout
+    'also_copy = ["recipes/", "datasets/", "docs/", "examples/", "README.md"]\n'
     f"only_mutate = {json.dumps([pattern])}\n"
     f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
     'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
@@ -57,18 +60,20 @@ text += (
 open(path, "w").write(text)
 PY
   echo "== $module  (tests: $tests)"
-  (cd "$dir" && python -m mutmut run --max-children "$children" >"$dir/run.log" 2>&1) || {
+  start=$SECONDS
+  (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" >"$dir/run.log" 2>&1) || {
     echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
   (cd "$dir" && python -m mutmut export-cicd-stats >/dev/null)
-  line="$(python - "$dir/mutants/mutmut-cicd-stats.json" "$module" <<'PY'
+  line="$(python - "$dir/mutants/mutmut-cicd-stats.json" "$module" $((SECONDS - start)) <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
+minutes = int(sys.argv[3]) / 60
 tested = s["killed"] + s["survived"] + s["timeout"] + s["suspicious"] + s["segfault"]
 killed = s["killed"] + s["timeout"] + s["segfault"]
 rate = 100 * killed / tested if tested else float("nan")
 print(f"{sys.argv[2]:28s} kill rate {rate:5.1f} %  ({killed} killed of {tested}; "
       f"{s['survived']} survived, {s['no_tests']} without a covering test, "
-      f"{s['suspicious']} suspicious)")
+      f"{s['suspicious']} suspicious; {minutes:.0f} min)")
 PY
 )"
   echo "$line"; summary+=("$line")
