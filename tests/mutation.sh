@@ -11,14 +11,20 @@ set -euo pipefail
 
 declare -A TESTS=(
   [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_tsf_reference.py"
-  [tacticli/recipes/cache.py]="tests/recipes/test_cache.py tests/recipes/test_recipes.py"
-  [tacticli/explore.py]="tests/test_explore.py"
+  [tacticli/recipes/cache.py]="tests/recipes/test_cache_key.py tests/recipes/test_cache.py"
+  [tacticli/explore.py]="tests/test_explore.py tests/test_infogain_mixed.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py"
   [tacticli/store/reader.py]="tests/store tests/rig/test_serial.py"
   [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
        tacticli/store/reader.py tacticli/beliefs/)
+# only these mutants of a module (fnmatch patterns on mutmut's names): of recipes/cache.py the key
+declare -A ONLY=(
+  [tacticli/recipes/cache.py]="tacticli.recipes.cache.x_file_digest__* tacticli.recipes.cache.x_fingerprint__* tacticli.recipes.cache.x__inputs__* tacticli.recipes.cache.x_step_key__*"
+)
+# MUTATION_SAMPLE=N runs a random sample of N mutants per module (seed MUTATION_SEED, default 0)
+# and reports its kill rate with a 95 % Wilson interval; MUTATION_FRESH=1 starts from scratch.
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="${MUTATION_DIR:-/tmp/tacticli-mutation}"
@@ -36,6 +42,7 @@ for module in "${modules[@]}"; do
   tests="${TESTS[$module]:-}"
   [ -n "$tests" ] || { echo "no tests configured for $module (known: ${ORDER[*]})" >&2; exit 2; }
   dir="$work/$(echo "${module%/}" | tr / _)"
+  [ "${MUTATION_FRESH:-0}" = 1 ] && rm -rf "$dir"
   mkdir -p "$dir"
   # tracked files as they are in the checkout now (edits included), never data or outputs
   (cd "$root" && git ls-files -z --cached --others --exclude-standard | \
@@ -60,24 +67,53 @@ text += (
 open(path, "w").write(text)
 PY
   echo "== $module  (tests: $tests)"
+  set -f; only=(${ONLY[$module]:-}); set +f
   start=$SECONDS
-  (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" >"$dir/run.log" 2>&1) || {
+  names=("${only[@]}")
+  if [ -n "${MUTATION_SAMPLE:-}" ]; then
+    # generate the mutants and the test map (nothing matches the name, so nothing runs), then draw
+    (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" \
+       "no-such-mutant" >"$dir/generate.log" 2>&1) || true
+    mapfile -t names < <(python - "$dir/mutants" "${MUTATION_SAMPLE}" "${MUTATION_SEED:-0}" \
+                           "${only[@]}" <<'PY'
+import fnmatch, json, pathlib, random, sys
+root, n, seed, *patterns = sys.argv[1:]
+keys = sorted(
+    k for meta in pathlib.Path(root).rglob("*.meta")
+    for k in json.loads(meta.read_text())["exit_code_by_key"]
+    if not patterns or any(fnmatch.fnmatch(k, p) for p in patterns)
+)
+print("\n".join(sorted(random.Random(int(seed)).sample(keys, min(int(n), len(keys))))))
+PY
+)
+  fi
+  (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" "${names[@]}" \
+     >"$dir/run.log" 2>&1) || {
     echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
-  (cd "$dir" && python -m mutmut export-cicd-stats >/dev/null)
-  line="$(python - "$dir/mutants/mutmut-cicd-stats.json" "$module" $((SECONDS - start)) <<'PY'
-import json, sys
-s = json.load(open(sys.argv[1]))
-minutes = int(sys.argv[3]) / 60
-tested = s["killed"] + s["survived"] + s["timeout"] + s["suspicious"] + s["segfault"]
-killed = s["killed"] + s["timeout"] + s["segfault"]
-rate = 100 * killed / tested if tested else float("nan")
-print(f"{sys.argv[2]:28s} kill rate {rate:5.1f} %  ({killed} killed of {tested}; "
-      f"{s['survived']} survived, {s['no_tests']} without a covering test, "
-      f"{s['suspicious']} suspicious; {minutes:.0f} min)")
+  (cd "$dir" && python -m mutmut results --all true >"$dir/results.txt" 2>/dev/null) || true
+  line="$(python - "$dir/results.txt" "$module" $((SECONDS - start)) "${names[@]}" <<'PY'
+import collections, fnmatch, math, sys
+path, module, seconds, *names = sys.argv[1:]
+status = {}
+for row in open(path):
+    name, sep, verdict = row.strip().rpartition(": ")
+    if sep and (not names or any(fnmatch.fnmatch(name, p) for p in names)):
+        status[name] = verdict
+c = collections.Counter(status.values())
+killed = c["killed"] + c["timeout"] + c["segfault"]
+tested = killed + c["survived"] + c["suspicious"]
+rate = killed / tested if tested else float("nan")
+z = 1.96  # Wilson interval, for a sampled run
+centre = (rate + z * z / (2 * tested)) / (1 + z * z / tested) if tested else float("nan")
+half = z * math.sqrt(rate * (1 - rate) / tested + z * z / (4 * tested**2)) / (1 + z * z / tested) if tested else float("nan")
+print(f"{module:28s} kill rate {100 * rate:5.1f} % [95 % CI {100 * (centre - half):.1f}-"
+      f"{100 * (centre + half):.1f}]  ({killed} killed of {tested}: {c['timeout']} by timeout; "
+      f"{c['survived']} survived, {c['suspicious']} suspicious, {c['no tests']} without a "
+      f"covering test; {int(seconds) / 60:.0f} min)")
 PY
 )"
   echo "$line"; summary+=("$line")
-  (cd "$dir" && python -m mutmut results 2>/dev/null | grep -E "survived|no tests" | head -50) || true
+  grep -E ": (survived|no tests|suspicious)$" "$dir/results.txt" | head -80 || true
 done
 echo
 echo "== kill rate per module"
