@@ -192,9 +192,9 @@ def confusion_matrix(means: Any, covs: Any) -> np.ndarray:
             field="covs",
         )
     lead, (K, d) = means.shape[:-2], means.shape[-2:]
-    m = means.reshape(-1, K, d)
-    S = covs.reshape(-1, K, d, d)
-    P = m.shape[0]
+    P = int(np.prod(lead))  # not reshape(-1, ...): that cannot tell P when K or d is 0
+    m = means.reshape(P, K, d)
+    S = covs.reshape(P, K, d, d)
     out = np.empty((P, K, K))
     if P == 0 or K == 0:
         return out.reshape(*lead, K, K)

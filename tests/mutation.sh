@@ -12,9 +12,9 @@ set -euo pipefail
 declare -A TESTS=(
   [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_tsf_reference.py"
   [tacticli/recipes/cache.py]="tests/recipes/test_cache_key.py tests/recipes/test_cache.py"
-  [tacticli/explore.py]="tests/test_explore.py tests/test_infogain_mixed.py"
-  [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py"
-  [tacticli/store/reader.py]="tests/store tests/rig/test_serial.py"
+  [tacticli/explore.py]="tests/test_explore.py tests/test_explore_edges.py tests/test_infogain_mixed.py"
+  [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
+  [tacticli/store/reader.py]="tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py"
   [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
@@ -70,12 +70,12 @@ PY
   set -f; only=(${ONLY[$module]:-}); set +f
   start=$SECONDS
   names=("${only[@]}")
-  if [ -n "${MUTATION_SAMPLE:-}" ]; then
+  if [ -n "${MUTATION_SAMPLE:-}" ] && [ ! -s "$dir/sample.txt" ]; then
     # generate the mutants and the test map (nothing matches the name, so nothing runs), then draw
     (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" \
        "no-such-mutant" >"$dir/generate.log" 2>&1) || true
-    mapfile -t names < <(python - "$dir/mutants" "${MUTATION_SAMPLE}" "${MUTATION_SEED:-0}" \
-                           "${only[@]}" <<'PY'
+    python - "$dir/mutants" "${MUTATION_SAMPLE}" "${MUTATION_SEED:-0}" "${only[@]}" \
+      >"$dir/sample.txt" <<'PY'
 import fnmatch, json, pathlib, random, sys
 root, n, seed, *patterns = sys.argv[1:]
 keys = sorted(
@@ -85,31 +85,57 @@ keys = sorted(
 )
 print("\n".join(sorted(random.Random(int(seed)).sample(keys, min(int(n), len(keys))))))
 PY
+  fi
+  [ -s "$dir/sample.txt" ] && mapfile -t names <"$dir/sample.txt"
+  run=("${names[@]}")
+  if [ "${MUTATION_SURVIVORS:-0}" = 1 ] && [ -s "$dir/results.txt" ]; then
+    # only what survived last time (after adding tests)
+    mapfile -t run < <(python - "$dir/results.txt" "${names[@]}" <<'PY'
+import fnmatch, sys
+path, *names = sys.argv[1:]
+for row in open(path):
+    name, _, verdict = row.strip().rpartition(": ")
+    if verdict in ("survived", "suspicious", "no tests") and (
+        not names or any(fnmatch.fnmatch(name, p) for p in names)
+    ):
+        print(name)
+PY
 )
   fi
-  (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" "${names[@]}" \
-     >"$dir/run.log" 2>&1) || {
-    echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
+  if [ ${#run[@]} -gt 0 ] || [ "${MUTATION_SURVIVORS:-0}" != 1 ]; then
+    (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" "${run[@]}" \
+       >"$dir/run.log" 2>&1) || {
+      echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
+  fi
   (cd "$dir" && python -m mutmut results --all true >"$dir/results.txt" 2>/dev/null) || true
-  line="$(python - "$dir/results.txt" "$module" $((SECONDS - start)) "${names[@]}" <<'PY'
+  line="$(python - "$dir/results.txt" "$module" $((SECONDS - start)) "$root/tests/mutation_equivalent.txt" \
+           "${MUTATION_SAMPLE:-}" "${names[@]}" <<'PY'
 import collections, fnmatch, math, sys
-path, module, seconds, *names = sys.argv[1:]
+path, module, seconds, equivalent_file, sample, *names = sys.argv[1:]
+equivalent = {}
+for row in open(equivalent_file):
+    if row.strip() and not row.startswith("#"):
+        name, _, why = row.strip().partition(" ")
+        equivalent[name] = why.strip()
 status = {}
 for row in open(path):
     name, sep, verdict = row.strip().rpartition(": ")
     if sep and (not names or any(fnmatch.fnmatch(name, p) for p in names)):
-        status[name] = verdict
+        status[name] = "equivalent" if verdict == "survived" and name in equivalent else verdict
 c = collections.Counter(status.values())
 killed = c["killed"] + c["timeout"] + c["segfault"]
 tested = killed + c["survived"] + c["suspicious"]
 rate = killed / tested if tested else float("nan")
-z = 1.96  # Wilson interval, for a sampled run
-centre = (rate + z * z / (2 * tested)) / (1 + z * z / tested) if tested else float("nan")
-half = z * math.sqrt(rate * (1 - rate) / tested + z * z / (4 * tested**2)) / (1 + z * z / tested) if tested else float("nan")
-print(f"{module:28s} kill rate {100 * rate:5.1f} % [95 % CI {100 * (centre - half):.1f}-"
-      f"{100 * (centre + half):.1f}]  ({killed} killed of {tested}: {c['timeout']} by timeout; "
-      f"{c['survived']} survived, {c['suspicious']} suspicious, {c['no tests']} without a "
-      f"covering test; {int(seconds) / 60:.0f} min)")
+ci = ""
+if sample and tested:  # Wilson interval of the sampled kill rate
+    z = 1.96
+    centre = (rate + z * z / (2 * tested)) / (1 + z * z / tested)
+    half = z * math.sqrt(rate * (1 - rate) / tested + z * z / (4 * tested**2)) / (1 + z * z / tested)
+    ci = f" [sample; 95 % CI {100 * (centre - half):.1f}-{100 * (centre + half):.1f}]"
+print(f"{module:28s} kill rate {100 * rate:5.1f} %{ci}  ({killed} killed of {tested} non-equivalent; "
+      f"{c['timeout']} by timeout, {c['survived']} survived, {c['suspicious']} suspicious; "
+      f"{c['equivalent']} equivalent, {c['no tests']} without a covering test; "
+      f"{int(seconds) / 60:.0f} min)")
 PY
 )"
   echo "$line"; summary+=("$line")

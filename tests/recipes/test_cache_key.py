@@ -5,6 +5,7 @@ parts 3 and 6; ``bash tests/mutation.sh tacticli/recipes/cache.py``)."""
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import os
 import shutil
@@ -119,3 +120,21 @@ def test_the_key_follows_the_version_but_not_the_files_a_step_writes(folder, mon
     assert step_key(ctx, plain) == key_p
     monkeypatch.setattr(tacticli, "__version__", tacticli.__version__ + ".post1")
     assert step_key(ctx, plain) != key_p
+
+
+def test_every_entry_of_a_list_is_read_whatever_comes_before_it(folder):
+    ctx = _ctx(folder, {"acquire": "k1"})
+    for first in ("acquire", 7, ""):  # an earlier step, a number, an empty name
+        step = _step("fit", input=[first, "table.csv"], task="texture")
+        key = step_key(ctx, step)
+        (folder / "table.csv").write_text((folder / "table.csv").read_text() + "1,2.5\n")
+        assert step_key(ctx, step) != key, first
+
+
+def test_options_yaml_gives_as_dates_are_keyed_by_their_text(folder):
+    ctx = _ctx(folder)
+    day = _step("acquire", rig="cyskin", session=datetime.date(2026, 1, 2))
+    assert step_key(ctx, day) == step_key(ctx, _step("acquire", rig="cyskin", session="2026-01-02"))
+    assert step_key(ctx, day) != step_key(
+        ctx, _step("acquire", rig="cyskin", session=datetime.date(2026, 1, 3))
+    )

@@ -1,0 +1,109 @@
+"""Edges of tacticli.explore that mutation testing found unpinned (issue 19 part 6;
+``bash tests/mutation.sh tacticli/explore.py``): Scimeca's printed eq. 8 term by term, the
+per-second benefit on per-pair priors and its refusals, the range of the biased benefit, and the
+field each input error names."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tacticli.errors import InputError
+from tacticli.explore import (
+    benefit_per_second,
+    biased_benefit,
+    choose_pair,
+    confusion_matrix,
+    rank,
+    scimeca_eq8,
+    unbiased_benefit,
+)
+from tests.test_explore import _three_pair_beliefs
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    mi=st.floats(-3, 3),
+    mj=st.floats(-3, 3),
+    vi=st.floats(0.1, 5),
+    vj=st.floats(0.1, 5),
+)
+def test_scimeca_eq8_is_the_printed_formula(mi, mj, vi, vj):
+    # eq. 8 as printed, on scalars: sqrt(2 v_i v_j / (v_i + v_j)) exp(-dm^2 / 4(v_i + v_j))
+    printed = math.sqrt(2 * vi * vj / (vi + vj)) * math.exp(-((mi - mj) ** 2) / (4 * (vi + vj)))
+    assert float(scimeca_eq8(mi, vi, mj, vj)) == pytest.approx(printed, rel=1e-12, abs=1e-300)
+    # per dimension, on arrays
+    got = scimeca_eq8([mi, 0.0], [vi, 1.0], [mj, 0.0], [vj, 1.0])
+    assert got.shape == (2,) and got[1] == pytest.approx(1.0) and got[0] == pytest.approx(printed)
+
+
+def test_scimeca_eq8_falls_with_the_distance_of_the_means_not_their_sum():
+    near = float(scimeca_eq8(2.0, 1.0, 2.1, 2.0))
+    far = float(scimeca_eq8(2.0, 1.0, -2.0, 2.0))
+    assert near > far > 0
+    assert near == pytest.approx(math.sqrt(4 / 3) * math.exp(-0.01 / 12))
+
+
+def test_benefit_per_second_per_pair_priors_are_normalised_per_row():
+    b_hat = np.array([0.9, 0.6])
+    prior = np.array([[2.0, 2.0], [1.0, 3.0]])  # rows not normalised, and differently
+    dur = np.array([2.0, 0.5])
+    got = benefit_per_second(b_hat, prior, dur)
+    want = [(0.9 - (0.5**2 + 0.5**2)) / 2.0, (0.6 - (0.25**2 + 0.75**2)) / 0.5]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    # integer inputs give the same numbers
+    np.testing.assert_allclose(benefit_per_second([1, 1], [[1, 1], [1, 3]], [2, 1]), [0.25, 0.375])
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.inf, np.nan])
+def test_benefit_per_second_refuses_durations_that_are_not_positive_and_finite(bad):
+    with pytest.raises(InputError, match=r"^durations_s: movement durations must be finite"):
+        benefit_per_second([0.9, 0.9], [0.5, 0.5], [1.0, bad])
+
+
+def test_biased_benefit_stays_in_the_unit_interval_for_any_b_hat():
+    got = biased_benefit([-0.5, 0.2, 1.5], [2, 2, 2])
+    np.testing.assert_allclose(got, [0.0, 1 - 0.8**0.5, 1.0])
+
+
+def test_rank_input_errors_name_their_field():
+    b = _three_pair_beliefs()  # 3 pairs, 3 classes
+    with pytest.raises(InputError, match=r"^prior: prior names unknown classes \['z'\]"):
+        rank(b, prior={"a": 0.5, "z": 0.5})
+    with pytest.raises(InputError, match=r"^n_sampled: expected \(3,\) values aligned"):
+        rank(b, n_sampled=[1, 2])
+    with pytest.raises(InputError, match=r"^durations_s: no value for pair"):
+        rank(b, durations_s={"far@none": 1.0})
+    with pytest.raises(InputError, match=r"^rng: the random policy needs"):
+        choose_pair("random", rank(b))
+
+
+def test_rank_per_pair_priors_must_have_one_row_per_pair():
+    b = _three_pair_beliefs()
+    rows = np.full((3, 3), 1 / 3)
+    assert [x.pair for x in rank(b, prior=rows)] == [x.pair for x in rank(b)]
+    for shape in ((2, 3), (4, 3)):
+        with pytest.raises(InputError, match=r"^prior: expected a \(3, 3\) prior aligned"):
+            rank(b, prior=np.full(shape, 1 / 3))
+
+
+@pytest.mark.parametrize(("lead", "K"), [((3,), 0), ((0,), 3), ((2, 0), 2)])
+def test_confusion_of_no_classes_or_no_pairs_keeps_its_shape(lead, K):
+    C = confusion_matrix(np.zeros((*lead, K, 2)), np.broadcast_to(np.eye(2), (*lead, K, 2, 2)))
+    assert C.shape == (*lead, K, K)
+
+
+def test_a_covariance_without_positive_variance_is_refused_naming_covs():
+    with pytest.raises(InputError, match=r"^covs: covariance matrices must be symmetric positive"):
+        confusion_matrix(np.zeros((2, 2)), np.stack([np.eye(2), np.diag([1.0, 0.0])]))
+
+
+def test_benefit_of_a_ruled_out_class_far_from_the_others_is_zero_not_nan():
+    # Far-apart classes underflow to Ψ_ks = 0; a prior that rules class 1 out then gives its
+    # eq. 9 term 0 / 0, which counts as nothing (classes with P_k = 0 add nothing).
+    assert float(unbiased_benefit(np.eye(2), [1.0, 0.0])) == 1.0
+    assert float(unbiased_benefit(np.eye(3), [0.5, 0.5, 0.0])) == pytest.approx(0.5 / 0.5 * 0.5 * 2)
