@@ -243,6 +243,181 @@ def identify(
         sys.exit(1)
 
 
+@explore.command("coopt")
+@click.argument("port")
+@click.option(
+    "--beliefs",
+    "beliefs_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False),
+    help="Beliefs file from `tacticli fit` (it carries the encoder; its task is the default).",
+)
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
+)
+@click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), required=True, help="Sensor.")
+@click.option(
+    "--objects",
+    "objects_spec",
+    required=True,
+    help="The objects to present: a set name (scimeca2020, xu2013) or a YAML file as "
+    "`acquire sim --objects` takes (name and labels of each).",
+)
+@click.option("--task", help="Task whose classes to separate (default: the beliefs' task).")
+@click.option(
+    "--grid",
+    "grid_path",
+    type=click.Path(exists=True, dir_okay=False),
+    help="YAML naming the pairs to explore: `pairs: [a0@0mm, ...]`, or `movements:` and/or "
+    "`morphologies:` lists (default: every pair of the encoder).",
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(min=1),
+    default=40,
+    show_default=True,
+    help="Iterations after the initial belief (each: one trial per object).",
+)
+@click.option(
+    "--policy",
+    type=click.Choice(["bayes", "systematic", "random", "infogain"]),
+    default="bayes",
+    show_default=True,
+    help="Which pair next (as in `replay coopt`).",
+)
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Policy seed root."
+)
+@click.option(
+    "--run",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Take the policy stream of this run of `replay coopt --seed`.",
+)
+@click.option(
+    "--per-second",
+    is_flag=True,
+    help="bayes: pick the max biased benefit per second of robot time (a morphology change "
+    "costs --change-s).",
+)
+@click.option(
+    "--change-s",
+    type=FiniteFloatRange(min=0),
+    default=60.0,
+    show_default=True,
+    help="Seconds a morphology change costs, for --per-second.",
+)
+@click.option(
+    "--mount",
+    type=click.Choice(["operator", "rig"]),
+    default="operator",
+    show_default=True,
+    help="Who changes the morphology: the operator (asked on stdin, only when it changes) or "
+    "the rig (the perform command names it; PROTOCOL.md has no mount command).",
+)
+@click.option(
+    "--robot-cmd",
+    help="Make each movement by running this command ({object}, {movement}, {morphology}, "
+    "{params}, each parameter by name); no shell.",
+)
+@click.option(
+    "--operator",
+    is_flag=True,
+    help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
+)
+@click.option("--session", help="Session label (default: today's date).")
+@json_option
+def coopt(
+    port: str,
+    beliefs_path: str,
+    output: str,
+    sensor: str,
+    objects_spec: str,
+    task: str | None,
+    grid_path: str | None,
+    iterations: int,
+    policy: str,
+    seed: int,
+    run: int,
+    per_second: bool,
+    change_s: float,
+    mount: str,
+    robot_cmd: str | None,
+    operator: bool,
+    session: str | None,
+    as_json: bool,
+) -> None:
+    """Co-optimise morphology and action live (Scimeca 2020 online): each iteration the
+    policy picks a pair, the operator mounts its morphology if it changed, and every object
+    is touched once under it; prints the best pair and its held-out accuracy estimate.
+
+    \b
+    tacticli emulate --from scimeca-exp1.mcap --commands --coopt --port pty --taxel-offset 1000
+    tacticli explore coopt /dev/pts/5 --sensor cyskin --objects scimeca2020 --task texture \\
+        --beliefs texture.beliefs.npz -o coopt-live.mcap --iterations 40 --mount rig
+    tacticli explore coopt /dev/ttyACM0 --sensor cyskin --objects objects.yaml --task texture \\
+        --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz
+    """
+    from tacticli.live.coopt import CooptOptions, OperatorMount, RigMount, explore_coopt
+    from tacticli.live.identify import Operator, RobotCommand
+    from tacticli.sim.objects import resolve_objects
+    from tacticli.yamlfile import load_yaml
+
+    def err(text: str) -> None:
+        click.echo(text, err=True, nl=False)
+
+    if robot_cmd and operator:
+        raise InputError("give --robot-cmd or --operator, not both", field="--operator")
+    if per_second and policy != "bayes":
+        raise InputError("--per-second weighs the bayes policy only", field="--per-second")
+    stdin = click.get_text_stream("stdin")
+    mover: Any = None
+    if robot_cmd:
+        mover = RobotCommand(robot_cmd)
+    elif operator:
+        mover = Operator(stdin, err)
+    objects = [(o.name, dict(o.labels)) for o in resolve_objects(objects_spec, sensor)]
+    grid = load_yaml(grid_path) if grid_path else None
+
+    def show(row: dict[str, Any]) -> None:
+        if not as_json:
+            click.echo(
+                f"iteration {row['iteration']}: {row['pair']} accuracy {row['accuracy']:.4f} "
+                f"(best now {row['best_pair']} {row['best_accuracy']:.4f})",
+                err=True,
+            )
+
+    result = explore_coopt(
+        port,
+        output,
+        beliefs_path,
+        sensor=sensor,
+        session=session or datetime.date.today().isoformat(),
+        objects=objects,
+        task=task,
+        grid=grid,
+        grid_path=grid_path or "grid",
+        options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
+                             per_second=per_second, change_s=change_s, mount=mount),
+        on_iteration=show,
+        mover=mover,
+        mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
+    )  # fmt: skip
+    d = result.summary()
+    if as_json:
+        echo_json({**d, "rows": result.rows, "initial_accuracy": result.initial_accuracy,
+                   "final_accuracy": result.final_accuracy})  # fmt: skip
+    else:
+        if result.rows:
+            echo_table(result.rows)
+        echo_table([{"field": k, "value": v} for k, v in d.items()])
+    if result.stopped == "interrupted":
+        sys.exit(130)
+    if result.stopped not in ("done", "quit", "exhausted"):
+        sys.exit(1)
+
+
 @click.command("session")
 @click.argument("session_file", type=click.Path(exists=True, dir_okay=False))
 @click.option(

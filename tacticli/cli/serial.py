@@ -345,6 +345,12 @@ def serial(
     "draws of `replay identify --seed SEED` (run --run, phase --phase).",
 )
 @click.option(
+    "--coopt",
+    is_flag=True,
+    help="With --commands: draw what `replay coopt --seed SEED` run --run draws (each object's "
+    "trials of a pair in the replay's order, none reused; the command names the object).",
+)
+@click.option(
     "--run", type=click.IntRange(min=0), default=0, show_default=True, help="Replay run index."
 )
 @click.option(
@@ -398,6 +404,7 @@ def emulate(
     linger: float,
     commands: bool | None,
     per_object: int | None,
+    coopt: bool,
     run: int,
     phase: str,
     session_: str | None,
@@ -418,7 +425,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json, taxel_offset, serve)  # fmt: skip
+                as_json, taxel_offset, serve, coopt)  # fmt: skip
         return
 
     try:
@@ -478,7 +485,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False,
+    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False, coopt: bool = False,
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -497,14 +504,14 @@ def _bridge(
         pool = list(em.simulated_trials(sensor, n, obj, None, None, seed))
     else:
         raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
+    if sum((per_object is not None, obj is not None, coopt)) > 1:
+        raise InputError("give one of --object, --per-object and --coopt", field="--coopt")
     if per_object is not None:
         pools = em.replay_draws(pool, seed=seed, run=run, phase=phase, per_object=per_object)
-    elif obj is not None:
+    elif coopt:
+        pools = em.coopt_draws(pool, seed=seed, run=run)
+    else:  # one object throughout, or (neither) the object each command names
         pools = em.Pools(pool, np.random.default_rng(seed), object=obj)
-    else:
-        raise InputError(
-            "give --object (one object) or --per-object N (a schedule)", field="--object"
-        )
     faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed)
     with _sigterm_as_interrupt(), em.PtyPort() as out:
         click.echo(f"pty: {out.path}")

@@ -168,7 +168,8 @@ def drain(rec: acq.Acquisition) -> int:
 
 
 class RobotCommand:
-    """Makes a movement by running a user command, ``{field}``s substituted: ``movement``,
+    """Makes a movement by running a user command, ``{field}``s substituted: ``object`` (the
+    object to touch, when the host names it: ``explore coopt``), ``movement``,
     ``kind``, ``morphology``, ``pair``, ``presentation``, ``duration_s``, ``params`` (JSON) and
     each parameter by name (``{force_n}``). Run without a shell (the template is split like a
     shell would, each word substituted) unless ``shell``; a non-zero exit fails the movement."""
@@ -181,9 +182,10 @@ class RobotCommand:
         if not self.words:
             raise InputError("expected a command", field="--robot-cmd")
 
-    def fields(self, mov: Movement, morph: str, presentation: int) -> dict[str, str]:
+    def fields(self, mov: Movement, morph: str, presentation: int, obj: str = "") -> dict[str, str]:
         f = {k: f"{float(v):g}" for k, v in mov.params.items()}
         f.update(
+            object=obj,
             movement=mov.id,
             kind=mov.kind,
             morphology=morph,
@@ -194,8 +196,8 @@ class RobotCommand:
         )
         return f
 
-    def argv(self, mov: Movement, morph: str, presentation: int) -> list[str] | str:
-        f = self.fields(mov, morph, presentation)
+    def argv(self, mov: Movement, morph: str, presentation: int, obj: str = "") -> list[str] | str:
+        f = self.fields(mov, morph, presentation, obj)
         try:
             if self.shell:
                 return self.template.format_map({k: shlex.quote(v) for k, v in f.items()})
@@ -206,8 +208,10 @@ class RobotCommand:
                 field="--robot-cmd",
             ) from None
 
-    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
-        cmd = self.argv(mov, morph, presentation)
+    def perform(
+        self, mov: Movement, morph: str, presentation: int, rec: Any, obj: str = ""
+    ) -> tuple[str, str]:
+        cmd = self.argv(mov, morph, presentation, obj)
         try:
             done = subprocess.run(
                 cmd,
@@ -235,10 +239,12 @@ class Operator:
         self.stdin = stdin
         self.out = out
 
-    def perform(self, mov: Movement, morph: str, presentation: int, rec: Any) -> tuple[str, str]:
+    def perform(
+        self, mov: Movement, morph: str, presentation: int, rec: Any, obj: str = ""
+    ) -> tuple[str, str]:
         params = ", ".join(f"{k}={float(v):g}" for k, v in mov.params.items())
         what = f"{mov.id} ({mov.kind}{': ' + params if params else ''})"
-        where = "" if morph == NO_MORPHOLOGY else f" with {morph}"
+        where = ("" if morph == NO_MORPHOLOGY else f" with {morph}") + (f" on {obj}" if obj else "")
         while True:
             self.out(
                 f"[presentation {presentation}] make {what}{where} — "
@@ -359,6 +365,78 @@ class CommandChannel:
         return self.rid
 
 
+class RigLink:
+    """Makes one movement at a time on the rig and records its trial: by the bridge's command
+    channel (``chan``: perform, wait for ``done``, ``abort`` past the movement's duration plus
+    ``timeout_s``) or, without one, by ``mover`` (a :class:`RobotCommand` or an
+    :class:`Operator`) while ``rec`` (the :class:`~tacticli.rig.serial.Acquisition` of the
+    session) cuts the trial with its trigger."""
+
+    def __init__(
+        self, rec: acq.Acquisition, chan: CommandChannel, *, mover: Any = None,
+        timeout_s: float = 10.0,
+    ) -> None:  # fmt: skip
+        self.rec, self.chan, self.mover, self.timeout_s = rec, chan, mover, timeout_s
+        self.replies: dict[int, list[tuple[int, str]]] = {}
+        self.state: dict[str, Any] = {"rid": None, "deadline": None, "wait_done": False}
+        rec.on_reply, rec.on_tick = self._on_reply, self._on_tick
+
+    def _on_reply(self, f: tsf.Frame) -> None:
+        if f.type != tsf.REPLY:
+            return
+        rid, st, text = f.value
+        self.replies.setdefault(rid, []).append((st, text))
+        if rid == self.state["rid"]:
+            if st in (tsf.REFUSED, tsf.FAILED):
+                raise _Refused(st, text)
+            if st == tsf.DONE and self.state.get("wait_done"):
+                raise _Done
+
+    def _on_tick(self) -> None:
+        if self.state["deadline"] is not None and time.monotonic() > self.state["deadline"]:
+            raise _Timeout
+
+    def perform(
+        self, mov: Movement, morph: str, cmd: Mapping[str, Any], spec: acq.TrialSpec,
+        trial_id: str, presentation: int,
+    ) -> tuple[str, str, dict[str, Any] | None, list[tsf.Frame]]:  # fmt: skip
+        """(outcome, reason, the rig's ``done`` text as JSON, the trial's frames); outcome is
+        done, failed, refused or timeout. ``cmd`` is the "perform movement" JSON."""
+        rec, state, replies = self.rec, self.state, self.replies
+        outcome, reason, rig = "done", "", None
+        rec.collect = []
+        if self.mover is None:  # the bridge's command channel
+            state.update(rid=self.chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
+            state["deadline"] = time.monotonic() + mov.duration_s + self.timeout_s
+            try:
+                rec._record(spec, trial_id)
+                state["wait_done"] = True
+                if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
+                    raise _Done
+                for f in rec._frames():
+                    rec._idle(f)
+            except _Done:
+                rig = next((_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None)
+            except _Refused as r:
+                outcome = "refused" if r.status == tsf.REFUSED else "failed"
+                reason = r.text
+            except _Timeout:
+                outcome, reason = "timeout", "no done within duration + timeout"
+                self.chan.send(tsf.CMD_ABORT)
+        else:  # a robot command or the operator makes it; the rig only streams
+            on = {"obj": str(cmd["object"])} if cmd.get("object") else {}
+            outcome, reason = self.mover.perform(mov, morph, presentation, rec, **on)
+            if outcome == "done":
+                state["deadline"] = time.monotonic() + mov.duration_s + self.timeout_s
+                try:
+                    rec._record(spec, trial_id)
+                except _Timeout:
+                    outcome, reason = "timeout", "no trial within duration + timeout"
+        frames, rec.collect = rec.collect or [], None
+        state.update(rid=None, deadline=None, wait_done=False)
+        return outcome, reason, rig, frames
+
+
 def explore_identify(
     port: str | Any,
     output: str | Path,
@@ -441,25 +519,7 @@ def explore_identify(
                           trigger=trigger or acq.Trigger("event"), source=md["source"])  # fmt: skip
     chan = CommandChannel(ser)
     result = LiveResult(path=str(output))
-    replies: dict[int, list[tuple[int, str]]] = {}
-    state: dict[str, Any] = {"rid": None, "deadline": None}
-
-    def on_reply(f: tsf.Frame) -> None:
-        if f.type != tsf.REPLY:
-            return
-        rid, st, text = f.value
-        replies.setdefault(rid, []).append((st, text))
-        if rid == state["rid"]:
-            if st in (tsf.REFUSED, tsf.FAILED):
-                raise _Refused(st, text)
-            if st == tsf.DONE and state.get("wait_done"):
-                raise _Done
-
-    def on_tick() -> None:
-        if state["deadline"] is not None and time.monotonic() > state["deadline"]:
-            raise _Timeout
-
-    rec.on_reply, rec.on_tick = on_reply, on_tick
+    link = RigLink(rec, chan, mover=mover, timeout_s=opt.timeout_s)
     reader.start()
     n_trial = 0
     cls = ident.classes
@@ -492,38 +552,8 @@ def explore_identify(
                 n_trial += 1
                 trial_id = f"{session}-{n_trial:03d}"
                 spec = acq.TrialSpec("unknown", mov, Morphology(morph or NO_MORPHOLOGY))
-                outcome, reason, rig = "done", "", None
-                rec.collect = []
-                if mover is None:  # the bridge's command channel
-                    state.update(rid=chan.send(tsf.CMD_PERFORM, json.dumps(cmd)), wait_done=False)
-                    state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
-                    try:
-                        rec._record(spec, trial_id)
-                        state["wait_done"] = True
-                        if any(s == tsf.DONE for s, _ in replies.get(state["rid"], [])):
-                            raise _Done
-                        for f in rec._frames():
-                            rec._idle(f)
-                    except _Done:
-                        rig = next(
-                            (_json(t) for s, t in replies[state["rid"]] if s == tsf.DONE), None
-                        )
-                    except _Refused as r:
-                        outcome = "refused" if r.status == tsf.REFUSED else "failed"
-                        reason = r.text
-                    except _Timeout:
-                        outcome, reason = "timeout", "no done within duration + timeout"
-                        chan.send(tsf.CMD_ABORT)
-                else:  # a robot command or the operator makes it; the rig only streams
-                    outcome, reason = mover.perform(mov, morph, presentation, rec)
-                    if outcome == "done":
-                        state["deadline"] = time.monotonic() + mov.duration_s + opt.timeout_s
-                        try:
-                            rec._record(spec, trial_id)
-                        except _Timeout:
-                            outcome, reason = "timeout", "no trial within duration + timeout"
-                frames, rec.collect = rec.collect or [], None
-                state.update(rid=None, deadline=None, wait_done=False)
+                outcome, reason, rig, frames = link.perform(mov, morph, cmd, spec, trial_id,
+                                                            presentation)  # fmt: skip
                 recorded = bool(rec.result.trials) and rec.result.trials[-1] == trial_id
                 if not recorded:
                     n_trial -= 1

@@ -688,7 +688,9 @@ class Pools:
     reshuffled once used up (as ``replay identify``'s draws: :func:`replay_draws`).
 
     ``schedule`` (object names, one per presentation) says which object the world presents
-    at each presentation; ``object`` presents one object throughout.
+    at each presentation; ``object`` presents one object throughout; a command that names its
+    object (``"object"``: the host asked for it to be presented, as ``explore coopt`` does)
+    overrides both. ``reuse=False``: a used-up pool refuses instead of reshuffling.
     """
 
     def __init__(
@@ -698,8 +700,10 @@ class Pools:
         *,
         object: str | None = None,
         schedule: Sequence[str] | None = None,
+        reuse: bool = True,
     ) -> None:
         self.trials = list(trials)
+        self.reuse = reuse
         self.rng = rng
         self.object = object
         self.schedule = None if schedule is None else list(schedule)
@@ -719,9 +723,9 @@ class Pools:
             return self.schedule[presentation] if 0 <= presentation < len(self.schedule) else None
         return self.object
 
-    def draw(self, presentation: int, pair: str) -> Trial | str:
+    def draw(self, presentation: int, pair: str, obj: str | None = None) -> Trial | str:
         """The trial to stream, or why the command is refused."""
-        obj = self.presented(presentation)
+        obj = obj or self.presented(presentation)
         if obj is None:
             return f"no object at presentation {presentation}"
         key = (obj, pair)
@@ -729,6 +733,8 @@ class Pools:
             return f"no recorded trial of {obj} under {pair}"
         if not self.left.get(key):
             if key in self.left:
+                if not self.reuse:
+                    return f"no unused trial of {obj} under {pair}"
                 self.reused += 1
             self.left[key] = [int(r) for r in self.rng.permutation(self.groups[key])]
         return self.trials[self.left[key].pop()]
@@ -761,6 +767,32 @@ def replay_draws(
     objects = sorted({t.object for t in trials})
     order = rng.permutation(np.repeat(np.arange(len(objects)), per_object))
     return Pools(trials, rng, schedule=[objects[int(o)] for o in order])
+
+
+def coopt_draws(trials: Sequence[Trial], *, seed: int = 0, run: int = 0) -> Pools:
+    """Pools that draw exactly what run ``run`` of ``replay coopt --seed SEED`` draws (the
+    initial belief first, then one more trial per object at each iteration of a pair) on a
+    table of ``trials`` (in recorded order, every object under every pair): each (object,
+    pair)'s trials in the replay's order (:func:`tacticli.replay.coopt.coopt_draw_order`),
+    none reused. The object comes with each command."""
+    from tacticli.replay.coopt import coopt_draw_order, coopt_seed
+
+    trials = list(trials)
+    if not trials:
+        raise InputError("no trials to draw from", field="--from")
+    pairs = sorted({t.pair for t in trials})  # a features table's order (FeatureTable.pairs)
+    objects = sorted({t.object for t in trials})
+    rows: dict[tuple[str, str], list[int]] = {}
+    for i, t in enumerate(trials):
+        rows.setdefault((t.object, t.pair), []).append(i)
+    grid = [[np.asarray(rows.get((o, p), []), int) for o in objects] for p in pairs]
+    pools = Pools(trials, np.random.default_rng(0), reuse=False)
+    order = coopt_draw_order(grid, coopt_seed(seed, run)[0])
+    for p, per in zip(pairs, order, strict=True):
+        for o, perm in zip(objects, per, strict=True):
+            if len(perm):
+                pools.left[(o, p)] = [int(r) for r in perm[::-1]]  # draw() pops from the end
+    return pools
 
 
 @dataclass
@@ -800,8 +832,8 @@ class Bridge:
     (``failed``: aborted) and is answered ``done``; ``ping`` is answered ``done``. With
     ``commands=False`` it never replies and reads the operator's lines instead (``lines``:
     ``PAIR [PRESENTATION]`` each), as a rig without a bridge would be driven by hand or by a
-    robot command. ``taxel_offset`` is added to every CySkin count on the wire (see
-    :func:`shift_taxels`).
+    robot command; ``PAIR PRESENTATION OBJECT`` names the object too. ``taxel_offset`` is
+    added to every CySkin count on the wire (see :func:`shift_taxels`).
     """
 
     def __init__(
@@ -861,7 +893,7 @@ class Bridge:
                     if not parts:
                         continue
                     pres = int(parts[1]) if len(parts) > 1 else 0
-                    self._perform(None, pres, parts[0])
+                    self._perform(None, pres, parts[0], parts[2] if len(parts) > 2 else None)
         except ReaderGone:
             self.stats.stopped = "reader closed"
         st = self.parser.stats
@@ -884,18 +916,21 @@ class Bridge:
             mov = str(cmd["movement"])
             morph = str(cmd.get("morphology") or "none")
             pres = int(cmd.get("presentation", 0))
+            obj = None if cmd.get("object") is None else str(cmd["object"])
         except (ValueError, KeyError, TypeError) as exc:
             self.stats.refused += 1
             self._reply(rid, tsf.REFUSED, f"expected JSON with a movement id ({exc})")
             return
-        self._perform(rid, pres, f"{mov}@{morph}")
+        self._perform(rid, pres, f"{mov}@{morph}", obj)
 
-    def _perform(self, rid: int | None, presentation: int, pair: str) -> None:
+    def _perform(
+        self, rid: int | None, presentation: int, pair: str, obj: str | None = None
+    ) -> None:
         import json
 
         if "@" not in pair:
             pair = f"{pair}@none"
-        trial = self.pools.draw(presentation, pair)
+        trial = self.pools.draw(presentation, pair, obj)
         if isinstance(trial, str):
             self.stats.refused += 1
             if rid is not None:

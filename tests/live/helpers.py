@@ -14,6 +14,7 @@ from tacticli.sim import XU2013_OBJECTS, simulate_biotac
 from tacticli.store import write_session
 
 OBJECTS = ("copper", "foam", "wood")
+SESSION = "experiment_1"  # the Scimeca recordings the live tests replay
 
 
 def xu_session(tmp: Path, trials: int = 3, sessions: int = 2, sent: bool = True):

@@ -6,32 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tacticli.beliefs import PairBeliefs, write_beliefs
-from tacticli.encode import PairPCA
-from tacticli.importers.scimeca import import_scimeca
 from tacticli.live.audit import audit_session
 from tacticli.live.identify import LiveOptions, explore_identify
 from tacticli.replay import identify_run, prepare_identify, spawn_seeds
 from tacticli.rig import emulate as em
 from tacticli.rig import serial as acq
-from tacticli.store import read_trials
 
-from .helpers import BridgeThread, replay_memory
-
-SESSION = "experiment_1"
-
-
-@pytest.fixture(scope="module")
-def exp1(datasets, tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("exp1")
-    import_scimeca(datasets / "scimeca2020" / SESSION, tmp / "exp1.mcap")
-    trials = read_trials(tmp / "exp1.mcap")
-    table = PairPCA().fit_transform(trials)
-    y = table.y_for("texture")
-    b = PairBeliefs(classes=sorted(set(y.tolist()))).fit(table.X, y, table.pair)
-    path = tmp / "texture.beliefs.npz"
-    write_beliefs(path, b, task="texture", encoder=table.encoder)
-    return trials, table, path
+from .helpers import SESSION, BridgeThread, replay_memory
 
 
 @pytest.mark.parametrize("policy", ["bayes", "random"])

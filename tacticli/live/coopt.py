@@ -1,0 +1,562 @@
+"""Live co-optimisation (Scimeca 2020 online) over a serial port.
+
+The protocol is ``replay coopt``'s (:mod:`tacticli.replay.coopt`), driven by the same pure
+:class:`~tacticli.replay.coopt.Cooptimiser`: the initial belief is one trial per object under
+every pair of the grid; then each iteration the policy picks a pair and each object is presented
+in turn (objects sorted by name, as the paper's robot visited them) for one more trial under it;
+the pair's beliefs and held-out beliefs are updated incrementally. The held-out accuracy of a
+pair is estimated on the trials gathered so far (``held_out="gathered"``: a live session has no
+others), so the same trials give ``coopt_run(..., held_out="gathered")``'s numbers exactly.
+
+Morphologies (filters) are changed by hand: the operator is asked to mount one only when the
+next pair needs another than the one on (``mount="operator"``: a prompt on stdin, Enter when
+mounted, ``q`` stops), and every mount is counted (the first one included). PROTOCOL.md has no
+"mount" command: with ``mount="rig"`` nothing is asked and the rig is trusted to mount what the
+"perform movement" command's ``morphology`` field names (a bridge that cannot refuses; the
+emulator serves that pair's trials). The initial round visits the morphologies in turn (one
+mount each). ``per_second`` weighs the bayes choice by robot time: an iteration costs ``objects
+× the movement's duration`` plus ``change_s`` when it needs a mount.
+
+Movements are made as ``explore identify`` makes them (:class:`~tacticli.live.identify.RigLink`:
+the command channel, a robot command or the operator; the "perform movement" JSON also names the
+``object`` the host asked for); trials are recorded by the same
+:class:`~tacticli.rig.serial.Acquisition` as ``acquire serial`` (crash-safe), labelled with the
+presented object. A pair the rig refuses (the emulator has no unused trial left) is exhausted
+and no longer offered; a movement that fails or times out is retried twice, then the session
+stops. The best pair reported (each iteration, and at the end) is the pair the policy chose
+whose held-out accuracy, with every trial gathered so far, is highest
+(:meth:`~tacticli.replay.coopt.Cooptimiser.final`); the running maximum of the chosen pairs'
+accuracies (``best_so_far``, Fig. 7's curve) is reported beside it. Every iteration is one
+JSON record on ``/tacticli/decision`` (:data:`COOPT_DECISION_SCHEMA`), so ``replay session``
+re-runs it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacticli.errors import InputError
+from tacticli.live.identify import (
+    DECISION_TOPIC,
+    CommandChannel,
+    Quit,
+    RigLink,
+    movements_of,
+    trial_from_frames,
+)
+from tacticli.records import Morphology, Trial, split_pair
+from tacticli.rig import serial as acq
+
+COOPT_DECISION_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "tacticli.CooptDecision",
+    "description": "One iteration of a live co-optimisation (0: the initial belief): the pair "
+    "the policy chose and why, the mount it needed, each object's trial and the pair's "
+    "held-out accuracy after the update.",
+    "type": "object",
+    "required": [
+        "kind",
+        "session",
+        "iteration",
+        "policy",
+        "seed",
+        "run",
+        "pair",
+        "trials",
+        "outcome",
+        "accuracy",
+        "mounted",
+        "changed",
+    ],
+    "properties": {
+        "kind": {"const": "coopt"},
+        "session": {"type": "string"},
+        "iteration": {"type": "integer", "minimum": 0},
+        "policy": {"enum": ["bayes", "systematic", "random", "infogain"]},
+        "seed": {"type": "integer"},
+        "run": {"type": "integer", "minimum": 0},
+        "options": {"type": "object"},
+        "task": {"type": "string"},
+        "pairs": {"type": "array", "items": {"type": "string"}},
+        "objects": {"type": "object", "additionalProperties": {"type": "string"}},
+        "pair": {"type": ["string", "null"]},
+        "ranking": {"type": "array"},
+        "mounted": {"type": ["string", "null"]},
+        "changed": {"type": "boolean"},
+        "mounts": {"type": "integer", "minimum": 0},
+        "trials": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["pair", "object", "outcome", "trial_id"],
+                "properties": {
+                    "pair": {"type": "string"},
+                    "object": {"type": "string"},
+                    "outcome": {"enum": ["done", "failed", "refused", "timeout"]},
+                    "reason": {"type": "string"},
+                    "trial_id": {"type": ["string", "null"]},
+                },
+            },
+        },
+        "outcome": {"enum": ["done", "refused", "failed", "timeout"]},
+        "accuracy": {"type": ["number", "null"]},
+        "initial_accuracy": {"type": "object", "additionalProperties": {"type": "number"}},
+        "best_so_far": {"type": ["number", "null"]},
+        "best_pair": {"type": ["string", "null"]},
+        "best_accuracy": {"type": ["number", "null"]},
+        "n_sampled": {"type": "integer"},
+        "iteration_s": {"type": ["number", "null"]},
+    },
+}
+
+
+@dataclass(frozen=True)
+class CooptOptions:
+    """How a live co-optimisation runs (``replay coopt``'s names and defaults)."""
+
+    policy: str = "bayes"
+    iterations: int = 40
+    seed: int = 0
+    run: int = 0
+    sweep: str = "shuffled"
+    n_info_samples: int = 64
+    covariance: str = "full"
+    density: str = "gaussian"
+    per_second: bool = False
+    change_s: float = 60.0
+    timeout_s: float = 10.0
+    mount: str = "operator"
+    retries: int = 2
+
+
+@dataclass
+class CooptResult:
+    """What a live co-optimisation did: one row per iteration, the best pair, why it stopped."""
+
+    path: str
+    task: str
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    initial_accuracy: dict[str, float] = field(default_factory=dict)
+    final_accuracy: dict[str, float] = field(default_factory=dict)
+    best_pair: str | None = None
+    best_accuracy: float | None = None
+    mounts: int = 0
+    trials: int = 0
+    robot_s: float = 0.0
+    stopped: str = "done"
+    reason: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "task": self.task,
+            "iterations": len(self.rows),
+            "best_pair": self.best_pair,
+            "best_accuracy": self.best_accuracy,
+            "trials": self.trials,
+            "mounts": self.mounts,
+            "morphology_changes": max(self.mounts - 1, 0),
+            "robot_s": self.robot_s,
+            "stopped": self.stopped,
+            "reason": self.reason,
+        }
+
+
+class OperatorMount:
+    """Asks the operator to mount a morphology: Enter when mounted, ``q`` stops the session
+    (end of input too)."""
+
+    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
+        self.stdin, self.out = stdin, out
+
+    def mount(self, morphology: str, was: str | None) -> None:
+        now = "" if was is None else f" (replacing {was})"
+        while True:
+            self.out(f"mount morphology {morphology}{now} — Enter when mounted, q: stop > ")
+            line = self.stdin.readline()
+            answer = line.strip().lower() if line else "q"
+            if answer in ("", "d", "done"):
+                return
+            if answer in ("q", "quit", "stop"):
+                raise Quit
+            self.out(f"unknown answer {answer!r}\n")
+
+
+class RigMount:
+    """The rig mounts what each "perform movement" command's ``morphology`` names: nothing is
+    asked (PROTOCOL.md has no mount command)."""
+
+    def mount(self, morphology: str, was: str | None) -> None:
+        return None
+
+
+def grid_pairs(
+    grid: Mapping[str, Any] | None, known: Sequence[str], where: str = "grid"
+) -> list[str]:
+    """The pairs a grid names, among ``known`` (the encoder's): ``pairs`` (a list), or
+    ``movements`` and/or ``morphologies`` (every known pair of those); None: every known pair."""
+    known = sorted(str(p) for p in known)
+    if grid is None:
+        return known
+    if not isinstance(grid, Mapping) or not set(grid) <= {"pairs", "movements", "morphologies"}:
+        raise InputError(
+            "expected a mapping with pairs, or movements and morphologies", path=where, field="grid"
+        )
+
+    def strs(key: str) -> list[str] | None:
+        v = grid.get(key)
+        if v is None:
+            return None
+        if not isinstance(v, list) or not v:
+            raise InputError("expected a non-empty list", path=where, field=key)
+        return [str(x) for x in v]
+
+    if (ps := strs("pairs")) is not None:
+        unknown = sorted(set(ps) - set(known))
+        if unknown:
+            raise InputError(
+                f"pair(s) {unknown} are not in the beliefs' encoder", path=where, field="pairs"
+            )
+        return sorted(set(ps))
+    movs, morphs = strs("movements"), strs("morphologies")
+    out = [
+        p
+        for p in known
+        if (movs is None or split_pair(p)[0] in movs)
+        and (morphs is None or split_pair(p)[1] in morphs)
+    ]
+    if not out:
+        raise InputError(
+            "no pair of the beliefs' encoder is in the grid", path=where, field="movements"
+        )
+    return out
+
+
+def explore_coopt(
+    port: str | Any,
+    output: str | Path,
+    beliefs_path: str | Path,
+    *,
+    sensor: str,
+    session: str,
+    objects: Sequence[tuple[str, Mapping[str, str]]],
+    task: str | None = None,
+    grid: Mapping[str, Any] | None = None,
+    grid_path: str = "grid",
+    options: CooptOptions | None = None,
+    baud: int = 921600,
+    status: Callable[[str], Any] | None = None,
+    on_iteration: Callable[[dict[str, Any]], Any] | None = None,
+    mover: Any = None,
+    mounter: Any = None,
+    trigger: acq.Trigger | None = None,
+    observer: Any = None,
+) -> CooptResult:
+    """Co-optimise morphology and action live on the rig at ``port`` (module docstring); the
+    session goes to ``output`` (MCAP: labelled trials and ``/tacticli/decision``). The encoder
+    (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels)."""
+    from tacticli.beliefs import read_beliefs
+    from tacticli.encode import encoder_from_dict
+    from tacticli.replay.coopt import Cooptimiser, coopt_seed, coopt_setup
+    from tacticli.store import SessionWriter
+
+    opt = options or CooptOptions()
+    beliefs, meta = read_beliefs(beliefs_path)
+    if not meta.get("encoder"):
+        raise InputError(
+            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
+            path=beliefs_path,
+            field="meta.encoder",
+        )
+    try:
+        encoder = encoder_from_dict(meta["encoder"])
+    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
+        raise InputError(
+            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
+        ) from None
+    task = task or meta.get("task")
+    if not task:
+        raise InputError("give the task whose classes to separate", field="--task")
+    setup = coopt_setup(objects, task, grid_pairs(grid, beliefs.pairs_, grid_path))
+    moves = movements_of(meta, setup.pairs)
+    durations = [moves[p].duration_s if moves[p].duration_s > 0 else 1.0 for p in setup.pairs]
+    _, pol_rng = coopt_seed(opt.seed, opt.run)
+    co = Cooptimiser(
+        setup.pairs,
+        setup.classes,
+        setup.object_class,
+        setup.combos,
+        policy=opt.policy,
+        rng=pol_rng,
+        sweep=opt.sweep,
+        n_info_samples=opt.n_info_samples,
+        covariance=opt.covariance,
+        density=opt.density,
+        per_second=opt.per_second,
+        durations_s=durations,
+        morphologies=setup.morphologies,
+        change_s=opt.change_s,
+    )
+    if mounter is None:
+        mounter = RigMount()
+    ser = acq.open_port(port, baud) if isinstance(port, str) else port
+    reader = acq.PortReader(ser, acq.make_parser("tsf"))
+    src = f"serial:{port if isinstance(port, str) else getattr(port, 'port', 'port')}"
+    md = {
+        "sensor": sensor,
+        "source": src,
+        "trigger": "event",
+        "live": "coopt",
+        "beliefs": str(beliefs_path),
+        "policy": opt.policy,
+        "seed": str(opt.seed),
+        "task": task,
+    }
+    writer = SessionWriter(output, metadata=md)
+    rec = acq.Acquisition(
+        reader,
+        writer,
+        [],
+        sensor=sensor,
+        session=session,
+        status=status,
+        trigger=trigger or acq.Trigger("event"),
+        source=src,
+        **({"observer": observer} if observer is not None else {}),
+    )
+    link = RigLink(rec, CommandChannel(ser), mover=mover, timeout_s=opt.timeout_s)
+    result = CooptResult(path=str(output), task=task)
+    P, n_obj = len(setup.pairs), len(setup.objects)
+    state = {"n": 0, "presentation": 0, "mounted": None}
+    options_doc: dict[str, Any] = {
+        k: getattr(opt, k)
+        for k in (
+            "sweep",
+            "n_info_samples",
+            "covariance",
+            "density",
+            "per_second",
+            "change_s",
+            "iterations",
+        )
+    }
+    options_doc["durations_s"] = durations
+
+    def need(morph: str) -> bool:
+        if morph == state["mounted"]:
+            return False
+        mounter.mount(morph, state["mounted"])
+        state["mounted"] = morph
+        result.mounts += 1
+        return True
+
+    def touch(p: int, o: int) -> tuple[dict[str, Any], np.ndarray | None]:
+        """One trial of object ``o`` under pair ``p``, retried after a failure or timeout."""
+        pair = setup.pairs[p]
+        mov, morph = moves[pair], setup.morphologies[p]
+        name = setup.objects[o]
+        for _ in range(opt.retries + 1):
+            state["n"] += 1
+            trial_id = f"{session}-{state['n']:04d}"
+            cmd = {
+                "movement": mov.id,
+                "kind": mov.kind,
+                "params": dict(mov.params),
+                "morphology": morph,
+                "object": name,
+                "presentation": state["presentation"],
+            }
+            spec = acq.TrialSpec(name, mov, Morphology(morph), labels=setup.labels[o])
+            outcome, reason, _, frames = link.perform(
+                mov, morph, cmd, spec, trial_id, state["presentation"]
+            )
+            state["presentation"] += 1
+            recorded = bool(rec.result.trials) and rec.result.trials[-1] == trial_id
+            if not recorded:
+                state["n"] -= 1
+            entry = {
+                "pair": pair,
+                "object": name,
+                "outcome": outcome,
+                "reason": reason,
+                "trial_id": trial_id if recorded else None,
+            }
+            if outcome == "done":
+                header = Trial(
+                    trial_id,
+                    sensor,
+                    name,
+                    mov,
+                    Morphology(morph),
+                    labels=dict(setup.labels[o]),
+                    session=session,
+                )
+                x = encoder.transform([trial_from_frames(header, frames, rec.clock)]).X[0]
+                result.trials += 1
+                result.robot_s += mov.duration_s
+                return entry, x
+            if outcome == "refused":
+                return entry, None
+        return entry, None
+
+    def record(doc: dict[str, Any]) -> None:
+        writer.write_record(
+            DECISION_TOPIC, "tacticli.CooptDecision", COOPT_DECISION_SCHEMA, time.time_ns(), doc
+        )
+        if observer is not None and hasattr(observer, "on_decision"):
+            observer.on_decision(doc)
+
+    base = {
+        "kind": "coopt",
+        "session": session,
+        "policy": opt.policy,
+        "seed": opt.seed,
+        "run": opt.run,
+    }
+    reader.start()
+    try:
+        # the initial belief: every pair once per object, one mount per morphology
+        X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
+        entries: list[dict[str, Any]] = []
+        stop = None
+        for m in dict.fromkeys(setup.morphologies):
+            need(m)
+            for p in (i for i in range(P) if setup.morphologies[i] == m):
+                for o in range(n_obj):
+                    entry, x = touch(p, o)
+                    entries.append(entry)
+                    if x is None:
+                        stop = entry
+                        break
+                    X0[p][o] = x
+                if stop:
+                    break
+            if stop:
+                break
+        if stop is not None:
+            result.stopped = stop["outcome"]
+            result.reason = f"initial belief: {stop['pair']} on {stop['object']}: {stop['reason']}"
+            record(
+                {
+                    **base,
+                    "iteration": 0,
+                    "pair": None,
+                    "trials": entries,
+                    "outcome": stop["outcome"],
+                    "accuracy": None,
+                    "mounted": state["mounted"],
+                    "changed": False,
+                    "mounts": result.mounts,
+                }
+            )
+            return result
+        initial = co.start(np.array(X0, dtype=float))
+        result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
+        record(
+            {
+                **base,
+                "iteration": 0,
+                "task": task,
+                "pairs": list(setup.pairs),
+                "objects": dict(
+                    zip(setup.objects, [setup.classes[c] for c in setup.object_class], strict=True)
+                ),
+                "options": options_doc,
+                "pair": None,
+                "trials": entries,
+                "outcome": "done",
+                "accuracy": None,
+                "initial_accuracy": result.initial_accuracy,
+                "mounted": state["mounted"],
+                "changed": False,
+                "mounts": result.mounts,
+            }
+        )
+        t = 0
+        while t < opt.iterations:
+            p = co.choose()
+            if p is None:
+                result.stopped, result.reason = "exhausted", "every pair is exhausted"
+                break
+            pair = setup.pairs[p]
+            ranking = [
+                {"pair": r.pair, "score": r.b_biased if opt.policy == "bayes" else r.info_gain}
+                for r in (co.ranking or [])[:5]
+            ]
+            cost = co.iteration_s(p)
+            changed = need(setup.morphologies[p])
+            entries, xs = [], []
+            for o in range(n_obj):
+                entry, x = touch(p, o)
+                entries.append(entry)
+                if x is None:
+                    break
+                xs.append(x)
+            doc = {
+                **base,
+                "iteration": t + 1,
+                "pair": pair,
+                "ranking": ranking,
+                "mounted": state["mounted"],
+                "changed": changed,
+                "mounts": result.mounts,
+                "trials": entries,
+                "n_sampled": int(co.used[p]),
+                "iteration_s": cost,
+            }
+            if len(xs) < n_obj:
+                bad = entries[-1]
+                doc.update(outcome=bad["outcome"], accuracy=None)
+                record(doc)
+                if bad["outcome"] == "refused":
+                    co.exhausted.add(p)  # no trial left of this pair: it is not offered again
+                    continue
+                result.stopped, result.reason = bad["outcome"], bad["reason"]
+                break
+            t += 1
+            a = co.observe(p, np.array(xs))
+            now, best_p = co.final()
+            result.best_pair, result.best_accuracy = setup.pairs[best_p], float(now[best_p])
+            result.final_accuracy = dict(zip(setup.pairs, now.tolist(), strict=True))
+            doc.update(
+                outcome="done",
+                accuracy=a,
+                best_so_far=co.best_so_far[-1],
+                best_pair=result.best_pair,
+                best_accuracy=result.best_accuracy,
+            )
+            record(doc)
+            row = {
+                "iteration": t,
+                "pair": pair,
+                "accuracy": a,
+                "best_so_far": co.best_so_far[-1],
+                "best_pair": result.best_pair,
+                "best_accuracy": result.best_accuracy,
+                "changed": changed,
+                "mounts": result.mounts,
+            }
+            result.rows.append(row)
+            if on_iteration is not None:
+                on_iteration(row)
+    except acq._End as end:
+        result.stopped = end.reason
+    except Quit:
+        result.stopped = "quit"
+    except KeyboardInterrupt:
+        result.stopped = "interrupted"
+    finally:
+        reader.stop()
+        reader.join(timeout=2.0)
+        writer.close()
+        if isinstance(port, str):
+            with contextlib.suppress(Exception):
+                ser.close()
+    return result

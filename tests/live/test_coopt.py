@@ -1,0 +1,189 @@
+"""Live co-optimisation (``explore coopt``) over a real pty against the emulator replaying
+Scimeca 2020's experiment_1 touches: the choices, accuracies and best pair of ``replay coopt``;
+the morphology prompt only on changes; the robot-command path; --per-second's mount cost."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+import threading
+
+import numpy as np
+from click.testing import CliRunner
+
+from tacticli.cli.main import cli
+from tacticli.live.audit import audit_session
+from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
+from tacticli.replay.coopt import coopt_seed
+from tacticli.rig import emulate as em
+from tacticli.store import ReadReport, iter_file, write_session
+
+GRID = "pairs: [a0@0mm, a1@0mm, a0@3mm]\n"
+PAIRS = ("a0@0mm", "a0@3mm", "a1@0mm")  # sorted, as the loop visits them
+OBJECTS = ("rrh", "rsh", "srh", "ssh")  # two rough, two smooth
+OBJECTS_YAML = "".join(
+    f"- {{name: {n}, geometry: {'round' if n[0] == 'r' else 'edged'}, "
+    f"texture: {'rough' if n[1] == 'r' else 'smooth'}, "
+    f"stiffness: {'hard' if n[2] == 'h' else 'soft'}}}\n"
+    for n in OBJECTS
+)
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def emulator(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "tacticli.cli.main", "emulate", *args, "--port", "pty",
+         "--speed", "max", "--taxel-offset", "1000", "--json"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+
+
+def explore(*args: str, input: str | None = None):
+    return CliRunner().invoke(cli, ["explore", "coopt", *args, "--sensor", "cyskin"], input=input)
+
+
+def small(exp1, tmp_path):
+    """(recording of OBJECTS under PAIRS, objects YAML, grid YAML) for the small sessions."""
+    trials = [t for t in exp1[0] if t.object in OBJECTS and t.pair in PAIRS]
+    src = tmp_path / "small.mcap"
+    write_session(src, trials)
+    (tmp_path / "objects.yaml").write_text(OBJECTS_YAML)
+    (tmp_path / "grid.yaml").write_text(GRID)
+    return trials, src, str(tmp_path / "objects.yaml"), str(tmp_path / "grid.yaml")
+
+
+def test_live_coopt_on_scimeca_touches_finds_replay_coopts_best_pair(exp1, tmp_path):
+    _, table, beliefs = exp1
+    seed, run, T = 3, 1, 40
+    emu = emulator("--from", str(beliefs.with_name("exp1.mcap")), "--commands", "--coopt",
+                   "--seed", str(seed), "--run", str(run))  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
+        out = tmp_path / "live.mcap"
+        r = explore(port, "--objects", "scimeca2020", "--task", "texture", "--beliefs",
+                    str(beliefs), "-o", str(out), "--iterations", str(T), "--seed", str(seed),
+                    "--run", str(run), "--mount", "rig", "--session", "s1", "--json")  # fmt: skip
+        emu.wait(30)
+    finally:
+        emu.kill()
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    data = prepare_coopt(table, "texture")
+    ss = spawn_seeds(seed, run + 1)[run]
+    # the live loop has only the trials it gathered to test on: the replay's "gathered" estimate
+    rep = coopt_run(data, "bayes", ss, iterations=T, held_out="gathered")
+    assert [row["pair"] for row in doc["rows"]] == list(rep.chosen)
+    assert [row["accuracy"] for row in doc["rows"]] == rep.accuracy.tolist()  # to the last bit
+    assert [row["best_so_far"] for row in doc["rows"]] == rep.best_so_far.tolist()
+    assert list(doc["initial_accuracy"].values()) == rep.initial_accuracy.tolist()
+    rep = coopt_run(data, "bayes", ss, iterations=T, held_out="gathered", final=True)
+    assert list(doc["final_accuracy"].values()) == rep.final_accuracy.tolist()
+    assert doc["best_pair"] == rep.final_best
+    assert doc["best_accuracy"] == rep.final_accuracy[data.pairs.index(rep.final_best)]
+    # replay coopt's own run (every recorded trial tested: an oracle) makes the same choices and
+    # rates the same pair best, the pair with the highest full-data accuracy (Table I)
+    oracle = coopt_run(data, "bayes", ss, iterations=T, final=True)
+    assert list(oracle.chosen) == list(rep.chosen)
+    assert oracle.final_best == doc["best_pair"] == "a1@5mm" and data.best_pairs == ["a1@5mm"]
+    # the running maximum (Fig. 7) is biased upwards: it first rated another pair best
+    assert rep.chosen[int(np.argmax(rep.accuracy))] != doc["best_pair"]
+    assert doc["trials"] == 27 * 8 + T * 8 and doc["stopped"] == "done"
+    # mounts: one per morphology for the initial belief, then each change the policy made
+    morphs = ["5mm"] + [p.split("@")[1] for p in rep.chosen]
+    changes = sum(a != b for a, b in itertools.pairwise(morphs))
+    assert doc["mounts"] == 3 + changes and doc["morphology_changes"] == 2 + changes
+    rep_file = ReadReport()
+    got = list(iter_file(out, report=rep_file))
+    assert len(got) == doc["trials"] and got[0].trial_id.startswith("s1-")
+    assert {t.labels["texture"] for t in got} == {"rough", "smooth"}
+    decisions = [d for _, _, d in rep_file.records]
+    assert [d["iteration"] for d in decisions] == list(range(T + 1))
+    assert audit_session(out, beliefs) == (T + 1, [])
+
+
+def test_operator_is_asked_to_mount_only_when_the_morphology_changes(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    beliefs = exp1[2]
+    T = 4
+    # the systematic sweep of seed 0 and the order the loop visits pairs and objects
+    order = [PAIRS[i] for i in coopt_seed(0, 0)[1].permutation(len(PAIRS))]
+    initial = ["a0@0mm", "a1@0mm", "a0@3mm"]  # 0mm's pairs, then 3mm's
+    seq = initial + [order[t % len(order)] for t in range(T)]
+    mounts, on = [], None
+    for p in seq:
+        if p.split("@")[1] != on:
+            on = p.split("@")[1]
+            mounts.append(on)
+    touches = [(p, o) for p in seq for o in OBJECTS]
+    emu = emulator("--from", str(src), "--no-commands", "--coopt")
+    try:
+        port = emu.stdout.readline().split()[-1]
+        # the operator's hands: the rig streams what they touch
+        emu.stdin.write("".join(f"{p} 0 {o}\n" for p, o in touches))
+        emu.stdin.flush()
+        r = explore(port, "--objects", objects, "--task", "texture", "--grid", grid,
+                    "--beliefs", str(beliefs), "-o", str(tmp_path / "op.mcap"), "--iterations",
+                    str(T), "--policy", "systematic", "--operator", "--json",
+                    input="\n" * (len(mounts) + len(touches)))  # fmt: skip
+        emu.stdin.close()
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert r.exit_code == 0, r.output
+    prompts = [ln.split(" — ")[0] for ln in r.stderr.split("> ") if "mount morphology" in ln]
+    assert [p.split()[2] for p in prompts] == mounts and len(mounts) < len(seq)
+    assert "make a0 (" in r.stderr and "with 0mm on rrh" in r.stderr
+    doc = json.loads(r.stdout)
+    assert [row["pair"] for row in doc["rows"]] == seq[len(initial) :]
+    assert doc["mounts"] == len(mounts) and doc["morphology_changes"] == len(mounts) - 1
+    assert [row["changed"] for row in doc["rows"]] == [
+        a.split("@")[1] != b.split("@")[1] for a, b in itertools.pairwise(seq[2:])
+    ]
+
+
+def fifo_lines(path, stop: threading.Event):
+    while not stop.is_set():
+        with open(path) as f:
+            yield from f
+
+
+def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path):
+    trials, _, objects, grid = small(exp1, tmp_path)
+    beliefs = exp1[2]
+    fifo = tmp_path / "robot.fifo"
+    os.mkfifo(fifo)
+    # the 'robot' touches the object it is given: the rig streams that touch
+    robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
+    docs = []
+    for extra in ([], ["--per-second", "--change-s", "1000"]):
+        stop = threading.Event()
+        pty = em.PtyPort()
+        bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
+                           lines=fifo_lines(fifo, stop), taxel_offset=1000)  # fmt: skip
+        th = threading.Thread(target=bridge.run, daemon=True)
+        th.start()
+        try:
+            r = explore(pty.path, "--objects", objects, "--grid", grid, "--beliefs",
+                        str(beliefs), "-o", str(tmp_path / f"r{len(docs)}.mcap"),
+                        "--iterations", "6", "--robot-cmd", robot, "--mount", "rig", "--json",
+                        *extra)  # fmt: skip
+        finally:
+            stop.set()
+            with open(fifo, "w"):
+                pass  # wake the reader so it sees stop
+            th.join(10)
+            pty.close()
+        assert r.exit_code == 0, r.output
+        docs.append(json.loads(r.stdout))
+        # every touch was the robot's: the streamed trials are the objects the loop named
+        streamed = [t for t in trials if t.trial_id in set(bridge.stats.streamed)]
+        assert sorted({t.object for t in streamed}) == list(OBJECTS)
+        assert docs[-1]["trials"] == len(bridge.stats.streamed) == (3 + 6) * len(OBJECTS)
+    plain, per_s = docs
+    assert plain["task"] == "texture"  # the beliefs' task
+    # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
+    assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
+    assert {row["pair"].split("@")[1] for row in per_s["rows"]} == {"3mm"}
