@@ -15,9 +15,10 @@ import numpy as np
 from click.testing import CliRunner
 
 from tacticli.cli.main import cli
-from tacticli.live.audit import audit_session
+from tacticli.encode import encoder_from_dict
+from tacticli.live.audit import audit_session, device_timed
 from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
-from tacticli.replay.coopt import coopt_seed
+from tacticli.replay.coopt import coopt_seed, replay_coopt_session
 from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, iter_file, write_session
 
@@ -102,6 +103,12 @@ def test_live_coopt_on_scimeca_touches_finds_replay_coopts_best_pair(exp1, tmp_p
     decisions = [d for _, _, d in rep_file.records]
     assert [d["iteration"] for d in decisions] == list(range(T + 1))
     assert audit_session(out, beliefs) == (T + 1, [])
+    # a tampered decision is reported, one line
+    x = encoder_from_dict(table.encoder).transform([device_timed(t) for t in got])
+    features = dict(zip(x.trial_id.tolist(), x.X, strict=True))
+    decisions[7] = {**decisions[7], "accuracy": decisions[7]["accuracy"] + 0.01}
+    n, problems = replay_coopt_session(decisions, features)
+    assert n == T + 1 and len(problems) == 1 and problems[0].startswith("iteration 7: accuracy")
 
 
 def test_operator_is_asked_to_mount_only_when_the_morphology_changes(exp1, tmp_path):
