@@ -11,7 +11,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tacticli.cli._common import format_table
+from tacticli.tables import format_table
 
 
 def timeit_median(fn: Callable[[], Any], repeat: int = 5, warmup: int = 0) -> float:

@@ -475,43 +475,48 @@ def t_startup(data: Data, repeat: int) -> list[dict[str, Any]]:
                 o < 0.2,
             )
         )
-    out = data.tmp / "startup.parquet"
-    cmd = [
-        sys.executable,
-        "-X",
-        "importtime",
-        "-m",
-        "tacticli",
-        "encode",
-        "pca",
-        str(data.sci),
-        "-o",
-        str(out),
-    ]
-    for label in ("first run", "cached"):
-        shares = []
-        for _ in range(repeat if label == "cached" else 1):
-            t = time.perf_counter()
-            err = subprocess.run(cmd, env=e, capture_output=True, text=True, check=True).stderr
-            total = time.perf_counter() - t
-            imports = sum(
-                int(m.group(1)) for m in re.finditer(r"import time:\s+\d+ \|\s+(\d+) \| \S", err)
-            )
-            shares.append(imports / 1e6 / total)
-        share = statistics.median(shares)
-        rows.append(
-            row(
-                "6 start-up",
-                f"encode pca Scimeca ({label}): share importing",
-                share * 100,
-                25.0,
-                "goal",
-                "< 25 %",
-                share < 0.25,
-                unit="%",
-            )
-        )
+    rows.append(startup_share(data, e, repeat))
     return rows
+
+
+def imported_modules(cmd: list[str], env: dict[str, str]) -> list[str]:
+    """The modules ``cmd`` (a ``python -m tacticli ...`` command) imports at the top level, in
+    order, from ``python -X importtime``: lazy imports inside functions count too."""
+    err = subprocess.run(
+        [cmd[0], "-X", "importtime", *cmd[1:]], env=env, capture_output=True, text=True, check=True
+    ).stderr
+    return [m.group(1) for m in re.finditer(r"import time:\s+\d+ \|\s+\d+ \| (\S+)", err)]
+
+
+def startup_share(data: Data, e: dict[str, str], repeat: int) -> dict[str, Any]:
+    """CPU share of `encode pca` on Scimeca spent starting up: the CPU of a process that only
+    starts Python and imports what the command imports, over the CPU of the command (second
+    run: the decoded trials come from the cache, as they do for a user's second command)."""
+    cmd = tacticli("encode", "pca", str(data.sci), "-o", str(data.tmp / "startup.parquet"))
+    subprocess.run(cmd, env=e, check=True, capture_output=True)  # fills the cache
+    mods = imported_modules(cmd, e)
+    code = (
+        "import importlib\n"
+        f"for m in {mods!r}:\n"
+        "    try:\n        importlib.import_module(m)\n"
+        "    except Exception:\n        pass\n"
+    )
+    run, imp = alternate(
+        [lambda: cpu_of(cmd, env=e), lambda: cpu_of([sys.executable, "-c", code], env=e)],
+        repeat,
+    )
+    heavy = [m for m in ("sklearn", "scipy", "pandas", "rerun") if m in mods]
+    return row(
+        "6 start-up",
+        f"encode pca Scimeca (cached): CPU importing ({imp:.2f} of {run:.2f} s; "
+        f"imports {', '.join(heavy) or 'no sklearn/scipy/pandas'})",
+        imp / run * 100,
+        25.0,
+        "goal",
+        "< 25 %",
+        imp / run < 0.25,
+        unit="%",
+    )
 
 
 def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:

@@ -12,8 +12,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs.densities import factors, student_predictive
-
-COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")
+from tacticli.choices import COVARIANCES  # noqa: F401 (defined there, importable without numpy)
 
 
 def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarray]:

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from tacticli.choices import DENSITIES  # noqa: F401 (defined there, importable without numpy)
 from tacticli.errors import InputError
 
-DENSITIES = ("gaussian", "student")
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
 

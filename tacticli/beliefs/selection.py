@@ -28,6 +28,7 @@ import numpy as np
 from tacticli.beliefs.covariance import estimate
 from tacticli.beliefs.densities import rows_log_density
 from tacticli.beliefs.statistics import _STATS, _Group, add_rows
+from tacticli.choices import CALIBRATIONS  # noqa: F401 (defined there, importable without numpy)
 
 CANDIDATES = ("full", "diag", "pooled", "shrunk", "student")
 STUDENT_CANDIDATES = ("student", "student-diag")
@@ -41,7 +42,6 @@ _SPEC = {
     "student-diag": ("diag", "student"),
 }
 BETA_MIN = 1e-3
-CALIBRATIONS = ("temperature", "none")
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import click
-import numpy as np
 
-from tacticli.tables import format_table
+# numpy and the table formatter are imported where used: `--help` of every command imports
+# this module, and needs neither
 
 MAX_INFO_SAMPLES = 10_000  # Monte Carlo draws per class: the standard error is ~0.005 nats there
 
@@ -61,6 +61,8 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON i
 
 
 def _default(o: Any) -> Any:
+    import numpy as np
+
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, np.generic):
@@ -87,6 +89,8 @@ def echo_json(obj: Any) -> None:
 
 
 def echo_table(rows: Sequence[Mapping[str, Any]], columns: Iterable[str] | None = None) -> None:
+    from tacticli.tables import format_table
+
     click.echo(format_table(rows, columns))
 
 

@@ -5,19 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 import click
-import numpy as np
 
-from tacticli.beliefs import (
-    CALIBRATIONS,
-    COVARIANCES,
-    DENSITIES,
-    classify_table,
-    fit_table,
-    read_beliefs,
-    read_prior,
-    write_beliefs,
-)
-from tacticli.beliefs.calibration import format_rate
+from tacticli.choices import CALIBRATIONS, COVARIANCES, DENSITIES
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
@@ -35,11 +24,14 @@ from tacticli.cli.encode import (
 )
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import FormatError, InputError
-from tacticli.explore import rank as rank_pairs
-from tacticli.features import FeatureTable, check_encoding, not_a_table_message
+
+# numpy and the library (beliefs, explore, features) are imported inside the commands: `rank
+# --help` and `fit --help` then start in a tenth of a second (benchmarks/run_all.py, target 6).
 
 
 def _table(path: str, filters: dict[str, Any]):
+    from tacticli.features import not_a_table_message
+
     if not is_table(path):
         raise InputError(not_a_table_message(path), path=path)
     return load_input(path, filters)
@@ -134,6 +126,10 @@ def fit(
     tacticli fit scimeca.features.parquet --task texture -o texture.beliefs.json
     tacticli fit xu.features.csv --task object --density student --half-life 2 -o xu.beliefs.json
     """
+    import numpy as np
+
+    from tacticli.beliefs import fit_table, write_beliefs
+
     ft = _table(table, filters)
     beliefs = fit_table(
         ft,
@@ -242,6 +238,11 @@ def rank(
     tacticli rank xu.beliefs.json --prior copper=0.5 --prior wood=0.5 --info-samples 500 --json
     tacticli rank xu.beliefs.json --priors posterior.json --json
     """
+    import numpy as np
+
+    from tacticli.beliefs import read_beliefs, read_prior
+    from tacticli.explore import rank as rank_pairs
+
     beliefs, meta = read_beliefs(beliefs_file)
     if prior and priors_file:
         raise InputError("give --prior or --priors, not both", field="--priors")
@@ -323,6 +324,9 @@ def classify(
     tacticli classify texture.beliefs.json held-out.features.parquet --rrd classify.rrd
     tacticli classify xu.beliefs.json day2.features.csv --per-object --json
     """
+    from tacticli.beliefs import classify_table, read_beliefs
+    from tacticli.beliefs.calibration import format_rate
+
     beliefs, meta = read_beliefs(beliefs_file)
     table = _classify_input(source, filters, using, meta, beliefs_file)
     task = meta.get("task")
@@ -361,6 +365,8 @@ def _classify_input(
     source: str, filters: dict[str, Any], using: str | None, meta: dict, beliefs_file: str
 ):
     """A features table as it is, or MCAP trials encoded with the training table's encoder."""
+    from tacticli.features import FeatureTable, check_encoding
+
     data = load_input(source, filters)
     if isinstance(data, FeatureTable) and using is None:
         warning = check_encoding(data, meta, beliefs_file)

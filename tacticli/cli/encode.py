@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-import numpy as np
 
 from tacticli.cli._common import (
     FiniteFloatRange,
@@ -19,7 +18,13 @@ from tacticli.cli._common import (
 )
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
-from tacticli.features import FeatureTable, read_table, write_table
+
+if TYPE_CHECKING:
+    from tacticli.features import FeatureTable
+
+# The library (numpy, tacticli.features, the encoders) is imported inside the commands, so that
+# `tacticli encode pca --help` (and every command importing these helpers) starts in a tenth of
+# a second (benchmarks/run_all.py, target 6).
 
 TABLE_SUFFIXES = (".parquet", ".csv")
 
@@ -31,6 +36,10 @@ def is_table(path: str) -> bool:
 def load_input(path: str, filters: dict[str, Any], label: str = "reading") -> FeatureTable | list:
     """A features table (by extension) or the trials of an MCAP file / folder, with a bar."""
     if is_table(path):
+        import numpy as np
+
+        from tacticli.features import read_table
+
         table = read_table(path)
         for col, key in (
             ("object", "objects"),
@@ -98,6 +107,8 @@ def make_encoder(method: str, **options: Any) -> Any:
 
 def saved_encoder(table_path: str) -> Any:
     """The fitted encoder saved with a features table."""
+    from tacticli.features import read_table
+
     saved = read_table(table_path).encoder
     if not saved:
         raise InputError(
@@ -110,6 +121,8 @@ def saved_encoder(table_path: str) -> Any:
 
 def encode_with(encoder: Any, data: FeatureTable | list, *, fit: bool) -> FeatureTable:
     """Encode trials (or re-encode a table), fitting the encoder first when ``fit``."""
+    from tacticli.features import FeatureTable
+
     if encoder.kind == "biotac" and not isinstance(data, FeatureTable):
         if fit:
             encoder.fit(data)
@@ -127,6 +140,8 @@ def run(
     as_json: bool,
     viz: VizTarget | None = None,
 ) -> None:
+    from tacticli.features import write_table
+
     data = load_input(source, filters)
     if using is not None:
         encoder = saved_encoder(using)

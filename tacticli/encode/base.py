@@ -1,9 +1,15 @@
 """Shared machinery of the per-pair encoders: trial frames, alignment, the fitted affine maps.
 
 Every per-pair encoder here (PCA, LDA, standardisation) is an affine map once fitted:
-``z = x @ matrix + bias``. It is fitted with scikit-learn and stored as that map, read back from
-the fitted scikit-learn transformer by probing it with the origin and the unit vectors, so a
-saved encoder is plain JSON that any version can apply exactly the same way.
+``z = x @ matrix + bias``. It is fitted with scikit-learn (PCA: its exact computation in numpy,
+see ``pca``) and stored as that map, read back from the fitted scikit-learn transformer by
+probing it with the origin and the unit vectors, so a saved encoder is plain JSON that any
+version can apply exactly the same way.
+
+The encoders follow scikit-learn's estimator contract (:class:`Params`: ``__init__`` stores the
+parameters, ``get_params``/``set_params``, so ``sklearn.base.clone`` works) without inheriting
+from ``sklearn.base``, whose import alone (scipy.stats, pandas) costs ``encode pca`` about a
+second; scikit-learn is imported only by the encoders that fit with it, when they fit.
 
 Input is either trials (``Sequence[Trial]``: the pair's frames, baseline-subtracted and
 flattened) or a :class:`~tacticli.features.FeatureTable` (the pair's feature columns).
@@ -16,13 +22,13 @@ over its own frames to the median training length. An int fixes the length.
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from sklearn.base import BaseEstimator, TransformerMixin
 from threadpoolctl import threadpool_limits
 
 from tacticli.errors import InputError, NotFittedError
@@ -328,7 +334,53 @@ def labels_for(data: Data, task: str | None, y: Any | None) -> np.ndarray | None
 
 
 # ------------------------------------------------------------------------------------ encoder
-class PairEncoder(BaseEstimator, TransformerMixin):
+class Params:
+    """scikit-learn's parameter contract: the ``__init__`` arguments, stored under their own
+    names, are the parameters (``get_params`` lists them sorted by name, as scikit-learn does)."""
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        return sorted(
+            p.name
+            for p in sig.parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        )
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> Params:
+        valid = self._param_names()
+        for name, value in params.items():
+            if name not in valid:
+                raise InputError(
+                    f"{type(self).__name__} has no parameter {name!r} (has {', '.join(valid)})",
+                    field=name,
+                )
+            setattr(self, name, value)
+        return self
+
+    def __repr__(self) -> str:
+        defaults = {
+            p.name: p.default for p in inspect.signature(type(self).__init__).parameters.values()
+        }
+        changed = [
+            f"{k}={v!r}"
+            for k, v in self.get_params().items()
+            if not (k in defaults and _same(defaults[k], v))
+        ]
+        return f"{type(self).__name__}({', '.join(changed)})"
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b)
+    except Exception:  # arrays and other values without a plain truth value
+        return a is b
+
+
+class PairEncoder(Params):
     """One affine map per (movement, morphology) pair; subclasses say how to fit one.
 
     ``fit(data, y=None)`` with ``data`` trials or a FeatureTable returns self;

@@ -61,9 +61,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 from scipy.signal import butter, sosfiltfilt, welch
-from sklearn.base import BaseEstimator, TransformerMixin
 
-from tacticli.encode.base import check_data, rows_of
+from tacticli.encode.base import Params, check_data, rows_of
 from tacticli.errors import InputError, NotFittedError
 from tacticli.features import FeatureTable, concat_features
 from tacticli.records import (
@@ -280,7 +279,7 @@ def band_power(psd_f: np.ndarray, psd: np.ndarray, lo: float, hi: float) -> floa
 
 
 # --------------------------------------------------------------------------------- encoder
-class BioTacFeatures(BaseEstimator, TransformerMixin):
+class BioTacFeatures(Params):
     """Xu's compliance/texture/thermal and richer BioTac features per trial (module docstring).
 
     ``fit(trials)`` fixes each pair's feature list (``features_``: pair -> column names);

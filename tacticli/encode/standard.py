@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from sklearn.preprocessing import StandardScaler
 
 from tacticli.encode.base import PairEncoder
 from tacticli.features import FeatureTable
@@ -29,6 +28,8 @@ class PairStandardizer(PairEncoder):
     def _fit_pair(
         self, X: np.ndarray, y: np.ndarray | None, pair: str
     ) -> tuple[Any, dict[str, Any]]:
+        from sklearn.preprocessing import StandardScaler  # on use: a second to import
+
         model = StandardScaler().fit(X)
         return model, {"mean": model.mean_.tolist(), "scale": model.scale_.tolist()}
 

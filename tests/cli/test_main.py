@@ -36,3 +36,19 @@ def test_top_level_help_lists_every_command_without_importing_them():
 def test_unknown_command_is_a_usage_error():
     res = CliRunner().invoke(cli, ["frobnicate"])
     assert res.exit_code == 2 and "No such command" in res.output
+
+
+def test_command_help_imports_no_numerical_library():
+    """`rank --help`, `encode pca --help` (issue 14 target 6: under 0.2 s) and `fit --help`
+    import the command's module but not numpy, scikit-learn, pyarrow or rerun."""
+    code = (
+        "import sys; from click.testing import CliRunner; from tacticli.cli.main import cli\n"
+        "for args in (['rank', '--help'], ['encode', 'pca', '--help'], ['fit', '--help']):\n"
+        "    r = CliRunner().invoke(cli, args); assert r.exit_code == 0, r.output\n"
+        "print(sorted(m for m in ('numpy', 'sklearn', 'scipy', 'pandas', 'pyarrow', 'rerun')"
+        " if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]"

@@ -1,6 +1,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -237,3 +239,75 @@ def test_matches_numpy_svd_on_the_simulated_cyskin_rig():
         assert frames.shape == (24, 100, 7)  # 8 objects x 3 touches of 2 s at 50 Hz
         ref, _, _ = svd_pca(frames, frames)
         same_up_to_sign(tab.X_for(pair), ref, atol=1e-8)
+
+
+def test_pca_is_scikit_learns_min_max_then_pca_with_its_signs(scimeca_trials):
+    """The numpy fit equals scikit-learn's MinMaxScaler + PCA(svd_solver="full") (the encoder
+    no longer imports scikit-learn): components with scikit-learn's signs, explained variance,
+    scaling statistics, on every real Scimeca pair and on data with a constant column."""
+    from sklearn.decomposition import PCA
+    from sklearn.preprocessing import MinMaxScaler
+
+    rng = np.random.default_rng(7)
+    sim = rng.normal(size=(9, 3, 7)) * [1, 10, 1e3, 1, 1, 1, 1]
+    sim[:, :, 4] = 5.0  # a taxel that never moves: its span is 0, its scale stays 1
+    cases = [("sim", cyskin_trials_from(sim), 3), ("scimeca", scimeca_trials, 2)]
+    for name, trials, k in cases:
+        enc = PairPCA(n_components=k).fit(trials)
+        for pair, m in enc.maps_.items():
+            frames = [trial_frames(t) for t in trials if t.pair == pair]
+            X = np.stack(frames)
+            X = (X - X[:, :1]).reshape(len(X), -1)
+            scaler = MinMaxScaler().fit(X)
+            pca = PCA(n_components=k, svd_solver="full").fit(scaler.transform(X))
+            Z = pca.transform(scaler.transform(X))
+            np.testing.assert_allclose(m.apply(X), Z, atol=1e-10, err_msg=f"{name} {pair}")
+            np.testing.assert_allclose(
+                m.info["explained_variance_ratio"], pca.explained_variance_ratio_, rtol=1e-10
+            )
+            assert m.info["data_min"] == scaler.data_min_.tolist()
+            assert m.info["data_max"] == scaler.data_max_.tolist()
+
+
+def test_pca_refuses_values_that_are_not_finite():
+    frames = np.random.default_rng(3).normal(size=(6, 3, 7))
+    frames[2, 1, 3] = np.nan
+    with pytest.raises(InputError, match=r"pair a0@3mm: .*not finite"):
+        PairPCA().fit(cyskin_trials_from(frames))
+
+
+def test_encoders_keep_scikit_learns_parameter_contract_without_importing_it():
+    from sklearn.base import clone
+
+    from tacticli.encode import BioTacFeatures, PairStandardizer
+
+    for enc in (
+        PairPCA(n_components=3, baseline="none"),
+        PairStandardizer(length=5),
+        BioTacFeatures(electrodes=(7, 8)),
+    ):
+        params = enc.get_params()
+        assert list(params) == sorted(params)
+        twin = clone(enc)
+        assert type(twin) is type(enc) and twin.get_params() == params and twin is not enc
+    assert repr(PairPCA(n_components=3)) == "PairPCA(n_components=3)"
+    assert PairPCA().set_params(n_components=4).n_components == 4
+    with pytest.raises(InputError, match="no parameter 'components'"):
+        PairPCA().set_params(components=4)
+    code = (
+        "import sys, numpy as np\n"
+        "from tacticli.encode import PairPCA\n"
+        "from tacticli.records import Morphology, Movement, Stream, Trial\n"
+        "t = np.arange(3, dtype=np.int64) * 20_000_000\n"
+        "rng = np.random.default_rng(0)\n"
+        "trials = [Trial(trial_id=f't{i}', sensor='cyskin', object='o', movement=Movement('a0'),"
+        " morphology=Morphology('0mm'),"
+        " streams={'cyskin/0': Stream(t, {'taxels': rng.normal(size=(3, 7))})})"
+        " for i in range(5)]\n"
+        "PairPCA().fit_transform(trials)\n"
+        "print(sorted(m for m in ('sklearn', 'scipy', 'pandas') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]"

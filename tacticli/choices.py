@@ -1,0 +1,12 @@
+"""The names of the library's choices, importable without numpy.
+
+Command-line options list them (``click.Choice``) when their module is imported, so ``--help``
+would otherwise import the numerical code that implements them; the implementing modules take
+their names from here.
+"""
+
+from __future__ import annotations
+
+COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")  # tacticli.beliefs.covariance
+DENSITIES = ("gaussian", "student")  # tacticli.beliefs.densities
+CALIBRATIONS = ("temperature", "none")  # tacticli.beliefs.selection
