@@ -85,7 +85,9 @@ def rows_log_density(
     K = der["logdet"].shape[1]
     out = np.empty((N, K))
     rows, inv, cnt = np.unique(rr, return_inverse=True, return_counts=True)
-    if 8 * len(rows) <= N:  # many rows per pair: one matrix product per pair
+    if 8 * len(rows) <= N and len(rows) * int(cnt.max()) <= 2 * N:
+        return _stacked_log_density(Z, rows, inv, cnt, der, chunk)
+    if 8 * len(rows) <= N:  # many rows per pair, in uneven numbers: one product per pair
         order = np.argsort(inv, kind="stable")
         ends = np.cumsum(cnt)
         for j, r in enumerate(rows.tolist()):
@@ -106,4 +108,37 @@ def rows_log_density(
         z = np.einsum("nkij,nkj->nki", der["linv"][r], diff)
         maha = np.einsum("nki,nki->nk", z, z)
         out[sl] = log_density(maha, der["logdet"][r], d, der["dof"][r])
+    return out
+
+
+def _stacked_log_density(
+    Z: np.ndarray,
+    rows: np.ndarray,
+    inv: np.ndarray,
+    cnt: np.ndarray,
+    der: Mapping[str, np.ndarray],
+    chunk: int,
+) -> np.ndarray:
+    """:func:`rows_log_density` for pair rows ``rows`` holding ``cnt`` rows each in similar
+    numbers: the rows padded to one (pairs, m, d) stack, every pair's classes in one batched
+    product, with no Python loop over pairs."""
+    N, d = Z.shape
+    K = der["logdet"].shape[1]
+    U, m = len(rows), int(cnt.max())
+    order = np.argsort(inv, kind="stable")
+    slot = np.arange(N) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # place within its pair
+    which = inv[order]
+    Zp = np.zeros((U, m, d))
+    Zp[which, slot] = Z[order]
+    out_p = np.empty((U, m, K))
+    step = max(1, chunk // (K * m * d))  # pairs per chunk of (K, m, d) differences
+    for s0 in range(0, U, step):
+        rs = rows[s0 : s0 + step]
+        diff = Zp[s0 : s0 + step, None] - der["means"][rs][:, :, None, :]  # (u, K, m, d)
+        z = np.matmul(diff, np.swapaxes(der["linv"][rs], -1, -2))
+        maha = np.einsum("ukmi,ukmi->ukm", z, z)
+        ll = log_density(maha, der["logdet"][rs][..., None], d, der["dof"][rs][..., None])
+        out_p[s0 : s0 + step] = np.swapaxes(ll, 1, 2)
+    out = np.empty((N, K))
+    out[order] = out_p[which, slot]
     return out

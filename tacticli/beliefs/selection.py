@@ -127,57 +127,98 @@ def fit_temperature(
     L: np.ndarray, r: np.ndarray, k: np.ndarray, w: np.ndarray, R: int, calibrate: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """(β (R,), score (R,)): per pair row the inverse temperature in [BETA_MIN, 1] maximising
-    ``Σ w log softmax(β L)[k]`` over its trials, and that maximum per unit weight."""
-    from scipy.special import log_softmax  # on use: scipy.special is slow to import
+    ``Σ w log softmax(β L)[k]`` over its trials, and that maximum per unit weight.
 
+    Safeguarded Newton on every pair row at once: the objective is concave in β, so each
+    evaluation's sign of the derivative narrows a bracket, and a Newton step that would leave
+    it becomes a bisection (in log β). One pass over the rows of the pairs still moving gives
+    both derivatives; the bound β = BETA_MIN is evaluated only where the steps head for it.
+    """
     N = len(L)
-    rows = np.arange(N)
     Wr = np.bincount(r, weights=w, minlength=R)
+    if N == 0:
+        return np.ones(R), np.zeros(R)
+    # softmax(βL) = softmax(β(L - max L)) for β > 0: shifted once, each pass needs no max
+    Lc = L - L.max(axis=1, keepdims=True)
+    Lc2 = Lc * Lc
+    lk = Lc[np.arange(N), k]
+    log_s = np.empty(N)  # log Σ_k exp(β Lc) of each row at its pair's last evaluated β
 
-    def derivatives(beta_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """First and second derivative in β of each row's Σ w log softmax(βL)[k]; one
-        softmax pass gives both (d/dβ = L_k - E_p[L], d²/dβ² = -Var_p[L] <= 0: concave)."""
-        p = np.exp(log_softmax(beta_rows[:, None] * L, axis=1))
-        mean = np.einsum("nk,nk->n", p, L)
-        var = np.einsum("nk,nk->n", p, L * L) - mean * mean
-        g = np.bincount(r, weights=w * (L[rows, k] - mean), minlength=R)
-        h = -np.bincount(r, weights=w * np.maximum(var, 0.0), minlength=R)
+    def derivatives(beta: np.ndarray, sub: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """First and second derivative in β of each pair row's Σ w log softmax(βL)[k] (rows
+        ``sub`` only, all if None); d/dβ = L_k - E_p[L], d²/dβ² = -Var_p[L] <= 0."""
+        if sub is None:
+            rs, lc, lc2, lks, ws = r, Lc, Lc2, lk, w
+        else:
+            rs, lc, lc2, lks, ws = r[sub], Lc[sub], Lc2[sub], lk[sub], w[sub]
+        e = np.exp(beta[rs][:, None] * lc)
+        s = e.sum(axis=1)
+        mean = np.einsum("nk,nk->n", e, lc) / s
+        var = np.einsum("nk,nk->n", e, lc2) / s - mean * mean
+        if sub is None:
+            log_s[:] = np.log(s)
+        else:
+            log_s[sub] = np.log(s)
+        g = np.bincount(rs, weights=ws * (lks - mean), minlength=R)
+        h = -np.bincount(rs, weights=ws * np.maximum(var, 0.0), minlength=R)
         return g, h
 
     beta = np.ones(R)
-    if calibrate and N:
-        g, h = derivatives(beta[r])
-        soften = g < 0  # the log-probability still rises as β falls below 1
+    at = np.ones(R)  # the β of each pair's last evaluation (where log_s holds)
+    if calibrate:
+        g, h = derivatives(beta, None)
+        active = g < 0  # the log-probability still rises as β falls below 1
+        # the bracket: g(hi) < 0, known at 1; g(lo) > 0 once known (lo = BETA_MIN until then)
         lo, hi = np.full(R, BETA_MIN), np.ones(R)
-        g_lo, _ = derivatives(lo[r])
-        at_bound = soften & (g_lo <= 0)  # still rising at the bound: T = 1 / BETA_MIN
-        active = soften & ~at_bound
-        beta = np.where(at_bound, BETA_MIN, 1.0)
-        # Bisection in log β narrows each bracket to a factor of ~1.0017 (12 steps), then
-        # Newton on the concave objective, kept inside the bracket (bisection where a step
-        # would leave it), finishes to 1e-10 in a few passes: ~16 softmax passes, not 64.
-        llo, lhi = np.log(lo), np.log(hi)
-        for _ in range(12):
-            mid = 0.5 * (llo + lhi)
-            g, _ = derivatives(np.exp(mid)[r])
-            llo, lhi = np.where(g > 0, mid, llo), np.where(g > 0, lhi, mid)
-        lo, hi = np.exp(llo), np.exp(lhi)
-        b = np.where(active, 0.5 * (lo + hi), 1.0)
-        for _ in range(60):
+        g_lo, h_lo, g_hi, h_hi = np.ones(R), -np.ones(R), g.copy(), h.copy()
+        lo_known = np.zeros(R, bool)
+        tol = 1e-10
+        for _ in range(200):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                own = at - g / h  # Newton from the last evaluated point
+                from_lo = lo - g_lo / h_lo
+                from_hi = hi - g_hi / h_hi
+                secant = lo + g_lo * (hi - lo) / (g_lo - g_hi)
+            inside = (own >= lo) & (own <= hi) & (lo_known | (own > BETA_MIN))
+            # converged where a Newton step from a point or a bracket end hardly moves it
+            done = inside & (np.abs(own - at) <= tol * at)
+            near_lo = lo_known & (from_lo >= lo) & (from_lo <= hi)
+            near_lo &= np.abs(from_lo - lo) <= tol * lo
+            near_hi = lo_known & (from_hi >= lo) & (from_hi <= hi)
+            near_hi &= np.abs(from_hi - hi) <= tol * hi
+            # a bracket narrower than the tolerance, where rounding in g sends the steps out
+            narrow = lo_known & (hi - lo <= tol * lo)
+            # otherwise Newton inside the bracket, the secant of its ends, or first the bound
+            nxt = np.where(inside, own, np.where(lo_known, secant, BETA_MIN))
+            nxt = np.where(near_hi, from_hi, np.where(near_lo, from_lo, nxt))
+            nxt = np.where(narrow & ~(done | near_lo | near_hi), secant, nxt)
+            done |= near_lo | near_hi | narrow
+            beta = np.where(active & done, nxt, beta)
+            active &= ~done
             if not active.any():
                 break
-            g, h = derivatives(b[r])
-            lo = np.where(active & (g > 0), b, lo)
-            hi = np.where(active & (g <= 0), b, hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                step = b - g / h
-            inside = (step >= lo) & (step <= hi) & np.isfinite(step)
-            nxt = np.where(inside, step, 0.5 * (lo + hi))
-            done = active & (np.abs(nxt - b) <= 1e-10 * b)
-            b = np.where(active, nxt, b)
-            active &= ~done
-        beta = np.where(soften & ~at_bound, b, beta)
-    lp = log_softmax(beta[r][:, None] * L, axis=1)[rows, k]
+            sub = None if active.all() else np.flatnonzero(active[r])
+            g_new, h_new = derivatives(nxt, sub)
+            g, h = np.where(active, g_new, g), np.where(active, h_new, h)
+            at = np.where(active, nxt, at)
+            bound = active & (nxt == BETA_MIN) & ~lo_known
+            stop = bound & (g <= 0)  # still rising at the bound: T = 1 / BETA_MIN
+            beta = np.where(stop, BETA_MIN, beta)
+            active &= ~stop
+            up = active & (g > 0)
+            down = active & ~up
+            lo, g_lo, h_lo = (np.where(up, v, o) for v, o in ((at, lo), (g, g_lo), (h, h_lo)))
+            hi, g_hi, h_hi = (np.where(down, v, o) for v, o in ((at, hi), (g, g_hi), (h, h_hi)))
+            lo_known |= up
+    else:
+        derivatives(beta, None)
+    # the score at the last evaluated β where β moved by at most 1e-10 relative since (the
+    # derivative is ~0 there, so the score differs by ~1e-20), else at β itself
+    stale = np.abs(at - beta) > 1e-10 * beta
+    if stale.any():
+        derivatives(beta, np.flatnonzero(stale[r]))
+        at = np.where(stale, beta, at)
+    lp = at[r] * lk - log_s
     score = np.bincount(r, weights=w * lp, minlength=R) / np.where(Wr > 0, Wr, 1.0)
     return beta, score
 

@@ -1,0 +1,155 @@
+"""The batched paths of the beliefs against the per-pair code they replaced (issue 14).
+
+The references below are the previous implementations, kept verbatim as the old path: the
+bisection-then-Newton temperature fit, and the per-pair loop of log densities.
+The new code must give the same temperatures, scores and log densities to ~1e-12, and both are
+checked against a root found by scipy's brentq on the derivative of the held-out objective.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import brentq
+from scipy.special import log_softmax, softmax
+
+from tacticli.beliefs.densities import log_density, rows_log_density
+from tacticli.beliefs.selection import BETA_MIN, fit_temperature
+
+
+def _old_fit_temperature(L, r, k, w, R, calibrate):
+    """The temperature fit before issue 14 (12 bisections in log β, then Newton)."""
+    N = len(L)
+    rows = np.arange(N)
+    Wr = np.bincount(r, weights=w, minlength=R)
+
+    def derivatives(beta_rows):
+        p = np.exp(log_softmax(beta_rows[:, None] * L, axis=1))
+        mean = np.einsum("nk,nk->n", p, L)
+        var = np.einsum("nk,nk->n", p, L * L) - mean * mean
+        g = np.bincount(r, weights=w * (L[rows, k] - mean), minlength=R)
+        h = -np.bincount(r, weights=w * np.maximum(var, 0.0), minlength=R)
+        return g, h
+
+    beta = np.ones(R)
+    if calibrate and N:
+        g, h = derivatives(beta[r])
+        soften = g < 0
+        lo, hi = np.full(R, BETA_MIN), np.ones(R)
+        g_lo, _ = derivatives(lo[r])
+        at_bound = soften & (g_lo <= 0)
+        active = soften & ~at_bound
+        beta = np.where(at_bound, BETA_MIN, 1.0)
+        llo, lhi = np.log(lo), np.log(hi)
+        for _ in range(12):
+            mid = 0.5 * (llo + lhi)
+            g, _ = derivatives(np.exp(mid)[r])
+            llo, lhi = np.where(g > 0, mid, llo), np.where(g > 0, lhi, mid)
+        lo, hi = np.exp(llo), np.exp(lhi)
+        b = np.where(active, 0.5 * (lo + hi), 1.0)
+        for _ in range(60):
+            if not active.any():
+                break
+            g, h = derivatives(b[r])
+            lo = np.where(active & (g > 0), b, lo)
+            hi = np.where(active & (g <= 0), b, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = b - g / h
+            inside = (step >= lo) & (step <= hi) & np.isfinite(step)
+            nxt = np.where(inside, step, 0.5 * (lo + hi))
+            done = active & (np.abs(nxt - b) <= 1e-10 * b)
+            b = np.where(active, nxt, b)
+            active &= ~done
+        beta = np.where(soften & ~at_bound, b, beta)
+    lp = log_softmax(beta[r][:, None] * L, axis=1)[rows, k]
+    score = np.bincount(r, weights=w * lp, minlength=R) / np.where(Wr > 0, Wr, 1.0)
+    return beta, score
+
+
+def _case(seed: int):
+    """Pairs of very different sizes, class counts and confidence (T from 1 to the bound)."""
+    rng = np.random.default_rng(seed)
+    R, K = int(rng.integers(1, 40)), int(rng.integers(2, 9))
+    n = rng.integers(1, 30, size=R)
+    r = np.repeat(np.arange(R), n)
+    k = rng.integers(0, K, len(r))
+    w = rng.uniform(0.1, 2.0, len(r))
+    scale = rng.choice([0.05, 1.0, 5.0, 50.0, 1000.0], size=R)[r]
+    L = rng.normal(size=(len(r), K)) * scale[:, None]
+    L[np.arange(len(r)), k] += rng.normal(0.5, 1.0, len(r)) * scale
+    return L, r, k, w, R
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans())
+def test_temperature_fit_matches_the_old_path(seed, calibrate):
+    L, r, k, w, R = _case(seed)
+    b_new, s_new = fit_temperature(L, r, k, w, R, calibrate)
+    b_old, s_old = _old_fit_temperature(L, r, k, w, R, calibrate)
+    np.testing.assert_allclose(b_new, b_old, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(s_new, s_old, rtol=1e-12, atol=1e-14)
+
+
+def test_temperature_is_the_root_of_the_held_out_derivative():
+    """Independent of both implementations: scipy's brentq on Σ w (L_k - E_softmax(βL)[L])."""
+    L, r, k, w, R = _case(7)
+    beta, _ = fit_temperature(L, r, k, w, R, True)
+    checked = 0
+    for j in range(R):
+        m = r == j
+        Lj, kj, wj = L[m], k[m], w[m]
+
+        def g(b, Lj=Lj, kj=kj, wj=wj):
+            p = softmax(b * Lj, axis=1)
+            return float(np.sum(wj * (Lj[np.arange(len(kj)), kj] - (p * Lj).sum(axis=1))))
+
+        if g(1.0) >= 0:
+            assert beta[j] == 1.0
+        elif g(BETA_MIN) <= 0:
+            assert beta[j] == BETA_MIN
+        else:
+            root = brentq(g, BETA_MIN, 1.0, xtol=1e-300, rtol=1e-15, maxiter=500)
+            assert beta[j] == pytest.approx(root, rel=1e-13)
+            checked += 1
+    assert checked >= 5
+
+
+def _old_rows_log_density(Z, rr, der):
+    """The per-pair loop of rows_log_density before issue 14."""
+    N, d = Z.shape
+    out = np.empty((N, der["logdet"].shape[1]))
+    for r in np.unique(rr).tolist():
+        sel = np.flatnonzero(rr == r)
+        linv = der["linv"][r]
+        z = np.matmul(linv, Z[sel].T) - np.einsum("kij,kj->ki", linv, der["means"][r])[..., None]
+        maha = np.einsum("kin,kin->nk", z, z)
+        out[sel] = log_density(maha, der["logdet"][r][None], d, der["dof"][r][None])
+    return out
+
+
+@pytest.mark.parametrize(
+    ("U", "K", "d", "student", "uneven"),
+    [
+        (300, 8, 2, False, False),
+        (40, 5, 3, True, False),
+        (3, 12, 9, False, True),
+        (50, 4, 1, True, True),
+    ],
+)
+def test_stacked_log_densities_match_the_per_pair_loop(U, K, d, student, uneven):
+    rng = np.random.default_rng(U + K + d)
+    A = rng.normal(size=(U, K, d, d))
+    L = np.linalg.cholesky(A @ np.swapaxes(A, -1, -2) + np.eye(d))
+    der = {
+        "means": rng.normal(size=(U, K, d)),
+        "linv": np.linalg.inv(L),
+        "logdet": 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(axis=-1),
+        "dof": rng.uniform(3.0, 10.0, (U, K)) if student else np.full((U, K), np.inf),
+    }
+    n = rng.integers(9, 40, U) if uneven else np.full(U, 16)
+    rr = rng.permutation(np.repeat(np.arange(U), n))
+    Z = 3.0 * rng.normal(size=(len(rr), d))
+    got = rows_log_density(Z, rr, der, chunk=4096)  # small chunks: several passes
+    np.testing.assert_allclose(got, _old_rows_log_density(Z, rr, der), rtol=1e-12, atol=1e-12)
