@@ -1,17 +1,25 @@
 """A whole trial's frames serialised at once: protobuf messages and MCAP message records in numpy.
 
-``trial_records`` gives the same bytes the protobuf library and the mcap Writer give message by
-message (fields in number order, proto3's omitted zeros, packed repeated fields, zigzag sint32,
-little-endian doubles), for the fixed layouts of ``schemas``; ``add_records`` hands them to an
-open ``mcap.writer.Writer`` so its chunks, message indexes, statistics and CRCs come out exactly
-as if each message had been added alone. Anything these functions do not handle (a value out of
-its field's range, a float where an integer belongs, an odd shape) returns None so the caller
-takes the message-by-message path, which raises the library's own error.
+``trial_payloads`` and ``records`` give the same bytes the protobuf library and the mcap Writer
+give message by message (fields in number order, proto3's omitted zeros, packed repeated fields,
+zigzag sint32, little-endian doubles), for the fixed layouts of ``schemas``; ``add_records``
+hands them to an open ``mcap.writer.Writer`` so its chunks, message indexes, statistics and CRCs
+come out exactly as if each message had been added alone. Anything these functions do not
+handle (a value out of its field's range, a float where an integer belongs, an odd shape)
+returns None so the caller takes the message-by-message path, which raises the library's own
+error.
+
+How: every field of N messages is a block of columns, (N, width) bytes with an (N, width) mask
+of the bytes that exist (a varint of up to ``width`` bytes, an omitted zero). The blocks side
+by side, after the 31-byte record header, are a matrix whose existing bytes, taken row by row,
+are the records one after another: one boolean gather builds them all, and no byte position is
+ever computed.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,16 +27,13 @@ import numpy as np
 _REC_HEAD = np.dtype(
     [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8")]
 )
-_MSG_HEAD = _REC_HEAD.itemsize - 9  # channel, sequence, log and publish time
+HEAD = _REC_HEAD.itemsize  # opcode, length, channel, sequence, log and publish time
+_MSG_HEAD = HEAD - 9  # what the record's length counts of the header
 _U32 = 1 << 32
 
-
-def _varint_len(v: np.ndarray) -> np.ndarray:
-    """Bytes of each uint64 varint."""
-    n = np.ones(v.shape, np.int64)
-    for k in range(1, 10):
-        n += v >= np.uint64(1 << (7 * k))
-    return n
+# a block: (bytes, mask, size): bytes (n, w) u8 or (w,) the same for every row; mask (n, w) bool
+# or None when every byte exists; size (n,) or int, the bytes that exist in each row
+_Block = tuple[np.ndarray, np.ndarray | None, np.ndarray | int]
 
 
 def _varint_bytes(value: int) -> bytes:
@@ -40,99 +45,100 @@ def _varint_bytes(value: int) -> bytes:
     return bytes(out)
 
 
+def _varints(v: np.ndarray, present: np.ndarray | None = None) -> _Block:
+    """(n, c) non-negative integers as c varints per row; rows where ``present`` is False
+    (n,) have none. Each value gets as many byte columns as the largest needs."""
+    n, c = v.shape
+    top = int(v.max()) if v.size else 0
+    width = max(1, (top.bit_length() + 6) // 7)
+    v = v.astype(np.uint32 if top < _U32 else np.uint64, copy=False)
+    if width == 1:
+        out = v.astype(np.uint8)
+        if present is None:
+            return out, None, c
+        mask = np.broadcast_to(present[:, None], (n, c))
+        return out, mask, present * c
+    out = np.empty((n, c, width), np.uint8)
+    mask = np.empty((n, c, width), bool)
+    mask[:, :, 0] = True if present is None else present[:, None]
+    rest = v
+    for j in range(width - 1):
+        cont = rest >= 0x80
+        # a byte that continues is the low 7 bits | 0x80, whatever bit 7 of ``rest`` was
+        out[:, :, j] = rest.astype(np.uint8) | (cont.view(np.uint8) << np.uint8(7))
+        mask[:, :, j + 1] = cont
+        rest = rest >> np.uint32(7) if rest.dtype == np.uint32 else rest >> np.uint64(7)
+    out[:, :, width - 1] = rest.astype(np.uint8)
+    mask = mask.reshape(n, c * width)
+    return out.reshape(n, c * width), mask, mask.sum(axis=1)
+
+
+def _const(raw: bytes, present: np.ndarray | None = None) -> _Block:
+    b = np.frombuffer(raw, np.uint8)
+    if present is None:
+        return b, None, len(raw)
+    return b, np.broadcast_to(present[:, None], (len(present), len(raw))), present * len(raw)
+
+
 class _Message:
-    """The pieces of N messages in field order: varint columns and raw byte columns."""
+    """The blocks of N messages in field order."""
 
     def __init__(self, n: int):
         self.n = n
-        self.lengths: list[np.ndarray] = []  # (n, c) bytes per column
-        self.parts: list[tuple[str, np.ndarray]] = []  # ("varint", (n, c) u64) | ("raw", (n, c) u8)
-
-    def raw(self, b: np.ndarray, present: np.ndarray | bool = True) -> None:
-        b = np.broadcast_to(b, (self.n, b.shape[-1])) if b.ndim == 1 else b
-        mask = np.broadcast_to(np.asarray(present, bool).reshape(-1, 1), b.shape)
-        self.lengths.append(mask.astype(np.int64))
-        self.parts.append(("raw", b))
-
-    def varint(self, v: np.ndarray, present: np.ndarray | bool = True) -> np.ndarray:
-        v = v.reshape(self.n, -1).astype(np.uint64)
-        length = np.where(np.broadcast_to(np.asarray(present, bool).reshape(-1, 1), v.shape),
-                          _varint_len(v), 0)  # fmt: skip
-        self.lengths.append(length)
-        self.parts.append(("varint", v))
-        return length
-
-    def tag(self, byte: int, present: np.ndarray | bool = True) -> None:
-        self.raw(np.array([byte], np.uint8), present)
+        self.blocks: list[_Block] = []
 
     def scalar(self, tag: int, v: np.ndarray) -> None:
         """An optional proto3 scalar: omitted where it is 0."""
-        v = v.astype(np.uint64)
-        self.tag(tag, v != 0)
-        self.varint(v, v != 0)
+        present = v != 0
+        if present.all():
+            self.blocks += [_const(bytes([tag])), _varints(v.reshape(-1, 1))]
+        elif present.any():
+            self.blocks += [_const(bytes([tag]), present), _varints(v.reshape(-1, 1), present)]
 
     def packed_varints(self, tag: int, v: np.ndarray) -> None:
         if v.shape[1] == 0:
             return
-        v = v.astype(np.uint64)
-        size = _varint_len(v).sum(axis=1).astype(np.uint64)
-        self.tag(tag)
-        self.varint(size)
-        self.varint(v)
+        values = _varints(v)
+        size = np.broadcast_to(values[2], (self.n,)).astype(np.int64)
+        self.blocks += [_const(bytes([tag])), _varints(size.reshape(-1, 1)), values]
 
     def packed_doubles(self, tag: int, v: np.ndarray) -> None:
         if v.shape[1] == 0:
             return
-        self.tag(tag)
-        self.varint(np.full(self.n, 8 * v.shape[1], np.uint64))
-        self.raw(np.ascontiguousarray(v, "<f8").view(np.uint8).reshape(self.n, -1))
+        raw = np.ascontiguousarray(v, "<f8").view(np.uint8).reshape(self.n, -1)
+        head = _const(bytes([tag]) + _varint_bytes(raw.shape[1]))
+        self.blocks += [head, (raw, None, raw.shape[1])]
 
     def string(self, tag: int, s: str) -> None:
         raw = s.encode()
         if raw:  # proto3 omits an empty string
-            self.raw(np.frombuffer(bytes([tag]) + _varint_bytes(len(raw)) + raw, np.uint8))
+            self.blocks.append(_const(bytes([tag]) + _varint_bytes(len(raw)) + raw))
 
-    def build(self) -> tuple[np.ndarray, np.ndarray]:
-        """((n, longest) messages, zero-padded; (n,) message lengths).
+    @property
+    def width(self) -> int:
+        return sum(b[0].shape[-1] for b in self.blocks)
 
-        Every column's bytes go into an (n, columns, longest varint) array; its entries that
-        exist, taken in row-major order, are the messages one after another, so no byte
-        position is ever computed.
-        """
-        n = self.n
-        if not self.parts:
-            return np.zeros((n, 0), np.uint8), np.zeros(n, np.int64)
-        lengths = np.concatenate(self.lengths, axis=1)
-        raw = np.concatenate([np.full(v.shape[1], kind == "raw") for kind, v in self.parts])
-        k = np.arange(max(int(lengths[:, ~raw].max(initial=1)), 1))
-        byte = np.zeros((n, len(raw), len(k)), np.uint8)
-        byte[:, raw, 0] = (
-            np.concatenate([v for kind, v in self.parts if kind == "raw"], axis=1)
-            if raw.any()
-            else 0
-        )
-        if not raw.all():
-            v = np.concatenate([v for kind, v in self.parts if kind == "varint"], axis=1)
-            if v.max(initial=0) < _U32:  # most fields are uint32: half the memory traffic
-                v = v.astype(np.uint32)
-            b = ((v[:, :, None] >> (7 * k).astype(v.dtype)) & v.dtype.type(0x7F)).astype(np.uint8)
-            b |= (k < lengths[:, ~raw, None] - 1).view(np.uint8) << np.uint8(7)
-            byte[:, ~raw, :] = b
-        flat = byte[k < lengths[:, :, None]]
-        size = lengths.sum(axis=1)
-        out = np.zeros((n, int(size.max(initial=0))), np.uint8)
-        out[np.arange(out.shape[1]) < size[:, None]] = flat
-        return out, size
+    def fill(self, out: np.ndarray, mask: np.ndarray, sizes: np.ndarray) -> None:
+        """Write the blocks into ``out``/``mask`` (n, >= width) from column 0, the payload
+        sizes into ``sizes`` (n,); the columns past the width are masked off."""
+        col = 0
+        sizes[:] = 0
+        for b, m, s in self.blocks:
+            w = b.shape[-1]
+            out[:, col : col + w] = b
+            mask[:, col : col + w] = True if m is None else m
+            sizes += s
+            col += w
+        mask[:, col:] = False
 
 
 def _ints(v: Any, ndim: int, lo: int, hi: int) -> np.ndarray | None:
     a = np.asarray(v)
     if a.dtype.kind not in "iub" or a.ndim != ndim:
         return None
-    a = a.astype(np.int64)
-    if a.size and (a.min() < lo or a.max() >= hi):
+    if a.size and (int(a.min()) < lo or int(a.max()) >= hi):
         return None
-    return a
+    return a if a.dtype.kind == "u" else a.astype(np.int64)
 
 
 def _doubles(v: Any, n: int) -> np.ndarray | None:
@@ -144,8 +150,8 @@ def _doubles(v: Any, n: int) -> np.ndarray | None:
 
 def frames(
     schema: str, trial_id: str, index: int, dev_ns: np.ndarray, fields: Mapping[str, Any]
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """(serialised frames concatenated, their lengths) of one stream, or None (slow path)."""
+) -> _Message | None:
+    """The blocks of one stream's frames, or None (slow path)."""
     n = len(dev_ns)
     m = _Message(n)
     dev_us = dev_ns // 1000
@@ -171,6 +177,7 @@ def frames(
         t = _ints(fields.get("taxels"), 2, -(1 << 31), 1 << 31)
         if t is None or len(t) != n:
             return None
+        t = t.astype(np.int64)
         m.packed_varints(0x22, ((t << 1) ^ (t >> 31)) & (_U32 - 1))  # zigzag
     else:
         disp = [(k, v) for k, v in fields.items() if k.startswith("disp_")]
@@ -183,31 +190,99 @@ def frames(
         m.string(0x22, disp[0][0][len("disp_") :])
         if eff is not None:
             m.packed_doubles(0x2A, eff)
-    return m.build()
+    return m
+
+
+@dataclass
+class Payloads:
+    """Serialised frames of a trial's streams, stacked stream after stream: ``data`` (N, HEAD +
+    width) bytes whose first HEAD columns are left for the record header, ``mask`` the bytes
+    that exist, ``sizes`` (N,) each message's length."""
+
+    data: np.ndarray
+    mask: np.ndarray
+    sizes: np.ndarray
+
+
+def trial_payloads(
+    schemas_of: Sequence[str],
+    trial_id: str,
+    indexes: Sequence[int],
+    devs: Sequence[np.ndarray],
+    fields: Sequence[Mapping[str, Any]],
+) -> Payloads | None:
+    """Every stream's frames serialised, stream after stream; None for input the fast path
+    does not take."""
+    msgs = []
+    for schema, idx, dev, f in zip(schemas_of, indexes, devs, fields, strict=True):
+        m = frames(schema, trial_id, idx, dev, f)
+        if m is None:
+            return None
+        msgs.append(m)
+    total = sum(m.n for m in msgs)
+    width = HEAD + max((m.width for m in msgs), default=0)
+    data = np.empty((total, width), np.uint8)
+    mask = np.empty((total, width), bool)
+    mask[:, :HEAD] = True
+    sizes = np.empty(total, np.int64)
+    row = 0
+    for m in msgs:
+        rows = slice(row, row + m.n)
+        m.fill(data[rows, HEAD:], mask[rows, HEAD:], sizes[rows])
+        row += m.n
+    return Payloads(data, mask, sizes)
 
 
 def records(
-    payloads: np.ndarray,
-    sizes: np.ndarray,
+    p: Payloads,
+    order: np.ndarray,
     channel: np.ndarray,
     seq: np.ndarray,
     log_time: np.ndarray,
     publish_time: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """MCAP message records of the (m, longest) zero-padded ``payloads`` of ``sizes`` bytes:
-    (the records concatenated, each record's size)."""
-    m = len(sizes)
-    head = np.zeros(m, _REC_HEAD)
+    """MCAP message records of the payloads taken in ``order`` (the other arrays are in that
+    order already): (the records concatenated, each record's size)."""
+    m = len(order)
+    in_order = m == 0 or bool((order == np.arange(m)).all())
+    data = p.data if in_order else p.data[order]
+    mask = p.mask if in_order else p.mask[order]
+    sizes = p.sizes if in_order else p.sizes[order]
+    head = np.empty(m, _REC_HEAD)
     head["op"] = 0x05
     head["len"] = sizes + _MSG_HEAD
     head["ch"], head["seq"] = channel, seq
     head["log"], head["pub"] = log_time, publish_time
-    width = _REC_HEAD.itemsize
-    mat = np.empty((m, width + payloads.shape[1]), np.uint8)
-    mat[:, :width] = head.view(np.uint8).reshape(m, width)
-    mat[:, width:] = payloads
-    rec = sizes + width
-    return mat[np.arange(mat.shape[1]) < rec[:, None]], rec
+    data[:, :HEAD] = head.view(np.uint8).reshape(m, HEAD)
+    return data[mask], sizes + HEAD
+
+
+class _Entries(list):
+    """A message index's (log_time, offset) entries: tuples appended one by one by the mcap
+    library, or whole arrays by ``add_records``; kept in the order they came."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.parts: list[np.ndarray] = []
+
+    def add(self, log: np.ndarray, offset: np.ndarray) -> None:
+        self._settle()
+        self.parts.append(np.stack([log.astype(np.uint64), offset.astype(np.uint64)], axis=1))
+
+    def _settle(self) -> None:
+        if super().__len__():
+            self.parts.append(np.array(list(self), np.uint64).reshape(-1, 2))
+            super().clear()
+
+    def array(self) -> np.ndarray:
+        self._settle()
+        return np.concatenate(self.parts) if self.parts else np.zeros((0, 2), np.uint64)
+
+    def __len__(self) -> int:
+        return super().__len__() + sum(len(p) for p in self.parts)
+
+    def __bool__(self) -> bool:
+        return len(self) > 0
 
 
 class FastIndex:
@@ -216,15 +291,16 @@ class FastIndex:
 
     def __init__(self, channel_id: int):
         self.channel_id = channel_id
-        self.records: list[tuple[int, int]] = []
+        self.records = _Entries()
 
     def write(self, stream: Any) -> None:
         from mcap.opcode import Opcode
 
+        entries = self.records.array()
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
-        stream.write4(len(self.records) * 16)
-        stream.write(np.array(self.records, "<u8").reshape(-1).tobytes())
+        stream.write4(len(entries) * 16)
+        stream.write(entries.astype("<u8").tobytes())
         stream.finish_record()
 
 
@@ -272,8 +348,13 @@ def add_records(
             mi = cb.message_indices.get(cid)
             if not mi:
                 mi = cb.message_indices[cid] = FastIndex(cid)
+            elif not isinstance(mi, FastIndex):
+                # entries the library added one by one stay first
+                fast = FastIndex(cid)
+                fast.records.extend(mi.records)
+                mi = cb.message_indices[cid] = fast
             mine = cseg == cid
-            mi.records.extend(zip(lseg[mine].tolist(), offs[mine].tolist(), strict=True))
+            mi.records.add(lseg[mine], offs[mine])
         lo, hi = int(lseg.min()), int(lseg.max())
         cb.message_start_time = lo if cb.num_messages == 0 else min(cb.message_start_time, lo)
         cb.message_end_time = max(cb.message_end_time, hi)
@@ -283,28 +364,3 @@ def add_records(
             finalize()
         pos = stop
     return True
-
-
-def trial_payloads(
-    schemas_of: Sequence[str],
-    trial_id: str,
-    indexes: Sequence[int],
-    devs: Sequence[np.ndarray],
-    fields: Sequence[Mapping[str, Any]],
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Every stream's frames serialised, stream after stream: ((N, longest) zero-padded
-    messages, (N,) lengths); None for input the fast path does not take."""
-    mats, sizes = [], []
-    for schema, idx, dev, f in zip(schemas_of, indexes, devs, fields, strict=True):
-        got = frames(schema, trial_id, idx, dev, f)
-        if got is None:
-            return None
-        mats.append(got[0])
-        sizes.append(got[1])
-    width = max((m.shape[1] for m in mats), default=0)
-    out = np.zeros((sum(len(m) for m in mats), width), np.uint8)
-    row = 0
-    for m in mats:
-        out[row : row + len(m), : m.shape[1]] = m
-        row += len(m)
-    return out, (np.concatenate(sizes) if sizes else np.zeros(0, np.int64))

@@ -333,19 +333,15 @@ class SessionWriter:
         )
         if got is None:
             return False
-        payloads, sizes = got
         k = which[order].astype(np.intp)
         if not len(k):
             return True
-        # streams' rows are stacked in stream order, so a frame's row is its stream's base + i
-        base = np.cumsum([0] + [len(d) for d in devs])[:-1]
-        at = base[k] + row[order].astype(np.intp)
         seq = (self._seq + 1 + np.arange(len(k), dtype=np.int64)) & 0xFFFFFFFF
-        dev_all = np.concatenate(devs).astype(np.int64)[at]
-        data, rec = bulk.records(
-            payloads[at], sizes[at], np.asarray(cids)[k], seq, t_all[order], dev_all
-        )
-        if not bulk.add_records(self._mcap, data, rec, np.asarray(cids)[k], t_all[order]):
+        channel = np.asarray(cids)[k]
+        log = t_all[order]
+        dev_all = np.concatenate(devs).astype(np.int64)[order]
+        data, rec = bulk.records(got, order, channel, seq, log, dev_all)
+        if not bulk.add_records(self._mcap, data, rec, channel, log):
             self._bulk_ok = False
             return False
         self._seq += len(k)

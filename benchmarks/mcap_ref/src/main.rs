@@ -5,6 +5,10 @@
 //!                                                  decompress and decode every frame
 //!     mcap_ref write SESSION.mcap OUT.mcap REPEAT -> JSON: median seconds to encode and write
 //!                                                  the same messages (zstd, 256 KiB chunks, CRCs)
+//!
+//! Each prints the median wall time (`seconds`) and the median CPU time of the process, every
+//! thread included (`cpu_seconds`, from getrusage): on a shared machine the CPU time is the
+//! figure to compare, and it counts the crate's multi-threaded zstd workers too.
 use std::{borrow::Cow, collections::BTreeMap, env, fs, io::BufWriter, sync::Arc, time::Instant};
 
 use prost::Message as _;
@@ -182,6 +186,14 @@ fn write(msgs: &[Msg], out: &str) {
     w.finish().unwrap();
 }
 
+/// User + system CPU seconds of this process so far (all threads).
+fn cpu() -> f64 {
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    s(u.ru_utime) + s(u.ru_stime)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
@@ -196,31 +208,39 @@ fn main() {
     match mode {
         "read" => {
             let repeat: usize = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(5);
-            let mut times = Vec::new();
+            let (mut times, mut cpus) = (Vec::new(), Vec::new());
             let (mut n, mut sum) = (0, 0);
             for _ in 0..repeat {
-                let t = Instant::now();
+                let (t, c) = (Instant::now(), cpu());
                 (n, sum) = read(&mmap);
                 times.push(t.elapsed().as_secs_f64());
+                cpus.push(cpu() - c);
             }
             println!(
-                "{{\"messages\": {}, \"checksum\": {}, \"seconds\": {}}}",
+                "{{\"messages\": {}, \"checksum\": {}, \"seconds\": {}, \"cpu_seconds\": {}}}",
                 n,
                 sum,
-                median(times)
+                median(times),
+                median(cpus)
             );
         }
         "write" => {
             let out = args.get(3).expect(usage);
             let repeat: usize = args.get(4).map(|s| s.parse().unwrap()).unwrap_or(5);
             let msgs = load(&mmap);
-            let mut times = Vec::new();
+            let (mut times, mut cpus) = (Vec::new(), Vec::new());
             for _ in 0..repeat {
-                let t = Instant::now();
+                let (t, c) = (Instant::now(), cpu());
                 write(&msgs, out);
                 times.push(t.elapsed().as_secs_f64());
+                cpus.push(cpu() - c);
             }
-            println!("{{\"messages\": {}, \"seconds\": {}}}", msgs.len(), median(times));
+            println!(
+                "{{\"messages\": {}, \"seconds\": {}, \"cpu_seconds\": {}}}",
+                msgs.len(),
+                median(times),
+                median(cpus)
+            );
         }
         _ => panic!("{}", usage),
     }
