@@ -9,7 +9,9 @@ Rows, each measured in this run on one core (pyarrow's threads off, BLAS single-
    column plan, exact times, integer checks, Trial records), without writing.
 3. import: ``import_csv`` end to end, the code path of ``tacticli import csv``: read + MCAP write.
 
-Target: the import under 10 s (``--files`` scales it; the verdict is on 1,000 files); the read
+Each step is timed by this process's CPU seconds (the machine is shared; wall time is printed
+beside it), the steps alternated ``--repeat`` times. Target: the import under 10 s
+(``--files`` scales it; the verdict is on 1,000 files); the read
 path's ratio to the reference says what the CSV side costs beyond parsing.
 
     python benchmarks/bench_csv.py                 # 1,000 files
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -65,6 +68,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--files", type=int, default=1000)
     ap.add_argument("--rows", type=int, default=800)
+    ap.add_argument("--repeat", type=int, default=1, help="alternated runs; CPU medians")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "logs"
@@ -84,21 +88,27 @@ def main() -> None:
             return s.trials
 
         reference()  # warm the page cache and pyarrow's first-call set-up
-        timings = {}
-        for name, fn in (("pyarrow.csv.read_csv", reference), ("read", read), ("import", full)):
-            t = time.perf_counter()
-            fn()
-            timings[name] = time.perf_counter() - t
+        steps = (("pyarrow.csv.read_csv", reference), ("read", read), ("import", full))
+        cpu: dict[str, list[float]] = {name: [] for name, _ in steps}
+        walls: dict[str, list[float]] = {name: [] for name, _ in steps}
+        for _ in range(args.repeat):  # alternated, so load from others hits every step alike
+            for name, fn in steps:
+                w, c = time.perf_counter(), time.process_time()
+                fn()
+                walls[name].append(time.perf_counter() - w)
+                cpu[name].append(time.process_time() - c)
+    timings = {name: statistics.median(v) for name, v in cpu.items()}
     ref = timings["pyarrow.csv.read_csv"]
     scale = 1000 / args.files
     rows = [
         {
             "step": name,
             "files": args.files,
-            "seconds": f"{sec:.2f}",
+            "CPU s": f"{sec:.2f}",
+            "wall s": f"{statistics.median(walls[name]):.2f}",
             "ms/file": f"{1000 * sec / args.files:.2f}",
             "x reference": f"{sec / ref:.2f}",
-            "1,000 files (s)": f"{sec * scale:.1f}",
+            "1,000 files (CPU s)": f"{sec * scale:.1f}",
         }
         for name, sec in timings.items()
     ]
@@ -106,7 +116,7 @@ def main() -> None:
     total = timings["import"] * scale
     write_share = (timings["import"] - timings["read"]) / timings["import"]
     print(
-        f"\nimport of 1,000 files: {total:.1f} s (target < 10 s): {verdict(total < 10)}; "
+        f"\nimport of 1,000 files: {total:.1f} s CPU (target < 10 s): {verdict(total < 10)}; "
         f"MCAP writing is {write_share:.0%} of it"
     )
 

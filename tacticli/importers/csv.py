@@ -63,6 +63,7 @@ from tacticli.importers import (
 from tacticli.importers.csvfile import (
     TIME_UNITS,
     UNIT_SPELLINGS,
+    Preamble,
     floats,
     integer_block,
     read_values,
@@ -462,6 +463,29 @@ def read_csv_streams(
 
     The time unit is the time column's own (``t_ms``, ``time (ms)``, a units row), else
     ``time_unit``, else seconds."""
+    streams, plan, _pre = _read_streams(
+        path,
+        sensor=sensor,
+        mapping=mapping,
+        time_unit=time_unit,
+        rate_hz=rate_hz,
+        stream=stream,
+        delimiter=delimiter,
+    )
+    return streams, plan
+
+
+def _read_streams(
+    path: str | os.PathLike[str],
+    *,
+    sensor: str,
+    mapping: Mapping[str, Sequence[str]] | None,
+    time_unit: str | None,
+    rate_hz: float | None,
+    stream: str | None,
+    delimiter: str | None,
+) -> tuple[dict[str, Stream], ColumnPlan, Preamble]:
+    """``read_csv_streams`` and the file's preamble (which holds its content hash)."""
     path = Path(path)
     pre = scan(path, delimiter)
     plan = plan_columns(pre.header, sensor, mapping or {}, time_unit, path, pre.units)
@@ -509,7 +533,7 @@ def read_csv_streams(
                 "effort columns need a disp_<unit> column too", path=path, field="effort"
             )
         streams["robot/displacement"] = Stream(t_ns=rel, fields=disp, device_t_ns=dev)
-    return streams, plan
+    return streams, plan, pre
 
 
 # -- trials ----------------------------------------------------------------------------------------
@@ -599,7 +623,7 @@ def read_csv_trials(
         mov = got.get("movement") or movement or "unknown"
         mor = got.get("morphology") or morphology or NO_MORPHOLOGY
         ses = got.get("session") or session or "0"
-        streams, _plan = read_csv_streams(
+        streams, _plan, pre = _read_streams(
             path,
             sensor=sensor,
             mapping=mapping,
@@ -635,7 +659,8 @@ def read_csv_trials(
             labels=dict(sorted(trial_labels.items())),
             start_ns=start,
             streams=streams,
-            source=source_str(path, root),
+            # the hash of the bytes the parse read, not a second read of the file
+            source=f"{source_str(path, root, digest=False)}#sha256:{pre.sha256}",
         )
         prev_end = trial.end_ns
         yield trial

@@ -21,6 +21,7 @@ value column typed by pyarrow and the time column kept as text. Errors name the 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import re
 from collections.abc import Sequence
@@ -112,7 +113,8 @@ def guess_delimiter(line: str) -> str:
 class Preamble:
     """What precedes the values: clean ``header`` names and ``units``, the ``delimiter``,
     whether rows end in a ``trailing`` delimiter, and the ``body`` bytes whose first line is
-    line ``first_line`` of the file (comment lines blanked, so line numbers stay)."""
+    line ``first_line`` of the file (comment lines blanked, so line numbers stay); ``sha256``
+    is ``importers.content_hash`` of the file, from the bytes read here (no second read)."""
 
     path: Path
     header: list[str]
@@ -121,6 +123,7 @@ class Preamble:
     trailing: bool
     body: bytes
     first_line: int
+    sha256: str = ""
 
 
 def _lines_from(data: bytes, pos: int):
@@ -139,6 +142,7 @@ def scan(path: str | Path, delimiter: str | None = None) -> Preamble:
         raise InputError("no such file", path=path) from exc
     except OSError as exc:
         raise FormatError(f"not a readable file ({exc})", path=path) from exc
+    digest = hashlib.sha256(data).hexdigest()[:16]
     head = data[:4096]
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
@@ -202,7 +206,7 @@ def scan(path: str | Path, delimiter: str | None = None) -> Preamble:
     empty = [i for i, n in enumerate(names) if not n]
     if empty:
         raise FormatError(f"column {empty[0] + 1} has no name", path=path, field="header")
-    return Preamble(path, names, units, delimiter, trailing, body, first_line)
+    return Preamble(path, names, units, delimiter, trailing, body, first_line, digest)
 
 
 def read_values(pre: Preamble, text_columns: Sequence[int] = ()) -> CsvFile:

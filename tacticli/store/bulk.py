@@ -45,15 +45,24 @@ def _varint_bytes(value: int) -> bytes:
     return bytes(out)
 
 
-def _varints(v: np.ndarray, present: np.ndarray | None = None) -> _Block:
+def _row_sums(mask: np.ndarray) -> np.ndarray:
+    """Per-row count of True in an (n, w) mask: a float32 matrix-vector product, exact below
+    2**24 and several times faster than a bool sum along short rows."""
+    if mask.shape[1] == 1:
+        return mask[:, 0].astype(np.int64)
+    return (mask.astype(np.float32) @ np.ones(mask.shape[1], np.float32)).astype(np.int64)
+
+
+def _varints(v: np.ndarray, present: np.ndarray | None = None, top: int | None = None) -> _Block:
     """(n, c) non-negative integers as c varints per row; rows where ``present`` is False
-    (n,) have none. Each value gets as many byte columns as the largest needs."""
+    (n,) have none. Each value gets as many byte columns as the largest (``top``) needs."""
     n, c = v.shape
-    top = int(v.max()) if v.size else 0
+    if top is None:
+        top = int(v.max()) if v.size else 0
     width = max(1, (top.bit_length() + 6) // 7)
     v = v.astype(np.uint32 if top < _U32 else np.uint64, copy=False)
     if width == 1:
-        out = v.astype(np.uint8)
+        out = v.astype(np.uint8, copy=False)
         if present is None:
             return out, None, c
         mask = np.broadcast_to(present[:, None], (n, c))
@@ -62,15 +71,16 @@ def _varints(v: np.ndarray, present: np.ndarray | None = None) -> _Block:
     mask = np.empty((n, c, width), bool)
     mask[:, :, 0] = True if present is None else present[:, None]
     rest = v
+    seven = rest.dtype.type(7)
     for j in range(width - 1):
         cont = rest >= 0x80
         # a byte that continues is the low 7 bits | 0x80, whatever bit 7 of ``rest`` was
         out[:, :, j] = rest.astype(np.uint8) | (cont.view(np.uint8) << np.uint8(7))
         mask[:, :, j + 1] = cont
-        rest = rest >> np.uint32(7) if rest.dtype == np.uint32 else rest >> np.uint64(7)
+        rest = rest >> seven
     out[:, :, width - 1] = rest.astype(np.uint8)
     mask = mask.reshape(n, c * width)
-    return out.reshape(n, c * width), mask, mask.sum(axis=1)
+    return out.reshape(n, c * width), mask, _row_sums(mask)
 
 
 def _const(raw: bytes, present: np.ndarray | None = None) -> _Block:
@@ -363,4 +373,74 @@ def add_records(
         if full:
             finalize()
         pos = stop
+    return True
+
+
+def reuse_compressor(writer: Any) -> bool:
+    """Make an mcap 1.6 Writer compress every chunk with one ``ZstdCompressor`` instead of a
+    new one per chunk (``zstandard.compress``): the same bytes, a quarter less time, since a
+    compressor's tables are set up once. The chunk is finished exactly as the library's
+    ``__finalize_chunk`` does; False (nothing changed) for any other version or compression."""
+    import zlib
+
+    import zstandard
+    from mcap.records import Chunk, ChunkIndex
+    from mcap.writer import CompressionType, IndexType
+    from mcap.writer import __version__ as version
+
+    try:
+        if not version.startswith("1.6.") or writer._Writer__compression != CompressionType.ZSTD:
+            return False
+        flush = writer._Writer__flush
+        writer._Writer__chunk_builder, writer._Writer__chunk_indices  # noqa: B018
+    except AttributeError:
+        return False
+    cctx = zstandard.ZstdCompressor()
+
+    def finalize_chunk() -> None:
+        cb = writer._Writer__chunk_builder
+        if not cb or cb.num_messages == 0:
+            return
+        stats, rb, stream = (
+            writer._Writer__statistics,
+            writer._Writer__record_builder,
+            writer._Writer__stream,
+        )
+        stats.chunk_count += 1
+        chunk_data = cb.end()
+        compressed = cctx.compress(chunk_data)
+        chunk = Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=cb.message_start_time,
+            message_end_time=cb.message_end_time,
+            uncompressed_crc=zlib.crc32(chunk_data) if writer._Writer__enable_crcs else 0,
+            uncompressed_size=len(chunk_data),
+        )
+        flush()
+        start = stream.tell()
+        chunk.write(rb)
+        index = ChunkIndex(
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time,
+            chunk_start_offset=start,
+            chunk_length=rb.count,
+            message_index_offsets={},
+            message_index_length=0,
+            compression=chunk.compression,
+            compressed_size=len(compressed),
+            uncompressed_size=chunk.uncompressed_size,
+        )
+        flush()
+        index_start = stream.tell()
+        if writer._Writer__index_types & IndexType.MESSAGE:
+            for cid, mi in cb.message_indices.items():
+                index.message_index_offsets[cid] = index_start + rb.count
+                mi.write(rb)
+        index.message_index_length = rb.count
+        flush()
+        writer._Writer__chunk_indices.append(index)
+        cb.reset()
+
+    writer._Writer__finalize_chunk = finalize_chunk
     return True

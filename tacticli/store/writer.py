@@ -130,6 +130,7 @@ class SessionWriter:
             enable_crcs=True,
             enable_data_crcs=True,
         )
+        bulk.reuse_compressor(self._mcap)
         self._mcap.start(profile=PROFILE, library=f"tacticli {__version__}")
         meta = {"software": f"tacticli {__version__}", **(metadata or {})}
         self._mcap.add_metadata(

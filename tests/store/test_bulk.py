@@ -103,3 +103,13 @@ def test_small_trials_take_the_message_path(tmp_path: Path, monkeypatch) -> None
     monkeypatch.setattr(writer.bulk, "trial_payloads", lambda *a: called.append(1))
     _write(tmp_path / "s.mcap", make_trials(2, 10), True)
     assert not called
+
+
+def test_one_reused_compressor_gives_the_library_s_own_bytes(tmp_path: Path, monkeypatch) -> None:
+    trials = make_trials(3, 150, seed=5)
+    ours = _write(tmp_path / "ours.mcap", trials, True)
+    monkeypatch.setattr(writer.bulk, "reuse_compressor", lambda w: False)
+    library = _write(tmp_path / "library.mcap", trials, True)
+    assert ours == library
+    with SessionWriter(tmp_path / "x.mcap") as w:
+        assert w._mcap._Writer__finalize_chunk.__name__ == "__finalize_chunk"  # not replaced
