@@ -4,13 +4,15 @@
 policy, over a real pty against the commanded emulator. The loop's overhead (encode the trial,
 update the posterior, write the decision, rank the movements, send the command) is measured on
 the CLI's path (``explore_identify``), beside the encoder and the ranking timed alone in the
-same run. Target: median overhead < 50 ms.
+same run. Target: median overhead < 50 ms, also with the live view attached (``--rrd``: the
+session drawn into an .rrd as it runs, :class:`tacticli.viz.live.LiveView`), run side by side.
     python benchmarks/bench_live.py [--presentations 8]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import tempfile
 import threading
 import time
@@ -55,6 +57,32 @@ def trials(seed: int = 0) -> list[Trial]:
     return out
 
 
+def session(data, beliefs: Path, tmp: Path, presentations: int, rrd: bool):
+    """One live session against the emulator on a pty; (result, wall seconds)."""
+    pools = em.Pools(data, np.random.default_rng(1), object="o07")
+    pty = em.PtyPort()
+    bridge = em.Bridge(pty, pools)
+    th = threading.Thread(target=bridge.run, daemon=True)
+    th.start()
+    port = acq.open_port(pty.path)
+    opt = LiveOptions(budget=N_MOVES, threshold=1.0, presentations=presentations)
+    with contextlib.ExitStack() as stack:
+        observer = None
+        if rrd:
+            from tacticli.viz import Sink
+            from tacticli.viz.live import LiveView
+
+            observer = LiveView(stack.enter_context(Sink(tmp / "live.rrd", command="bench")))
+        t0 = time.perf_counter()
+        res = explore_identify(port, tmp / f"live-{rrd}.mcap", beliefs, sensor="cyskin",
+                               session="bench", options=opt, observer=observer)  # fmt: skip
+        wall = time.perf_counter() - t0
+    port.close()
+    th.join(10)
+    pty.close()
+    return res, wall
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presentations", type=int, default=8)
@@ -66,20 +94,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "b.npz"
         write_beliefs(path, b, task="object", encoder=table.encoder)
-        pools = em.Pools(data, np.random.default_rng(1), object="o07")
-        pty = em.PtyPort()
-        bridge = em.Bridge(pty, pools)
-        th = threading.Thread(target=bridge.run, daemon=True)
-        th.start()
-        port = acq.open_port(pty.path)
-        opt = LiveOptions(budget=N_MOVES, threshold=1.0, presentations=args.presentations)
-        t0 = time.perf_counter()
-        res = explore_identify(port, Path(tmp) / "live.mcap", path, sensor="cyskin",
-                               session="bench", options=opt)  # fmt: skip
-        wall = time.perf_counter() - t0
-        port.close()
-        th.join(10)
-        pty.close()
+        res, wall = session(data, path, Path(tmp), args.presentations, rrd=False)
+        res_v, wall_v = session(data, path, Path(tmp), args.presentations, rrd=True)
     one = [data[0]]
     t_enc = timeit_median(lambda: enc.transform(one), repeat=20, warmup=2) * 1e3
     ident = Identifier(b, policy="bayes", budget=N_MOVES)
@@ -102,12 +118,23 @@ def main() -> None:
     ]
     alone = t_enc + t_rank + t_upd
     rows.append({"what": "overhead / (encoder + ranking + update)", "ms": round(med / alone, 2)})
+    over_v = np.asarray(res_v.overhead_ms)
+    med_v = float(np.median(over_v))
+    rows += [
+        {"what": "with the live view (--rrd): loop overhead (median)", "ms": round(med_v, 2)},
+        {
+            "what": "with the live view: 95th percentile",
+            "ms": round(float(np.percentile(over_v, 95)), 2),
+        },
+        {"what": "with / without the live view (medians)", "ms": round(med_v / med, 2)},
+    ]
     print_table(
         f"live loop: {N_OBJECTS} objects x {N_MOVES} movements, d = {D}; "
-        f"{len(over)} steps, {res.trials} trials in {wall:.1f} s",
+        f"{len(over)} steps, {res.trials} trials in {wall:.1f} s ({wall_v:.1f} s with the view)",
         rows,
     )
     print(f"target: median overhead < {TARGET_MS:g} ms: {verdict(med < TARGET_MS)}")
+    print(f"target with the live view: < {TARGET_MS:g} ms: {verdict(med_v < TARGET_MS)}")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from tacticli.cli._common import (
     echo_table,
     json_option,
 )
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 
 
@@ -138,6 +139,7 @@ def explore() -> None:
     help="With --supervised: forget — the memory's weights times 0.5**(1/half-life) at the start.",
 )
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
+@viz_options
 @json_option
 def identify(
     port: str,
@@ -164,6 +166,7 @@ def identify(
     half_life: float | None,
     baud: int,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Identify objects live (Xu 2013 online): the rig's TSF command channel, a robot command
     or the operator makes each movement the policy picks.
@@ -174,6 +177,8 @@ def identify(
         -o day3-live.mcap --threshold 0.98 --budget 8 --policy bayes
     tacticli explore identify /dev/ttyUSB0 --sensor biotac --beliefs memory.beliefs.npz \\
         -o day3.mcap --robot-cmd 'ros2 run touch go --movement {movement} --force {force_n}'
+    tacticli explore identify /dev/pts/5 --sensor biotac --beliefs memory.beliefs.npz \\
+        -o day3-live.mcap --spawn --rrd day3-live.rrd     # the live view, and a copy of it
     """
     from tacticli.live.identify import (
         LiveOptions,
@@ -219,19 +224,21 @@ def identify(
                 err=True,
             )
 
-    result = explore_identify(
-        port,
-        output,
-        beliefs_path,
-        sensor=sensor,
-        session=session or datetime.date.today().isoformat(),
-        options=opt,
-        baud=baud,
-        on_presentation=show,
-        mover=mover,
-        trigger=Trigger(trigger, duration_s=duration),
-        supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
-    )
+    with viz.live("explore identify") as observer:
+        result = explore_identify(
+            port,
+            output,
+            beliefs_path,
+            sensor=sensor,
+            session=session or datetime.date.today().isoformat(),
+            options=opt,
+            baud=baud,
+            on_presentation=show,
+            mover=mover,
+            trigger=Trigger(trigger, duration_s=duration),
+            supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
+            observer=observer,
+        )
     d = result.summary()
     if as_json:
         echo_json({**d, "rows": result.presentations})

@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.records import Morphology, Movement
 
@@ -128,6 +129,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.option(
     "--disp-unit", default="mm", show_default=True, help="Unit of displacement frames (mm, rad)."
 )
+@viz_options
 @json_option
 def serial(
     port: str,
@@ -153,13 +155,15 @@ def serial(
     idle_timeout: float | None,
     disp_unit: str,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Record labelled trials from a rig streaming TSF frames (or CSV lines) over a serial port.
 
     \b
     tacticli acquire serial /dev/ttyUSB0 --baud 921600 --sensor biotac -o day1.mcap \\
         --session day1 --object copper --movement static --trials 5 --trigger contact
-    tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap
+    tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap \\
+        --spawn                              # watch the signals arrive in Rerun
     """
     from tacticli.rig import serial as acq
 
@@ -179,7 +183,7 @@ def serial(
     use_prompt = bool(plan) if prompt is None else prompt
     err = click.get_text_stream("stderr")
     show = err.isatty() if status is None else status
-    with _sigterm_as_interrupt():
+    with _sigterm_as_interrupt(), viz.live("acquire serial") as observer:
         result = acq.acquire_serial(
             port,
             output,
@@ -204,6 +208,7 @@ def serial(
             status=(lambda s: click.echo("\r" + s, err=True, nl=False)) if show else None,
             idle_timeout=idle_timeout,
             disp_unit=disp_unit,
+            observer=observer,
         )
     if show:
         click.echo(err=True)

@@ -57,6 +57,23 @@ class VizTarget:
         if self.rrd is not None:
             click.echo(f"wrote {self.rrd}", err=True)
 
+    @contextlib.contextmanager
+    def live(self, command: str) -> Iterator[Any]:
+        """The live view of a session on the rig (:class:`tacticli.viz.live.LiveView`, an
+        observer for ``acquire serial`` and ``explore``) in a sink for ``command``; None
+        without an option."""
+        if not self:
+            yield None
+            return
+        from tacticli.viz.live import LiveView
+
+        with self.sink(command) as s:
+            view = LiveView(s, heatmap=self.heatmap)
+            try:
+                yield view
+            finally:
+                view.stop()
+
     def log(self, command: str, fn: str | Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         """``fn(sink, *args, **kwargs)`` in a sink for ``command``; nothing without an option.
 

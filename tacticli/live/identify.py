@@ -37,6 +37,7 @@ from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Stream, Trial,
 from tacticli.replay.session import Identifier, policy_rng, top_scores
 from tacticli.rig import serial as acq
 from tacticli.rig import tsf
+from tacticli.rig.observe import Observer, SessionInfo
 
 DECISION_TOPIC = "/tacticli/decision"
 DECISION_SCHEMA: dict[str, Any] = {
@@ -373,6 +374,7 @@ def explore_identify(
     mover: Any = None,
     trigger: acq.Trigger | None = None,
     supervisor: Any = None,
+    observer: Observer | None = None,
 ) -> LiveResult:
     """Identify objects live on the rig at ``port`` (module docstring); the session goes to
     ``output`` (MCAP: trials and ``/tacticli/decision``). ``mover`` (a :class:`RobotCommand` or
@@ -381,7 +383,8 @@ def explore_identify(
     asks for the truth after each claim; the presentation's trials then join the memory
     (``options.learn``: every time, or only when the claim was wrong), journalled and saved
     (:mod:`tacticli.live.memory`); the beliefs as they were before the session are kept as
-    ``<beliefs>.before-<session>`` for ``replay session``."""
+    ``<beliefs>.before-<session>`` for ``replay session``. ``observer`` (the live view,
+    :mod:`tacticli.rig.observe`) sees every frame, trial and decision as it happens."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
@@ -438,7 +441,8 @@ def explore_identify(
     }
     writer = SessionWriter(output, metadata=md)
     rec = acq.Acquisition(reader, writer, [], sensor=sensor, session=session, status=status,
-                          trigger=trigger or acq.Trigger("event"), source=md["source"])  # fmt: skip
+                          trigger=trigger or acq.Trigger("event"), source=md["source"],
+                          observer=observer)  # fmt: skip
     chan = CommandChannel(ser)
     result = LiveResult(path=str(output))
     replies: dict[int, list[tuple[int, str]]] = {}
@@ -460,6 +464,12 @@ def explore_identify(
             raise _Timeout
 
     rec.on_reply, rec.on_tick = on_reply, on_tick
+    if observer is not None:
+        observer.on_start(
+            SessionInfo("identify", sensor, session, path=str(output), classes=tuple(ident.classes),
+                        pairs=tuple(ident.movements), threshold=opt.threshold,
+                        extra={"policy": opt.policy, "budget": opt.budget})
+        )  # fmt: skip
     reader.start()
     n_trial = 0
     cls = ident.classes
@@ -580,6 +590,8 @@ def explore_identify(
                 writer.write_record(
                     DECISION_TOPIC, "tacticli.Decision", DECISION_SCHEMA, time.time_ns(), decision
                 )
+                if observer is not None:
+                    observer.on_decision(decision)
                 if learned:
                     assert memory is not None
                     entry = {"session": session, "presentation": presentation, "label": answer,
@@ -626,6 +638,8 @@ def explore_identify(
         if isinstance(port, str):
             with contextlib.suppress(Exception):
                 ser.close()
+    if observer is not None:
+        observer.on_end(result.summary())
     return result
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from tacticli.errors import InputError
 from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Trial
 from tacticli.rig import tsf
+from tacticli.rig.observe import Observer, SessionInfo
 from tacticli.yamlfile import load_yaml
 
 TRIGGERS = ("duration", "contact", "event")
@@ -313,6 +314,7 @@ class Acquisition:
         disp_unit: str = "mm",
         source: str = "",
         flush_s: float = 1.0,
+        observer: Observer | None = None,
     ) -> None:
         self.reader = reader
         self.writer = writer
@@ -325,6 +327,7 @@ class Acquisition:
         self.disp_key = f"disp_{disp_unit}"
         self.source = source
         self.flush_s = flush_s
+        self.observer = observer  # the live view (tacticli.rig.observe): trials and frames
         self.clock = reader.parser.clock
         self.result = AcquireResult(path=str(getattr(writer, "path", "")))
         self._backlog: deque[tsf.Frame] = deque()
@@ -368,6 +371,8 @@ class Acquisition:
     def _tick(self) -> None:
         if self.on_tick is not None:
             self.on_tick()
+        if self.observer is not None:
+            self.observer.on_tick()
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self.writer.flush()
@@ -441,6 +446,8 @@ class Acquisition:
             source=self.source,
         )
         self.writer.begin_trial(trial)
+        if self.observer is not None:
+            self.observer.on_trial(trial)
         self._current = trial_id
         last_ns = start_ns
         peak = -np.inf
@@ -476,6 +483,8 @@ class Acquisition:
             self.last_complete = ended
             self.writer.end_trial(last_ns, complete=ended)
             self.result.trials.append(trial_id)
+            if self.observer is not None:
+                self.observer.on_trial_end(trial_id, last_ns, ended)
             self._current = ""
 
     def _wait_contact(
@@ -533,8 +542,11 @@ class Acquisition:
         name = self._names.get(key)
         if name is None:
             name = self._names[key] = stream_name(typ, f.sensor)
-        self.writer.write_frame(name, f.host_ns, fields, self.clock.to_host(f.device_us))
+        device_ns = self.clock.to_host(f.device_us)
+        self.writer.write_frame(name, f.host_ns, fields, device_ns)
         self._n_written += 1
+        if self.observer is not None:
+            self.observer.on_frame(name, f.host_ns, device_ns, fields)
         if self.collect is not None:
             self.collect.append(f)
 
@@ -624,8 +636,10 @@ def acquire_serial(
     status: Callable[[str], Any] | None = None,
     idle_timeout: float | None = None,
     disp_unit: str = "mm",
+    observer: Observer | None = None,
 ) -> AcquireResult:
-    """Open the port (a URL/path or an open pyserial object), record ``specs`` into ``output``."""
+    """Open the port (a URL/path or an open pyserial object), record ``specs`` into ``output``;
+    ``observer`` (the live view) watches the trials and frames as they come."""
     from tacticli.store import SessionWriter
 
     if sensor not in ("biotac", "cyskin"):
@@ -656,10 +670,15 @@ def acquire_serial(
         status=status,
         disp_unit=disp_unit,
         source=f"serial:{name}",
+        observer=observer,
     )
+    if observer is not None:
+        observer.on_start(SessionInfo("acquire", sensor, session, path=str(output)))
     reader.start()
     try:
         result = acq.run()
+        if observer is not None:
+            observer.on_end(result.as_dict())
     finally:
         reader.stop()
         reader.join(timeout=2.0)

@@ -124,6 +124,12 @@ class Sink:
 
         return compose(list(self.views.values()))
 
+    def send_blueprint(self) -> None:
+        """Send the views so far as the blueprint (a live session lays its viewer out at the
+        start and again as new streams appear; ``close`` sends the final one)."""
+        if self.views:
+            self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
         if self.closed:
@@ -131,8 +137,7 @@ class Sink:
         self.closed = True
         failed: BaseException | None = None
         try:
-            if self.views:
-                self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+            self.send_blueprint()
             self.rec.flush()
         except RuntimeError as exc:  # a viewer that cannot be reached: the file is still written
             failed = exc

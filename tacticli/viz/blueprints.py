@@ -21,7 +21,7 @@ def entity(*parts: str) -> str:
 
 # The tab a file opens on: the study's result first (replays), then what a command computes
 # (classification, evaluation, ranking), then beliefs, then raw signals.
-PRIORITY = {"replay": 40, "identify": 40, "classify": 30, "evaluate": 30, "explore": 20}
+PRIORITY = {"live": 50, "replay": 40, "identify": 40, "classify": 30, "evaluate": 30, "explore": 20}
 PRIORITY |= {"beliefs": 10, "raw": 0}
 
 
@@ -76,14 +76,21 @@ def _legend_view(origin: str, name: str = "legend", rows: int = 8) -> rrb.Spatia
 UNITS = {"disp_mm": "mm", "effort": "N"}  # anything else: the sensor's raw counts
 
 
-def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> rrb.Container:
+def raw_view(
+    streams: Mapping[str, Iterable[str]],
+    *,
+    window_s: float = 3.0,
+    timeline: str = "sample_time",
+    name: str = "raw signals",
+) -> rrb.Container:
     """Raw signals: per stream a time series per channel on ``sample_time`` (trials end to end),
     showing ``window_s`` either side of the time cursor (a trial or two); CySkin also its heatmap.
+    ``timeline="time"``: as recorded (a live session, idle gaps between trials included).
 
     ``streams`` maps a stream (``cyskin/0``) to its channels (``taxels``, ``pdc``...).
     """
     window = rrb.VisibleTimeRange(
-        "sample_time",
+        timeline,
         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
         end=rrb.TimeRangeBoundary.cursor_relative(seconds=window_s),
     )
@@ -101,7 +108,8 @@ def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> 
                 views.append(
                     rrb.TimeSeriesView(
                         origin=path,
-                        name=f"{stream} {ch} [{unit}] vs time in trial",
+                        name=f"{stream} {ch} [{unit}] vs "
+                        + ("time in trial" if timeline == "sample_time" else timeline),
                         time_ranges=window,
                         plot_legend=rrb.PlotLegend(visible=False),  # names on hover
                     )
@@ -110,7 +118,7 @@ def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> 
             rrb.Horizontal(*views, name=stream) if len(views) <= 3 else _grid(views, stream)
         )
     rows.append(rrb.TextLogView(origin=entity("raw", "trials"), name="trials"))
-    return rrb.Vertical(*rows, row_shares=[3] * (len(rows) - 1) + [1], name="raw signals")
+    return rrb.Vertical(*rows, row_shares=[3] * (len(rows) - 1) + [1], name=name)
 
 
 # ---------------------------------------------------------------------- encodings and beliefs
@@ -253,3 +261,39 @@ def identify_view(
         row_shares=[2, 3, 1],
         name="identification",
     )
+
+
+def live_view(
+    streams: Mapping[str, Iterable[str]],
+    *,
+    bars: Sequence[tuple[str, str]] = (),
+    window_s: float = 5.0,
+) -> rrb.Container:
+    """A live session on ``time``, as it went: the raw signals around the time cursor (the
+    viewer follows the newest data), the bars of the latest decision (``bars``: (entity under
+    ``live``, title), the posterior and the ranking first), the posterior of every presentation
+    against time, the claim and the decision log."""
+    charts: list[rrb.View] = [
+        rrb.Spatial2DView(origin=entity("live", key), name=title) for key, title in bars
+    ]
+    charts.append(
+        rrb.TimeSeriesView(
+            origin=entity("identify"),
+            name="posterior per object vs time (one run of lines per presentation)",
+            plot_legend=rrb.PlotLegend(visible=False),  # colours: the objects' legend
+            axis_y=rrb.ScalarAxis(range=[0.0, 1.0]),
+        )
+    )
+    rows: list[rrb.Container | rrb.View] = []
+    if streams:
+        rows.append(raw_view(streams, window_s=window_s, timeline="time", name="raw"))
+    rows.append(rrb.Horizontal(*charts, name="decisions"))
+    rows.append(
+        rrb.Horizontal(
+            rrb.TextDocumentView(origin=entity("live", "claim"), name="claim"),
+            rrb.TextLogView(origin=entity("live", "log"), name="decision log"),
+            column_shares=[1, 2],
+        )
+    )
+    shares = ([4] if streams else []) + [3, 1]
+    return rrb.Vertical(*rows, row_shares=shares, name="live")

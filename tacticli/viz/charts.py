@@ -66,7 +66,11 @@ def hbars(
     rec.log(  # a bar is a thick line: its radius is in scene units, so it fills 70 % of a row
         f"{path}/bars",
         rr.LineStrips2D(
-            [[[0.0, y], [max(x, 1e-9), y]] for x, y in zip(ok * scale, rows, strict=True)],
+            # (n, 2, 2) as one array: rerun converts a list of lists point by point (60 bars:
+            # 30 ms instead of 0.5, inside the live loop)
+            np.stack([np.zeros(n), rows, np.maximum(ok * scale, 1e-9), rows], axis=1).reshape(
+                n, 2, 2
+            ),
             colors=[color] * n,
             radii=[0.35] * n,
         ),

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -177,54 +177,99 @@ class RawLogger:
 
     # ------------------------------------------------------------------ per trial
     def add(self, trial: Trial) -> None:
+        i = self.begin(trial)
+        span = 0
+        for name, s in trial.streams.items():
+            if len(s) and s.fields:
+                span = max(span, self.add_stream(i, name, s.fields, s.t_ns, trial.start_ns))
+        self.end(span)
+
+    def begin(self, trial: Trial) -> int:
+        """Start trial ``trial`` (its header is enough): its index on the ``trial`` timeline."""
         i = self.summary.trials
         self.summary.trials += 1
         self.texts.append(_describe(trial))
         self.text_times.append((int(trial.start_ns), self.offset_ns))
-        span = 0
-        for name, s in trial.streams.items():
-            if not len(s) or not s.fields:
+        return i
+
+    def add_stream(
+        self,
+        i: int,
+        name: str,
+        fields: Mapping[str, Any],
+        t_ns: np.ndarray,
+        start_ns: int,
+        *,
+        heatmap: bool = True,
+        time_ns: np.ndarray | None = None,
+    ) -> int:
+        """Frames of stream ``name`` of trial ``i`` (the whole trial's, or the next chunk of
+        them: a live session sends them as they come, ``heatmap`` False until the trial's
+        peak frame is known); returns their span from ``start_ns`` plus one frame period.
+
+        ``t_ns`` places them on ``sample_time``; ``time_ns`` (default ``t_ns``) on ``time``: a
+        live session gives the device clock for the first (evenly spaced frames) and the host
+        receive time for the second (the clock its decisions are on).
+        """
+        t = np.asarray(t_ns, np.int64)
+        tt = t if time_ns is None else np.asarray(time_ns, np.int64)
+        rel = t - np.int64(start_ns)
+        span = int(rel.max()) + (int(np.median(np.diff(t))) if len(t) > 1 else 0)
+        rel = rel + np.int64(self.offset_ns)
+        sensor = name.split("/")[0]
+        for ch, arr in fields.items():
+            a = np.asarray(arr)
+            if sensor == "biotac" and ch == "pac":
+                self._pac(name, a, i, rel, tt, t)
                 continue
-            t = np.asarray(s.t_ns, np.int64)
-            rel = t - np.int64(trial.start_ns)
-            span = max(span, int(rel.max()) + (int(np.median(np.diff(t))) if len(t) > 1 else 0))
-            rel = rel + np.int64(self.offset_ns)
-            sensor = name.split("/")[0]
-            for ch, arr in s.fields.items():
-                a = np.asarray(arr)
-                if sensor == "biotac" and ch == "pac":
-                    self._pac(name, a, i, rel, t)
-                    continue
-                self._put(name, ch, a.reshape(len(a), -1), i, rel, t, "scalars")
-                if (
-                    sensor == "cyskin"
-                    and ch == "taxels"
-                    and self.heatmap != "off"
-                    and a.ndim == 2
-                    and a.shape[1] == len(CYSKIN_HEX_LAYOUT)
-                ):
-                    if self.heatmap == "trial":
-                        k = peak_frame(a)
-                        self._put(
-                            name,
-                            "heatmap",
-                            a[k : k + 1],
-                            i,
-                            rel[k : k + 1],
-                            t[k : k + 1],
-                            "heatmap",
-                        )
-                    else:
-                        self._put(name, "heatmap", a, i, rel, t, "heatmap")
-        slot = trial_slot_ns(span)
+            self._put(name, ch, a.reshape(len(a), -1), i, rel, tt, "scalars")
+            if heatmap and sensor == "cyskin" and ch == "taxels":
+                self.add_heatmap(i, name, a, t, start_ns, time_ns=tt)
+        return span
+
+    def add_heatmap(
+        self,
+        i: int,
+        name: str,
+        taxels: np.ndarray,
+        t_ns: np.ndarray,
+        start_ns: int,
+        *,
+        time_ns: np.ndarray | None = None,
+    ) -> None:
+        """The CySkin heatmap of trial ``i``'s taxels (per ``heatmap``: its peak frame, every
+        frame, or none); times as :meth:`add_stream`'s."""
+        a = np.asarray(taxels)
+        if self.heatmap == "off" or a.ndim != 2 or a.shape[1] != len(CYSKIN_HEX_LAYOUT):
+            return
+        t = np.asarray(t_ns, np.int64)
+        tt = t if time_ns is None else np.asarray(time_ns, np.int64)
+        rel = t - np.int64(start_ns) + np.int64(self.offset_ns)
+        if self.heatmap == "trial":
+            k = peak_frame(a)
+            a, rel, tt = a[k : k + 1], rel[k : k + 1], tt[k : k + 1]
+        self._put(name, "heatmap", a, i, rel, tt, "heatmap")
+
+    def end(self, span_ns: int) -> None:
+        """The current trial spans ``span_ns``: the next one starts after it on sample_time."""
+        slot = trial_slot_ns(span_ns)
         self.slot_ns = max(self.slot_ns, slot)
         self.offset_ns += slot
         if self._pending >= self.max_rows:
             self.flush()
 
-    def _pac(self, stream: str, pac: np.ndarray, i: int, rel: np.ndarray, t: np.ndarray) -> None:
+    def _pac(
+        self,
+        stream: str,
+        pac: np.ndarray,
+        i: int,
+        rel: np.ndarray,
+        t: np.ndarray,
+        clock: np.ndarray | None = None,
+    ) -> None:
         k = pac.shape[1] if pac.ndim == 2 else 1
-        period = int(np.median(np.diff(t))) if len(t) > 1 else 10_000_000
+        c = t if clock is None else clock  # the frames' own clock gives the period
+        period = int(np.median(np.diff(c))) if len(c) > 1 else 10_000_000
         offs = np.arange(k, dtype=np.int64) * period // k  # sample j of a frame, evenly spaced
         tt = (t[:, None] + offs[None]).reshape(-1)
         rr_ = (rel[:, None] + offs[None]).reshape(-1)
