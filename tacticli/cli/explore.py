@@ -327,6 +327,12 @@ def identify(
     help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
 )
 @click.option("--session", help="Session label (default: today's date).")
+@click.option(
+    "--resume",
+    type=click.Path(exists=True, dir_okay=False),
+    help="Carry on a session that stopped (run `tacticli recover` on a killed one first): its "
+    "trials and decisions are re-run, copied into -o, and the iterations continue.",
+)
 @json_option
 def coopt(
     port: str,
@@ -346,6 +352,7 @@ def coopt(
     robot_cmd: str | None,
     operator: bool,
     session: str | None,
+    resume: str | None,
     as_json: bool,
 ) -> None:
     """Co-optimise morphology and action live (Scimeca 2020 online): each iteration the
@@ -403,6 +410,7 @@ def coopt(
         on_iteration=show,
         mover=mover,
         mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
+        resume=resume,
     )  # fmt: skip
     d = result.summary()
     if as_json:

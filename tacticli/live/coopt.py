@@ -117,6 +117,10 @@ COOPT_DECISION_SCHEMA: dict[str, Any] = {
 }
 
 
+ROW_KEYS = ("iteration", "pair", "accuracy", "best_so_far", "best_pair", "best_accuracy",
+            "changed", "mounts")  # fmt: skip
+
+
 @dataclass(frozen=True)
 class CooptOptions:
     """How a live co-optimisation runs (``replay coopt``'s names and defaults)."""
@@ -258,10 +262,14 @@ def explore_coopt(
     mounter: Any = None,
     trigger: acq.Trigger | None = None,
     observer: Any = None,
+    resume: str | Path | None = None,
 ) -> CooptResult:
     """Co-optimise morphology and action live on the rig at ``port`` (module docstring); the
     session goes to ``output`` (MCAP: labelled trials and ``/tacticli/decision``). The encoder
-    (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels)."""
+    (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels).
+    ``resume``: the file of a session that stopped (recovered, if it was killed): its trials
+    and decisions are re-run (they must re-run exactly) and copied into ``output``, and the
+    session carries on from its last finished iteration to ``options.iterations``."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.replay.coopt import Cooptimiser, coopt_seed, coopt_setup
@@ -304,6 +312,7 @@ def explore_coopt(
         morphologies=setup.morphologies,
         change_s=opt.change_s,
     )
+    prior = None if resume is None else _restart(resume, encoder, opt, setup)
     if mounter is None:
         mounter = RigMount()
     ser = acq.open_port(port, baud) if isinstance(port, str) else port
@@ -422,64 +431,91 @@ def explore_coopt(
     }
     reader.start()
     try:
-        # the initial belief: every pair once per object, one mount per morphology
-        X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
-        entries: list[dict[str, Any]] = []
-        stop = None
-        for m in dict.fromkeys(setup.morphologies):
-            need(m)
-            for p in (i for i in range(P) if setup.morphologies[i] == m):
-                for o in range(n_obj):
-                    entry, x = touch(p, o)
-                    entries.append(entry)
-                    if x is None:
-                        stop = entry
+        if prior is None:
+            # the initial belief: every pair once per object, one mount per morphology
+            X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
+            entries: list[dict[str, Any]] = []
+            stop = None
+            for m in dict.fromkeys(setup.morphologies):
+                need(m)
+                for p in (i for i in range(P) if setup.morphologies[i] == m):
+                    for o in range(n_obj):
+                        entry, x = touch(p, o)
+                        entries.append(entry)
+                        if x is None:
+                            stop = entry
+                            break
+                        X0[p][o] = x
+                    if stop:
                         break
-                    X0[p][o] = x
                 if stop:
                     break
-            if stop:
-                break
-        if stop is not None:
-            result.stopped = stop["outcome"]
-            result.reason = f"initial belief: {stop['pair']} on {stop['object']}: {stop['reason']}"
+            if stop is not None:
+                result.stopped = stop["outcome"]
+                result.reason = (
+                    f"initial belief: {stop['pair']} on {stop['object']}: {stop['reason']}"
+                )
+                record(
+                    {
+                        **base,
+                        "iteration": 0,
+                        "pair": None,
+                        "trials": entries,
+                        "outcome": stop["outcome"],
+                        "accuracy": None,
+                        "mounted": state["mounted"],
+                        "changed": False,
+                        "mounts": result.mounts,
+                    }
+                )
+                return result
+            initial = co.start(np.array(X0, dtype=float))
+            result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
             record(
                 {
                     **base,
                     "iteration": 0,
+                    "task": task,
+                    "pairs": list(setup.pairs),
+                    "objects": dict(
+                        zip(
+                            setup.objects,
+                            [setup.classes[c] for c in setup.object_class],
+                            strict=True,
+                        )
+                    ),
+                    "options": options_doc,
                     "pair": None,
                     "trials": entries,
-                    "outcome": stop["outcome"],
+                    "outcome": "done",
                     "accuracy": None,
+                    "initial_accuracy": result.initial_accuracy,
                     "mounted": state["mounted"],
                     "changed": False,
                     "mounts": result.mounts,
                 }
             )
-            return result
-        initial = co.start(np.array(X0, dtype=float))
-        result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
-        record(
-            {
-                **base,
-                "iteration": 0,
-                "task": task,
-                "pairs": list(setup.pairs),
-                "objects": dict(
-                    zip(setup.objects, [setup.classes[c] for c in setup.object_class], strict=True)
-                ),
-                "options": options_doc,
-                "pair": None,
-                "trials": entries,
-                "outcome": "done",
-                "accuracy": None,
-                "initial_accuracy": result.initial_accuracy,
-                "mounted": state["mounted"],
-                "changed": False,
-                "mounts": result.mounts,
-            }
-        )
-        t = 0
+            t = 0
+        else:  # a restarted session: what it had done is copied over and carried on
+            old_trials, old, co = prior
+            for tr in old_trials:
+                writer.write_trial(tr)
+            for d in old:
+                record(d)
+            last = old[-1]
+            state.update(n=len(old_trials), presentation=len(old_trials), mounted=last["mounted"])
+            result.mounts = int(last.get("mounts") or 0)
+            result.initial_accuracy = dict(old[0]["initial_accuracy"])
+            result.trials = sum(e["outcome"] == "done" for d in old for e in d["trials"])
+            done = [d for d in old if d["iteration"] and d["outcome"] == "done"]
+            for d in done:
+                result.rows.append({k: d.get(k) for k in ROW_KEYS})
+            if done:
+                result.best_pair, result.best_accuracy = (
+                    done[-1]["best_pair"],
+                    done[-1]["best_accuracy"],
+                )
+            t = len(done)
         while t < opt.iterations:
             p = co.choose()
             if p is None:
@@ -533,16 +569,7 @@ def explore_coopt(
                 best_accuracy=result.best_accuracy,
             )
             record(doc)
-            row = {
-                "iteration": t,
-                "pair": pair,
-                "accuracy": a,
-                "best_so_far": co.best_so_far[-1],
-                "best_pair": result.best_pair,
-                "best_accuracy": result.best_accuracy,
-                "changed": changed,
-                "mounts": result.mounts,
-            }
+            row = {"iteration": t, **{k: doc[k] for k in ROW_KEYS if k != "iteration"}}
             result.rows.append(row)
             if on_iteration is not None:
                 on_iteration(row)
@@ -560,3 +587,33 @@ def explore_coopt(
             with contextlib.suppress(Exception):
                 ser.close()
     return result
+
+
+def _restart(
+    path: str | Path, encoder: Any, opt: CooptOptions, setup: Any
+) -> tuple[list[Trial], list[dict[str, Any]], Any]:
+    """(finished trials, decisions, the Cooptimiser as they left it) of a session file."""
+    from tacticli.live.audit import device_timed
+    from tacticli.replay.coopt import rerun_coopt_session
+    from tacticli.store import ReadReport, iter_file
+
+    rep = ReadReport()
+    trials = [t for t in iter_file(path, report=rep, partial=True) if t.complete]
+    old = [d for topic, _, d in rep.records if topic == DECISION_TOPIC and d.get("kind") == "coopt"]
+    if not old or not old[0].get("pairs"):
+        raise InputError("no initial belief to carry on from", path=path, field=DECISION_TOPIC)
+    first = old[0]
+    for key, mine in (("policy", opt.policy), ("seed", opt.seed), ("run", opt.run)):
+        if first.get(key) != mine:
+            raise InputError(f"the session ran with {key} {first.get(key)!r}, not {mine!r}; "
+                             "give the same", path=path, field=f"--{key}")  # fmt: skip
+    if tuple(first["pairs"]) != setup.pairs or list(first["objects"]) != list(setup.objects):
+        raise InputError("the session explored other pairs or objects (--grid, --objects)",
+                         path=path, field="pairs")  # fmt: skip
+    table = encoder.transform([device_timed(t) for t in trials])
+    features = dict(zip(table.trial_id.tolist(), table.X, strict=True))
+    _, problems, co, _ = rerun_coopt_session(old, features)
+    if problems or co is None:
+        raise InputError(f"the session does not re-run: {problems[0]}", path=path,
+                         field=DECISION_TOPIC)  # fmt: skip
+    return trials, old, co

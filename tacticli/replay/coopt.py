@@ -667,10 +667,23 @@ def replay_coopt_session(
     every iteration's chosen pair, the pair's held-out accuracy after the update (to
     ``atol``), the best pair and the initial accuracies; returns (decisions checked, one line
     per difference)."""
+    checked, problems, _, _ = rerun_coopt_session(decisions, features, atol=atol)
+    return checked, problems
+
+
+def rerun_coopt_session(
+    decisions: Sequence[Mapping[str, Any]],
+    features: Mapping[str, np.ndarray],
+    *,
+    atol: float = 1e-9,
+) -> tuple[int, list[str], Cooptimiser | None, CooptSetup | None]:
+    """:func:`replay_coopt_session`, also returning the :class:`Cooptimiser` as the session
+    left it and its :class:`CooptSetup` (a restarted session continues from them)."""
     problems: list[str] = []
     first = next((d for d in decisions if d.get("iteration") == 0 and d.get("pairs")), None)
     if first is None:
-        return 0, ["no initial belief recorded (iteration 0 with its pairs): nothing to re-run"]
+        msg = "no initial belief recorded (iteration 0 with its pairs): nothing to re-run"
+        return 0, [msg], None, None
     opts = dict(first.get("options") or {})
     objs = dict(first["objects"])
     task = str(first.get("task") or "class")
@@ -703,7 +716,7 @@ def replay_coopt_session(
     try:
         X0 = [[got[(p, o)] for o in setup.objects] for p in setup.pairs]
     except KeyError as exc:
-        return 1, [*problems, f"iteration 0: no trial of {exc.args[0]}"]
+        return 1, [*problems, f"iteration 0: no trial of {exc.args[0]}"], None, setup
     init = co.start(np.array(X0, dtype=float))
     for p, a in zip(setup.pairs, init.tolist(), strict=True):
         if not close(first.get("initial_accuracy", {}).get(p), a):
@@ -738,7 +751,7 @@ def replay_coopt_session(
         if best is not None and setup.pairs[best] != d.get("best_pair"):
             problems.append(f"iteration {it}: best pair is {setup.pairs[best]}, recorded "
                             f"{d.get('best_pair')}")  # fmt: skip
-    return checked, problems
+    return checked, problems, co, setup
 
 
 def _coopt_task(

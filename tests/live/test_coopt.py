@@ -194,3 +194,37 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
     assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
     assert {row["pair"].split("@")[1] for row in per_s["rows"]} == {"3mm"}
+
+
+def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    _, table, beliefs = exp1
+    emu = emulator("--from", str(src), "--commands", "--coopt", "--serve")
+    common = ["--objects", objects, "--grid", grid, "--beliefs", str(beliefs), "--mount", "rig",
+              "--session", "s", "--json"]  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
+        first = tmp_path / "a.mcap"
+        r1 = explore(port, *common, "-o", str(first), "--iterations", "3")
+        assert r1.exit_code == 0, r1.output
+        # the host stopped (here: after 3 iterations); a new one carries on, the same bridge
+        # serving (its draws go on as replay coopt's)
+        r2 = explore(port, *common, "-o", str(tmp_path / "b.mcap"), "--iterations", "7",
+                     "--resume", str(first))  # fmt: skip
+        assert r2.exit_code == 0, r2.output
+        bad = explore(port, *common, "-o", str(tmp_path / "c.mcap"), "--resume", str(first),
+                      "--seed", "1")  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert bad.exit_code != 0 and "ran with seed 0, not 1" in bad.output
+    a, b = json.loads(r1.stdout), json.loads(r2.stdout)
+    keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
+    data = prepare_coopt(table.subset(keep), "texture")
+    rep = coopt_run(data, "bayes", spawn_seeds(0, 1)[0], iterations=7, held_out="gathered")
+    assert b["rows"][:3] == a["rows"]
+    assert [row["pair"] for row in b["rows"]] == list(rep.chosen)
+    assert [row["accuracy"] for row in b["rows"]] == rep.accuracy.tolist()
+    assert b["trials"] == (3 + 7) * len(OBJECTS) and b["iterations"] == 7
+    # the new file holds the whole session: it audits on its own
+    assert audit_session(tmp_path / "b.mcap", beliefs) == (8, [])
