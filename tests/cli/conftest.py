@@ -21,9 +21,9 @@ from click.testing import CliRunner, Result
 from tacticli.cli.main import cli
 
 
-def invoke(*args: object, ok: bool = True) -> Result:
-    """Run ``tacticli ARGS``; with ``ok`` assert it exits 0 (the output is the message)."""
-    res = CliRunner().invoke(cli, [str(a) for a in args])
+def invoke(*args: object, ok: bool = True, input: str | None = None) -> Result:
+    """Run ``tacticli ARGS`` (``input`` on stdin); with ``ok`` assert it exits 0."""
+    res = CliRunner().invoke(cli, [str(a) for a in args], input=input)
     if ok:
         assert res.exit_code == 0, res.output + repr(res.exception)
     return res
