@@ -227,10 +227,15 @@ def replay_view(policies: Sequence[str], *, root: str = "replay") -> rrb.Contain
 
 
 def identify_view(
-    presentations: Sequence[str], *, classes: int = 8, max_presentations: int = 6
+    presentations: Sequence[str],
+    *,
+    classes: int = 8,
+    max_presentations: int = 6,
+    calibration: Sequence[rrb.Container] = (),
 ) -> rrb.Container:
-    """The summary (accuracy within m movements, per policy and arm, with chance), posterior per
-    object per movement of a few presentations, the object legend and the decision log."""
+    """The summary (accuracy within m movements, per policy and arm, with chance) and beside it
+    the reliability diagrams (``calibration``, one per policy and arm), posterior per object per
+    movement of a few presentations, the object legend and the decision log."""
     views = [
         rrb.TimeSeriesView(
             origin=entity("identify", p, "posterior"),
@@ -246,21 +251,25 @@ def identify_view(
         plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom),
         axis_y=rrb.ScalarAxis(range=[0.0, 1.0]),
     )
-    return rrb.Vertical(
+    rows: list[rrb.Container | rrb.View] = [
         rrb.Horizontal(
             summary,
             rrb.TextDocumentView(origin=entity("identify", "table"), name="summary"),
             column_shares=[2, 1],
-        ),
+        )
+    ]
+    if calibration:
+        rows.append(rrb.Horizontal(*calibration, name="calibration"))
+    rows += [
         rrb.Horizontal(
             _grid(views, "posteriors") if views else rrb.Vertical(name="posteriors"),
             _legend_view(entity("identify", "legend"), "objects", classes),
             column_shares=[7, 1],
         ),
         rrb.TextLogView(origin=entity("identify", "log"), name="decisions"),
-        row_shares=[2, 3, 1],
-        name="identification",
-    )
+    ]
+    shares = [2, 2, 3, 1] if calibration else [2, 3, 1]
+    return rrb.Vertical(*rows, row_shares=shares, name="identification")
 
 
 def live_view(

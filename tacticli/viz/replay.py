@@ -18,11 +18,16 @@ Identification (:func:`log_identify`), on the ``movement`` timeline (0 = the uni
 ``identify/legend``; ``identify/log`` the decisions (movement made, claim, truth);
 ``identify/summary/<policy>/<arm>``: over every run's validation presentations, the fraction
 identified correctly within m movements (m = 1..budget; its last value is the accuracy), with
-``identify/summary/chance``; ``identify/table``: accuracy and mean movements per policy and arm.
+``identify/summary/chance``; ``identify/table``: accuracy and mean movements per policy and arm;
+``identify/calibration/<policy>/<arm>``: beside them, the reliability diagram of the same
+presentations (:mod:`tacticli.viz.calibration`: each presentation's final max posterior binned,
+the fraction of its claims that were right, the threshold, and the wrong-claim rate at it with
+its 95 % interval, ECE and Brier score as the CLI prints them).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +37,7 @@ import rerun as rr
 from tacticli.viz import Sink
 from tacticli.viz.beliefs import PALETTE, class_color, log_beliefs
 from tacticli.viz.blueprints import beliefs_view, entity, identify_view, replay_view
+from tacticli.viz.calibration import log_reliability
 from tacticli.viz.charts import legend
 
 if TYPE_CHECKING:
@@ -303,6 +309,37 @@ def log_identify_summary(sink: Sink, result: IdentifyResult) -> list[dict[str, A
     return rows
 
 
+def identify_calibration(result: IdentifyResult) -> list[tuple[str, str, dict[str, Any]]]:
+    """(policy, arm, calibration) per summary row: the reliability bins of the validation
+    presentations of every run (final max posterior against whether the claim was right) and
+    the row's wrong-claim rate at the threshold (a claim is a stop there), ECE and Brier."""
+    from tacticli.beliefs.calibration import reliability
+
+    threshold = float(result.options.get("threshold", 0.98))
+    out = []
+    for s in result.summary:
+        ps = [
+            p
+            for r in result.runs
+            if r.policy == s["policy"]
+            for p in r.presentations
+            if p.arm == s["arm"] and p.phase == "test"
+        ]
+        cal = {
+            "threshold": threshold,
+            "claims": s["confident"],
+            "wrong_claims": s["wrong_confident"],
+            "wrong_claim_rate": s["wrong_confident_rate"],
+            "wrong_claim_lo": s["wrong_confident_lo"],
+            "wrong_claim_hi": s["wrong_confident_hi"],
+            "ece": s["ece"],
+            "brier": s["brier"],
+            "reliability": reliability([p.max_posterior for p in ps], [p.correct for p in ps]),
+        }
+        out.append((s["policy"], s["arm"], cal))
+    return out
+
+
 def log_identify(
     sink: Sink,
     result: IdentifyResult,
@@ -318,6 +355,12 @@ def log_identify(
     presentations without it get only their decision line.
     """
     log_identify_summary(sink, result)
+    calibration = [
+        log_reliability(
+            sink, entity("identify", "calibration", policy, arm), cal, f"{policy} {arm}"
+        )
+        for policy, arm, cal in identify_calibration(result)
+    ]
     classes = [str(c) for c in result.data.classes]
     legend(
         sink.rec,
@@ -328,8 +371,9 @@ def log_identify(
     policy = policy or result.policies[0]
     run = next((r for r in result.runs if r.policy == policy and r.seed == seed), None)
     names: list[str] = []
+    view = functools.partial(identify_view, classes=len(classes), calibration=calibration)
     if run is None:
-        sink.add_view("identify", identify_view(names, classes=len(classes)), timeline="movement")
+        sink.add_view("identify", view(names), timeline="movement")
         return names
     shown = sorted(run.presentations, key=lambda p: (p.arm != "corrected", p.phase != "test"))
     for p in shown[:max_presentations]:
@@ -356,5 +400,5 @@ def log_identify(
                     level="INFO" if p.correct else "WARN",
                 ),
             )
-    sink.add_view("identify", identify_view(names, classes=len(classes)), timeline="movement")
+    sink.add_view("identify", view(names), timeline="movement")
     return names

@@ -203,3 +203,67 @@ def test_replayed_identification_logs_each_presentations_posterior_trajectory(
     for k, obj in enumerate(res.data.classes):
         ent = c[entity("identify", name, "posterior", str(obj))]
         np.testing.assert_allclose(ent.array("Scalars:scalars", "movement")[:, 0], post[:, k])
+
+
+def test_replay_identify_rrd_has_the_reliability_diagram_of_its_presentations(
+    tmp_path: Path,
+) -> None:
+    """`replay identify --rrd`: one reliability diagram per policy and arm beside the accuracy;
+    its bins equal scikit-learn's calibration_curve of the validation presentations the same
+    command wrote (final max posterior against claim right), and its summary carries the
+    command's wrong-claim rate, ECE and Brier score."""
+    import csv
+    import json
+
+    from click.testing import CliRunner
+    from sklearn.calibration import calibration_curve
+
+    from tacticli.cli.main import cli
+    from tacticli.features import write_table
+
+    from ..test_replay import table
+
+    rng = np.random.default_rng(4)
+    centres = {"o1": (0.0, 0.0), "o2": (1.2, 0.4), "o3": (0.6, 1.5)}
+    rows = [
+        (o, m, s, rng.normal(c[j], 1.0))
+        for o, c in centres.items()
+        for s, n in (("1", 6), ("2", 12))
+        for j, m in enumerate(("m1", "m2"))
+        for _ in range(n)
+    ]
+    src = write_table(table(rows, durations={"m1": 2.0, "m2": 3.0}), tmp_path / "t.parquet")
+    rrd, out = tmp_path / "identify.rrd", tmp_path / "identify.json"
+    res = CliRunner().invoke(
+        cli,
+        [str(a) for a in ("replay", "identify", src, "--train-session", 1, "--test-session", 2,
+         "--policy", "bayes", "--policy", "random", "--seeds", 2, "--n-train", 4,
+         "--test-presentations", 6, "--budget", 2, "--threshold", 0.8, "--table-format", "csv",
+         "-o", out, "--rrd", rrd)],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(out.read_text())["summary"]
+    with open(tmp_path / "identify.presentations.csv", newline="") as fh:
+        pres = [r for r in csv.DictReader(fh) if r["phase"] == "test"]
+    c = read_rrd(rrd)
+    assert len(summary) == 2  # one arm (no correction session) per policy
+    for s in summary:
+        mine = [r for r in pres if r["policy"] == s["policy"] and r["arm"] == s["arm"]]
+        conf = np.array([float(r["max_posterior"]) for r in mine])
+        right = np.array([r["correct"] == "True" for r in mine])
+        acc, mean_conf = calibration_curve(right, conf, n_bins=10, strategy="uniform")
+        counts = np.bincount(np.searchsorted(np.linspace(0, 1, 11)[1:-1], conf), minlength=10)
+        root = entity("identify", "calibration", s["policy"], s["arm"])
+        pts = np.asarray(c[f"{root}/bins"].static["Points2D:positions"], dtype=float)
+        # positions are float32 in the file
+        np.testing.assert_allclose(pts[:, 0], mean_conf, rtol=1e-6)
+        np.testing.assert_allclose(pts[:, 1], acc, rtol=1e-6)
+        labels = c[f"{root}/bins"].static["Points2D:labels"]
+        assert labels == [f"{n} trials" for n in counts[counts > 0]]
+        threshold = c[f"{root}/threshold"].static["LineStrips2D:strips"]
+        np.testing.assert_allclose(np.asarray(threshold, dtype=float)[0][:, 0], 0.8, rtol=1e-7)
+        text = c[f"{root}/summary"].static["TextDocument:text"][0]
+        assert f"ECE {s['ece']:.4f}" in text and f"Brier {s['brier']:.4f}" in text
+        assert s["confident"] > 0 and f"of {s['confident']}" in text
+    views = {name for _, name in blueprint_views(rrd)}
+    assert {f"{s['policy']} {s['arm']}: accuracy vs confidence" for s in summary} <= views
