@@ -45,7 +45,7 @@ def audit_session(
         table = encoder.transform(done)
         features = {str(t): np.asarray(x) for t, x in zip(table.trial_id, table.X, strict=True)}
     if decisions and decisions[0].get("kind") == "coopt":  # an `explore coopt` session
-        from tacticli.replay.coopt import replay_coopt_session
+        from tacticli.replay.cooptimiser import replay_coopt_session
 
         return replay_coopt_session(decisions, features, atol=atol)
     return replay_session(beliefs, decisions, features, atol=atol)

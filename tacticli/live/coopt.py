@@ -272,7 +272,7 @@ def explore_coopt(
     session carries on from its last finished iteration to ``options.iterations``."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
-    from tacticli.replay.coopt import Cooptimiser, coopt_seed, coopt_setup
+    from tacticli.replay.cooptimiser import Cooptimiser, coopt_seed, coopt_setup
     from tacticli.store import SessionWriter
 
     opt = options or CooptOptions()
@@ -594,7 +594,7 @@ def _restart(
 ) -> tuple[list[Trial], list[dict[str, Any]], Any]:
     """(finished trials, decisions, the Cooptimiser as they left it) of a session file."""
     from tacticli.live.audit import device_timed
-    from tacticli.replay.coopt import rerun_coopt_session
+    from tacticli.replay.cooptimiser import rerun_coopt_session
     from tacticli.store import ReadReport, iter_file
 
     rep = ReadReport()

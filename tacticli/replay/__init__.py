@@ -2,6 +2,8 @@
 Xu's identification. Pure: a :class:`~tacticli.features.FeatureTable` and seeds in, records out.
 
 - :mod:`tacticli.replay.coopt` — Scimeca's co-optimisation (:func:`replay_coopt`);
+- :mod:`tacticli.replay.cooptimiser` — one co-optimisation as it runs (the replay's, the live
+  loop's and the audit's :class:`~tacticli.replay.cooptimiser.Cooptimiser`);
 - :mod:`tacticli.replay.identify` — Xu's identification (:func:`replay_identify`);
 - :mod:`tacticli.replay.folds` — identification by k-fold when there is one session
   (:func:`replay_identify_folds`);

@@ -775,7 +775,7 @@ def coopt_draws(trials: Sequence[Trial], *, seed: int = 0, run: int = 0) -> Pool
     table of ``trials`` (in recorded order, every object under every pair): each (object,
     pair)'s trials in the replay's order (:func:`tacticli.replay.coopt.coopt_draw_order`),
     none reused. The object comes with each command."""
-    from tacticli.replay.coopt import coopt_draw_order, coopt_seed
+    from tacticli.replay.cooptimiser import coopt_draw_order, coopt_seed
 
     trials = list(trials)
     if not trials:

@@ -18,7 +18,7 @@ from tacticli.cli.main import cli
 from tacticli.encode import encoder_from_dict
 from tacticli.live.audit import audit_session, device_timed
 from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
-from tacticli.replay.coopt import coopt_seed, replay_coopt_session
+from tacticli.replay.cooptimiser import coopt_seed, replay_coopt_session
 from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, iter_file, write_session
 
