@@ -340,6 +340,7 @@ def identify(
     help="Carry on a session that stopped (run `tacticli recover` on a killed one first): its "
     "trials and decisions are re-run, copied into -o, and the iterations continue.",
 )
+@viz_options
 @json_option
 def coopt(
     port: str,
@@ -361,6 +362,7 @@ def coopt(
     session: str | None,
     resume: str | None,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Co-optimise morphology and action live (Scimeca 2020 online): each iteration the
     policy picks a pair, the operator mounts its morphology if it changed, and every object
@@ -371,7 +373,7 @@ def coopt(
     tacticli explore coopt /dev/pts/5 --sensor cyskin --objects scimeca2020 --task texture \\
         --beliefs texture.beliefs.npz -o coopt-live.mcap --iterations 40 --mount rig
     tacticli explore coopt /dev/ttyACM0 --sensor cyskin --objects objects.yaml --task texture \\
-        --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz
+        --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz --spawn
     """
     from tacticli.live.coopt import CooptOptions, OperatorMount, RigMount, explore_coopt
     from tacticli.live.identify import Operator, RobotCommand
@@ -402,23 +404,25 @@ def coopt(
                 err=True,
             )
 
-    result = explore_coopt(
-        port,
-        output,
-        beliefs_path,
-        sensor=sensor,
-        session=session or datetime.date.today().isoformat(),
-        objects=objects,
-        task=task,
-        grid=grid,
-        grid_path=grid_path or "grid",
-        options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
-                             per_second=per_second, change_s=change_s, mount=mount),
-        on_iteration=show,
-        mover=mover,
-        mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
-        resume=resume,
-    )  # fmt: skip
+    with viz.live("explore coopt") as observer:
+        result = explore_coopt(
+            port,
+            output,
+            beliefs_path,
+            sensor=sensor,
+            session=session or datetime.date.today().isoformat(),
+            objects=objects,
+            task=task,
+            grid=grid,
+            grid_path=grid_path or "grid",
+            options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
+                                 per_second=per_second, change_s=change_s, mount=mount),
+            on_iteration=show,
+            mover=mover,
+            mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
+            resume=resume,
+            observer=observer,
+        )  # fmt: skip
     d = result.summary()
     if as_json:
         echo_json({**d, "rows": result.rows, "initial_accuracy": result.initial_accuracy,

@@ -53,6 +53,7 @@ from tacticli.live.identify import (
 )
 from tacticli.records import Morphology, Trial, split_pair
 from tacticli.rig import serial as acq
+from tacticli.rig.observe import Observer, SessionInfo
 
 COOPT_DECISION_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -113,6 +114,8 @@ COOPT_DECISION_SCHEMA: dict[str, Any] = {
         "best_accuracy": {"type": ["number", "null"]},
         "n_sampled": {"type": "integer"},
         "iteration_s": {"type": ["number", "null"]},
+        "accuracy_after": {"type": "object", "additionalProperties": {"type": "number"}},
+        "message": {"type": "string"},
     },
 }
 
@@ -261,7 +264,7 @@ def explore_coopt(
     mover: Any = None,
     mounter: Any = None,
     trigger: acq.Trigger | None = None,
-    observer: Any = None,
+    observer: Observer | None = None,
     resume: str | Path | None = None,
 ) -> CooptResult:
     """Co-optimise morphology and action live on the rig at ``port`` (module docstring); the
@@ -338,7 +341,7 @@ def explore_coopt(
         status=status,
         trigger=trigger or acq.Trigger("event"),
         source=src,
-        **({"observer": observer} if observer is not None else {}),
+        observer=observer,
     )
     link = RigLink(rec, CommandChannel(ser), mover=mover, timeout_s=opt.timeout_s)
     result = CooptResult(path=str(output), task=task)
@@ -419,9 +422,15 @@ def explore_coopt(
         writer.write_record(
             DECISION_TOPIC, "tacticli.CooptDecision", COOPT_DECISION_SCHEMA, time.time_ns(), doc
         )
-        if observer is not None and hasattr(observer, "on_decision"):
-            observer.on_decision(doc)
+        if observer is not None:  # the live view: iterations on its movement timeline
+            observer.on_decision({**doc, "step": doc["iteration"]})
 
+    if observer is not None:
+        observer.on_start(
+            SessionInfo("coopt", sensor, session, path=str(output), classes=setup.classes,
+                        pairs=setup.pairs, extra={"policy": opt.policy, "task": task,
+                                                  "iterations": opt.iterations})
+        )  # fmt: skip
     base = {
         "kind": "coopt",
         "session": session,
@@ -490,6 +499,8 @@ def explore_coopt(
                     "outcome": "done",
                     "accuracy": None,
                     "initial_accuracy": result.initial_accuracy,
+                    "accuracy_after": result.initial_accuracy,
+                    "message": f"initial belief: {len(entries)} touches, {result.mounts} mounts",
                     "mounted": state["mounted"],
                     "changed": False,
                     "mounts": result.mounts,
@@ -567,6 +578,10 @@ def explore_coopt(
                 best_so_far=co.best_so_far[-1],
                 best_pair=result.best_pair,
                 best_accuracy=result.best_accuracy,
+                accuracy_after=result.final_accuracy,
+                message=f"iteration {t}: {pair} accuracy {a:.4f}"
+                + (" (mounted " + setup.morphologies[p] + ")" if changed else "")
+                + f"; best now {result.best_pair} {result.best_accuracy:.4f}",
             )
             record(doc)
             row = {"iteration": t, **{k: doc[k] for k in ROW_KEYS if k != "iteration"}}
@@ -586,6 +601,8 @@ def explore_coopt(
         if isinstance(port, str):
             with contextlib.suppress(Exception):
                 ser.close()
+    if observer is not None:
+        observer.on_end(result.summary())
     return result
 
 

@@ -21,6 +21,7 @@ from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
 from tacticli.replay.cooptimiser import coopt_seed, replay_coopt_session
 from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, iter_file, write_session
+from tacticli.viz.readback import read_rrd
 
 GRID = "pairs: [a0@0mm, a1@0mm, a0@3mm]\n"
 PAIRS = ("a0@0mm", "a0@3mm", "a1@0mm")  # sorted, as the loop visits them
@@ -165,7 +166,8 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     # the 'robot' touches the object it is given: the rig streams that touch
     robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
     docs = []
-    for extra in ([], ["--per-second", "--change-s", "1000"]):
+    rrd = tmp_path / "live.rrd"
+    for extra in ([], ["--per-second", "--change-s", "1000", "--rrd", str(rrd)]):
         stop = threading.Event()
         pty = em.PtyPort()
         bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
@@ -194,6 +196,20 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
     assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
     assert {row["pair"].split("@")[1] for row in per_s["rows"]} == {"3mm"}
+    # the live view: each iteration's held-out accuracy of every pair, its ranking and log line
+    rep = ReadReport()
+    list(iter_file(tmp_path / "r1.mcap", report=rep))
+    decisions = [d for _, _, d in rep.records]
+    c = read_rrd(rrd)
+    bars = c["/live/accuracy/bars"].values("value", "time")
+    assert bars == [list(d["accuracy_after"].values()) for d in decisions]
+    assert bars[-1] == list(per_s["final_accuracy"].values())
+    ranked = c["/live/ranking/bars"].values("name", "time")
+    assert ranked == [[e["pair"] for e in d["ranking"]] for d in decisions if d.get("ranking")]
+    log = [x[0] for x in c["/live/log"].values("TextLog:text", "time")]
+    assert [x for x in log if x.startswith("iteration ")] == [
+        d["message"] for d in decisions[1:]
+    ] and log[-1].startswith("session ended: ")
 
 
 def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
@@ -214,10 +230,22 @@ def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
         assert r2.exit_code == 0, r2.output
         bad = explore(port, *common, "-o", str(tmp_path / "c.mcap"), "--resume", str(first),
                       "--seed", "1")  # fmt: skip
+        # nothing left to do: the study's table, aligned
+        table_out = explore(port, *common[:-1], "-o", str(tmp_path / "d.mcap"), "--iterations",
+                            "7", "--resume", str(tmp_path / "b.mcap"))  # fmt: skip
     finally:
         emu.kill()
         emu.wait(10)
     assert bad.exit_code != 0 and "ran with seed 0, not 1" in bad.output
+    assert table_out.exit_code == 0, table_out.output
+    lines = table_out.stdout.splitlines()
+    head = next(ln for ln in lines if ln.split()[:2] == ["iteration", "pair"])
+    rows = [ln for ln in lines if ln.split() and ln.split()[0].isdigit()]
+    assert len(rows) == 7 and all(ln.index(r["pair"]) == head.index("pair")
+                                  for ln, r in zip(rows, json.loads(r2.stdout)["rows"],
+                                                   strict=True))  # fmt: skip
+    best = next(ln for ln in lines if ln.split()[:1] == ["best_pair"])
+    assert best.split()[1] == json.loads(r2.stdout)["best_pair"]
     a, b = json.loads(r1.stdout), json.loads(r2.stdout)
     keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
     data = prepare_coopt(table.subset(keep), "texture")
