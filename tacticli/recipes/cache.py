@@ -131,7 +131,16 @@ _RECORDS: dict[str, str] = {
     ),
     "IdentifyData": "tacticli.replay",
     **dict.fromkeys(
-        ("Trials", "Table", "Beliefs", "Ranking", "Classification", "Evaluations", "Replays"),
+        (
+            "Trials",
+            "Table",
+            "Beliefs",
+            "Ranking",
+            "Classification",
+            "Evaluations",
+            "Replays",
+            "Exploration",
+        ),
         "tacticli.recipes.steps",
     ),
 }
