@@ -103,6 +103,7 @@ COOPT_DECISION_SCHEMA: dict[str, Any] = {
                     "outcome": {"enum": ["done", "failed", "refused", "timeout"]},
                     "reason": {"type": "string"},
                     "trial_id": {"type": ["string", "null"]},
+                    "reused": {"type": "boolean"},
                 },
             },
         },
@@ -272,7 +273,9 @@ def explore_coopt(
     (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels).
     ``resume``: the file of a session that stopped (recovered, if it was killed): its trials
     and decisions are re-run (they must re-run exactly) and copied into ``output``, and the
-    session carries on from its last finished iteration to ``options.iterations``."""
+    session carries on from its last finished iteration to ``options.iterations``; finished
+    trials no decision used yet (an iteration or initial belief cut short) are used where the
+    protocol asks for that pair and object again, before the rig is."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
     from tacticli.replay.cooptimiser import Cooptimiser, coopt_seed, coopt_setup
@@ -316,6 +319,7 @@ def explore_coopt(
         change_s=opt.change_s,
     )
     prior = None if resume is None else _restart(resume, encoder, opt, setup)
+    pending = {} if prior is None else prior[3]
     if mounter is None:
         mounter = RigMount()
     ser = acq.open_port(port, baud) if isinstance(port, str) else port
@@ -374,6 +378,11 @@ def explore_coopt(
         pair = setup.pairs[p]
         mov, morph = moves[pair], setup.morphologies[p]
         name = setup.objects[o]
+        if pending.get((pair, name)):  # recorded before a restart and not used yet: reuse it
+            tid, x = pending[(pair, name)].pop(0)
+            result.trials += 1
+            return {"pair": pair, "object": name, "outcome": "done", "reason": "",
+                    "trial_id": tid, "reused": True}, x  # fmt: skip
         for _ in range(opt.retries + 1):
             state["n"] += 1
             trial_id = f"{session}-{state['n']:04d}"
@@ -440,7 +449,18 @@ def explore_coopt(
     }
     reader.start()
     try:
-        if prior is None:
+        if prior is not None:  # a restarted session: what it had done is copied over
+            old_trials, old, co_prior, _ = prior
+            for tr in old_trials:
+                writer.write_trial(tr)
+            for d in old:
+                record(d)
+            last = old[-1] if old else {}
+            state.update(n=len(old_trials), presentation=len(old_trials),
+                         mounted=last.get("mounted"))  # fmt: skip
+            if co_prior is not None:
+                co = co_prior
+        if prior is None or prior[2] is None:
             # the initial belief: every pair once per object, one mount per morphology
             X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
             entries: list[dict[str, Any]] = []
@@ -507,25 +527,16 @@ def explore_coopt(
                 }
             )
             t = 0
-        else:  # a restarted session: what it had done is copied over and carried on
-            old_trials, old, co = prior
-            for tr in old_trials:
-                writer.write_trial(tr)
-            for d in old:
-                record(d)
-            last = old[-1]
-            state.update(n=len(old_trials), presentation=len(old_trials), mounted=last["mounted"])
-            result.mounts = int(last.get("mounts") or 0)
+        else:
+            result.mounts = int(old[-1].get("mounts") or 0)
             result.initial_accuracy = dict(old[0]["initial_accuracy"])
-            result.trials = sum(e["outcome"] == "done" for d in old for e in d["trials"])
+            result.trials += sum(e["outcome"] == "done" for d in old for e in d["trials"])
             done = [d for d in old if d["iteration"] and d["outcome"] == "done"]
             for d in done:
                 result.rows.append({k: d.get(k) for k in ROW_KEYS})
             if done:
-                result.best_pair, result.best_accuracy = (
-                    done[-1]["best_pair"],
-                    done[-1]["best_accuracy"],
-                )
+                result.best_pair = done[-1]["best_pair"]
+                result.best_accuracy = done[-1]["best_accuracy"]
             t = len(done)
         while t < opt.iterations:
             p = co.choose()
@@ -608,8 +619,10 @@ def explore_coopt(
 
 def _restart(
     path: str | Path, encoder: Any, opt: CooptOptions, setup: Any
-) -> tuple[list[Trial], list[dict[str, Any]], Any]:
-    """(finished trials, decisions, the Cooptimiser as they left it) of a session file."""
+) -> tuple[list[Trial], list[dict[str, Any]], Any, dict[tuple[str, str], list[Any]]]:
+    """(finished trials, decisions, the Cooptimiser as they left it or None before the initial
+    belief was complete, and the finished trials no decision used yet: (pair, object) ->
+    [(trial id, features)] in recorded order) of a session file."""
     from tacticli.live.audit import device_timed
     from tacticli.replay.cooptimiser import rerun_coopt_session
     from tacticli.store import ReadReport, iter_file
@@ -617,8 +630,15 @@ def _restart(
     rep = ReadReport()
     trials = [t for t in iter_file(path, report=rep, partial=True) if t.complete]
     old = [d for topic, _, d in rep.records if topic == DECISION_TOPIC and d.get("kind") == "coopt"]
-    if not old or not old[0].get("pairs"):
-        raise InputError("no initial belief to carry on from", path=path, field=DECISION_TOPIC)
+    table = encoder.transform([device_timed(t) for t in trials]) if trials else None
+    features = {} if table is None else dict(zip(table.trial_id.tolist(), table.X, strict=True))
+    used = {e["trial_id"] for d in old for e in d.get("trials", ())}
+    pending: dict[tuple[str, str], list[Any]] = {}
+    for t in trials:
+        if t.trial_id not in used:
+            pending.setdefault((t.pair, t.object), []).append((t.trial_id, features[t.trial_id]))
+    if not old or not old[0].get("pairs"):  # stopped inside the initial belief
+        return trials, old, None, pending
     first = old[0]
     for key, mine in (("policy", opt.policy), ("seed", opt.seed), ("run", opt.run)):
         if first.get(key) != mine:
@@ -627,10 +647,8 @@ def _restart(
     if tuple(first["pairs"]) != setup.pairs or list(first["objects"]) != list(setup.objects):
         raise InputError("the session explored other pairs or objects (--grid, --objects)",
                          path=path, field="pairs")  # fmt: skip
-    table = encoder.transform([device_timed(t) for t in trials])
-    features = dict(zip(table.trial_id.tolist(), table.X, strict=True))
     _, problems, co, _ = rerun_coopt_session(old, features)
     if problems or co is None:
         raise InputError(f"the session does not re-run: {problems[0]}", path=path,
                          field=DECISION_TOPIC)  # fmt: skip
-    return trials, old, co
+    return trials, old, co, pending

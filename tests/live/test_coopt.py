@@ -7,9 +7,11 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 from click.testing import CliRunner
@@ -256,3 +258,65 @@ def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
     assert b["trials"] == (3 + 7) * len(OBJECTS) and b["iterations"] == 7
     # the new file holds the whole session: it audits on its own
     assert audit_session(tmp_path / "b.mcap", beliefs) == (8, [])
+
+
+def test_sigkill_mid_session_then_recover_and_resume_loses_and_wastes_no_trial(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    beliefs = exp1[2]
+    # a rig at ten times its real rate (1.5 s a touch): the kill lands inside the session
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "tacticli.cli.main", "emulate", "--from", str(src), "--commands",
+         "--coopt", "--serve", "--port", "pty", "--idle", "0", "--speed", "10", "--taxel-offset",
+         "1000"],
+        stdout=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    out = tmp_path / "live.mcap"
+    common = ["--sensor", "cyskin", "--objects", objects, "--grid", grid, "--beliefs",
+              str(beliefs), "--mount", "rig", "--iterations", "5"]  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
+        live = subprocess.Popen(
+            [sys.executable, "-m", "tacticli.cli.main", "explore", "coopt", port, *common,
+             "-o", str(out), "--session", "k"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+        )  # fmt: skip
+
+        def decisions_so_far() -> int:
+            found = sorted(out.parent.glob(out.name + ".*.partial"))
+            if not found or found[0].stat().st_size < 100:
+                return 0
+            rep = ReadReport()
+            list(iter_file(found[0], report=rep, partial=True, decode=False))
+            return len(rep.records)
+
+        end = time.monotonic() + 60
+        while decisions_so_far() < 2:  # the initial belief and one iteration are in the file
+            assert time.monotonic() < end and live.poll() is None, "timed out"
+            time.sleep(0.05)
+        live.send_signal(signal.SIGKILL)
+        live.wait(10)
+        fixed = tmp_path / "fixed.mcap"
+        partial = sorted(out.parent.glob(out.name + ".*.partial"))[0]
+        r = CliRunner().invoke(cli, ["recover", str(partial), "-o", str(fixed)])
+        assert r.exit_code == 0, r.output
+        again = tmp_path / "again.mcap"
+        r = explore(port, *common[2:], "-o", str(again), "--session", "k", "--resume",
+                    str(fixed), "--json")  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    rep = ReadReport()
+    before = [t for t in iter_file(fixed, report=rep, partial=True) if t.complete]
+    old = [d for _, _, d in rep.records]
+    rep2 = ReadReport()
+    after = list(iter_file(again, report=rep2))
+    new = [d for _, _, d in rep2.records]
+    assert doc["iterations"] == 5 and doc["stopped"] == "done"
+    assert new[: len(old)] == old  # the killed session's decisions, as made
+    # every finished trial of the killed session is in the new file, and used
+    used = {e["trial_id"] for d in new for e in d["trials"]}
+    assert {t.trial_id for t in before} <= {t.trial_id for t in after}
+    assert {t.trial_id for t in before} <= used
+    assert audit_session(again, beliefs) == (6, [])
