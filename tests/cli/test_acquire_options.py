@@ -57,7 +57,7 @@ def test_sim_cyskin_wy_wz_session_heatmap_and_rrd(viz, tmp_path):
 
 
 def test_sim_biotac_seed_format_csv_and_rrd(viz, tmp_path):
-    common = ("--movements", "static", "--trials", "1", "--sessions", "1")
+    common = ("--movements", "slide", "--trials", "1", "--sessions", "1")
     a, other = tmp_path / "a.mcap", tmp_path / "o.mcap"
     c = viz.run("acquire", "sim", "biotac", "-o", a, *common, "--seed", "4", "--heatmap", "off")
     invoke("acquire", "sim", "biotac", "-o", other, *common, "--seed", "5")
