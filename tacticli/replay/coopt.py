@@ -47,16 +47,19 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.beliefs import PairBeliefs
 from tacticli.errors import InputError
 from tacticli.evaluate import best_pair_accuracy, class_objects, held_out_combinations
-from tacticli.explore import choose_pair, rank
 from tacticli.features import FeatureTable
 from tacticli.replay.common import Runner, jsonable, sequential, spawn_seeds, streams
+from tacticli.replay.cooptimiser import (
+    COOPT_POLICIES,
+    HELD_OUT,
+    SWEEPS,  # noqa: F401  (re-exported: its home before the split)
+    Cooptimiser,
+    coopt_draw_order,
+)
 from tacticli.replay.statistics import mean_interval, ratio_interval
 
-COOPT_POLICIES = ("bayes", "systematic", "random", "infogain")
-SWEEPS = ("shuffled", "sorted")
 _TIE = 1e-9  # accuracies this close to the best count as the best
 
 
@@ -190,8 +193,8 @@ class CooptRun:
     """One replay. ``chosen`` (T,) pair ids of iterations 1..T; ``accuracy`` (T,) held-out
     accuracy of the chosen pair after its update; ``best_so_far`` (T,) its running maximum;
     ``initial_accuracy`` (P,); ``initial_rows`` (P, O) and ``drawn`` (T, O) the table rows that
-    joined the belief; ``beliefs`` per iteration (means, covariances of the chosen pair) only
-    when asked."""
+    joined the belief; ``beliefs`` per iteration (means, covariances of the chosen pair) and
+    ``final_accuracy`` (P,) / ``final_best`` (:meth:`Cooptimiser.final`) only when asked."""
 
     policy: str
     seed: int
@@ -204,6 +207,8 @@ class CooptRun:
     initial_rows: np.ndarray | None = None
     drawn: np.ndarray | None = None
     beliefs: tuple[dict[str, Any], ...] | None = None
+    final_accuracy: np.ndarray | None = None
+    final_best: str | None = None
 
     @property
     def iterations(self) -> int:
@@ -229,58 +234,19 @@ class CooptRun:
         return out
 
 
-class _HeldOut:
-    """Per-combination beliefs of every pair, as pseudo-pairs ``<pair>#<c>``, and the accuracy."""
-
-    def __init__(self, data: CooptData, incremental: bool = True):
-        self.data = data
-        self.incremental = incremental
-        C = len(data.combos)
-        self.names = np.array([[f"{p}#{c}" for c in range(C)] for p in data.pairs], dtype=object)
-        held = np.zeros((len(data.objects), C), bool)
-        for c, combo in enumerate(data.combos):
-            held[combo, c] = True
-        self.train_combos = [np.flatnonzero(~held[o]) for o in range(len(data.objects))]
-        # test rows of pair p: every recorded trial of the held-out objects, per combination
-        self.test: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        for p in range(len(data.pairs)):
-            r, c = [], []
-            for ci, combo in enumerate(data.combos):
-                for o in combo:
-                    r.append(data.rows[p][o])
-                    c.append(np.full(len(data.rows[p][o]), ci))
-            rr, cc = np.concatenate(r), np.concatenate(c)
-            self.test.append((rr, cc, self.names[p][cc]))
-        self.collected: list[int] = []
-        self.beliefs: PairBeliefs | None = None
-
-    def _expand(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        d = self.data
-        idx, names = [], []
-        for r in rows:
-            cs = self.train_combos[d.obj[r]]
-            idx.append(np.full(len(cs), r))
-            names.append(self.names[d.pair[r]][cs])
-        idx = np.concatenate(idx)
-        return d.X[idx], d.y[idx], np.concatenate(names)
-
-    def add(self, rows: np.ndarray) -> None:
-        self.collected.extend(int(r) for r in rows)
-        if self.incremental and self.beliefs is not None:
-            self.beliefs.partial_fit(*self._expand(rows))
-            return
-        self.beliefs = PairBeliefs(
-            covariance=self.data.covariance,
-            density=self.data.density,
-            classes=list(self.data.classes),
-        ).fit(*self._expand(np.asarray(self.collected)))
-
-    def accuracy(self, p: int) -> float:
-        rr, cc, names = self.test[p]
-        ll = self.beliefs.log_likelihood(self.data.X[rr], names)
-        correct = np.asarray(self.beliefs.classes_[np.argmax(ll, axis=1)] == self.data.y[rr], float)
-        per = np.bincount(cc, weights=correct) / np.bincount(cc)
-        return float(per.mean())
+def recorded_test(data: CooptData) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per pair: every recorded trial of the held-out objects of every combination (features,
+    class labels, combination index): the replay's held-out test set."""
+    out = []
+    for p in range(len(data.pairs)):
+        r, c = [], []
+        for ci, combo in enumerate(data.combos):
+            for o in combo:
+                r.append(data.rows[p][o])
+                c.append(np.full(len(data.rows[p][o]), ci))
+        rr = np.concatenate(r)
+        out.append((data.X[rr], data.y[rr], np.concatenate(c)))
+    return out
 
 
 def coopt_run(
@@ -294,105 +260,60 @@ def coopt_run(
     keep_beliefs: bool = False,
     incremental: bool = True,
     seed_index: int = 0,
+    held_out: str = "recorded",
+    final: bool = False,
 ) -> CooptRun:
     """One co-optimisation replay (module docstring). ``iterations`` default: until every pair is
     exhausted; ``incremental=False`` refits every belief from scratch each iteration (same
-    result, for the benchmark)."""
-    if policy not in COOPT_POLICIES:
-        raise InputError(f"expected one of {COOPT_POLICIES}, got {policy!r}", field="policy")
-    if sweep not in SWEEPS:
-        raise InputError(f"expected one of {SWEEPS}, got {sweep!r}", field="sweep")
+    result, for the benchmark); ``held_out="gathered"`` tests each pair on the trials gathered
+    so far only, as a live session must (default: on every recorded trial); ``final``: also
+    every pair's accuracy at the end and the best pair (:meth:`Cooptimiser.final`)."""
+    if held_out not in HELD_OUT:
+        raise InputError(f"expected one of {HELD_OUT}, got {held_out!r}", field="held_out")
     T = data.max_iterations if iterations is None else int(iterations)
     if T < 0:
         raise InputError(f"expected iterations >= 0, got {T}", field="iterations")
     draw_rng, pol_rng = streams(seed, 2)
     P, n_obj = len(data.pairs), len(data.objects)
-    # the order in which each (pair, object)'s recorded trials are drawn, fixed up front so that
-    # every policy sees the same draws for the same seed
-    perm = [[draw_rng.permutation(data.rows[p][o]) for o in range(n_obj)] for p in range(P)]
-    depth = np.array([min(len(r) for r in rp) for rp in data.rows])
-    used = np.ones(P, int)  # the initial belief used one trial per object under every pair
-    order = list(range(P))
-    if policy == "systematic" and sweep == "shuffled":
-        order = [int(i) for i in pol_rng.permutation(P)]
-    cursor = 0
-
+    perm = coopt_draw_order(data.rows, draw_rng)
+    opt = Cooptimiser(
+        data.pairs, data.classes, data.object_class, data.combos, policy=policy, rng=pol_rng,
+        sweep=sweep, n_info_samples=n_info_samples, covariance=data.covariance,
+        density=data.density, incremental=incremental,
+        test=recorded_test(data) if held_out == "recorded" else None,
+        depth=[min(len(r) for r in rp) for rp in data.rows],
+    )  # fmt: skip
     init = np.array([perm[p][o][0] for p in range(P) for o in range(n_obj)])
-
-    def mk() -> PairBeliefs:
-        return PairBeliefs(
-            covariance=data.covariance, density=data.density, classes=list(data.classes)
-        )
-
-    beliefs = mk().fit(
-        data.X[init], data.y[init], np.asarray(data.pairs, dtype=object)[data.pair[init]]
-    )
-    collected = list(init)
-    held = _HeldOut(data, incremental)
-    held.add(init)
-    initial = np.array([held.accuracy(p) for p in range(P)])
-    best: list[float] = []
-    chosen: list[str] = []
+    initial = opt.start(data.X[init].reshape(P, n_obj, -1))
     drawn: list[np.ndarray] = []
-    accs: list[float] = []
     snaps: list[dict[str, Any]] = []
     best_set = set(data.best)
     found = None
     for t in range(1, T + 1):
-        avail = [p for p in range(P) if used[p] < depth[p]]
-        if not avail:
+        p = opt.choose()
+        if p is None:
             break
-        if policy == "systematic":
-            while used[order[cursor % P]] >= depth[order[cursor % P]]:
-                cursor += 1
-            p = order[cursor % P]
-            cursor += 1
-        elif policy == "random":
-            p = data.pairs.index(
-                choose_pair("random", order=[data.pairs[i] for i in avail], rng=pol_rng)
-            )
-        else:
-            names = [data.pairs[i] for i in avail]
-            if policy == "bayes":
-                ranking = rank(
-                    beliefs, n_sampled={data.pairs[i]: float(used[i]) for i in avail}, pairs=names
-                )
-            else:
-                ranking = rank(beliefs, pairs=names, rng=pol_rng, n_info_samples=n_info_samples)
-            p = data.pairs.index(choose_pair(policy, ranking))
-        rows = np.array([perm[p][o][used[p]] for o in range(n_obj)])
-        used[p] += 1
+        rows = np.array([perm[p][o][opt.used[p]] for o in range(n_obj)])
         drawn.append(rows)
-        if incremental:
-            beliefs.partial_fit(data.X[rows], data.y[rows], data.pairs[p])
-        else:
-            collected.extend(rows)
-            c = np.asarray(collected)
-            beliefs = mk().fit(
-                data.X[c], data.y[c], np.asarray(data.pairs, dtype=object)[data.pair[c]]
-            )
-        held.add(rows)
-        a = held.accuracy(p)
-        chosen.append(data.pairs[p])
-        accs.append(a)
-        best.append(max(best[-1], a) if best else a)
+        opt.observe(p, data.X[rows])
         if found is None and p in best_set:
             found = t
         if keep_beliefs:
             snaps.append(
                 {
                     "pair": data.pairs[p],
-                    "means": beliefs.mean(data.pairs[p]).tolist(),
-                    "covariances": beliefs.covariance_of(data.pairs[p]).tolist(),
+                    "means": opt.beliefs.mean(data.pairs[p]).tolist(),
+                    "covariances": opt.beliefs.covariance_of(data.pairs[p]).tolist(),
                 }
             )
-    bsf = np.asarray(best)
+    bsf = np.asarray(opt.best_so_far)
+    fin, fin_best = opt.final() if final else (None, None)
     final_at = int(np.flatnonzero(bsf >= bsf[-1] - _TIE)[0]) + 1 if len(bsf) else 0
     return CooptRun(
         policy=policy,
         seed=seed_index,
-        chosen=tuple(chosen),
-        accuracy=np.asarray(accs),
+        chosen=tuple(data.pairs[p] for p in opt.chosen),
+        accuracy=np.asarray(opt.accuracy),
         best_so_far=bsf,
         initial_accuracy=initial,
         found_best_at=found,
@@ -400,6 +321,8 @@ def coopt_run(
         initial_rows=init.reshape(P, n_obj),
         drawn=np.asarray(drawn, dtype=int).reshape(len(drawn), n_obj),
         beliefs=tuple(snaps) if keep_beliefs else None,
+        final_accuracy=fin,
+        final_best=None if fin_best is None else data.pairs[fin_best],
     )
 
 
