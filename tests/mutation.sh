@@ -14,7 +14,7 @@ declare -A TESTS=(
   [tacticli/recipes/cache.py]="tests/recipes/test_cache_key.py tests/recipes/test_cache.py"
   [tacticli/explore.py]="tests/test_explore.py tests/test_explore_edges.py tests/test_infogain_mixed.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
-  [tacticli/store/reader.py]="tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py"
+  [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py"
   [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
@@ -89,7 +89,10 @@ PY
   [ -s "$dir/sample.txt" ] && mapfile -t names <"$dir/sample.txt"
   run=("${names[@]}")
   if [ "${MUTATION_SURVIVORS:-0}" = 1 ] && [ -s "$dir/results.txt" ]; then
-    # only what survived last time (after adding tests)
+    # only what survived last time (after adding tests). A changed test selection makes mutmut
+    # forget every verdict, so the earlier ones are kept aside and merged back below: a mutant
+    # killed before stays killed, as tests were only added.
+    cp "$dir/results.txt" "$dir/results.before.txt"
     mapfile -t run < <(python - "$dir/results.txt" "${names[@]}" <<'PY'
 import fnmatch, sys
 path, *names = sys.argv[1:]
@@ -108,6 +111,23 @@ PY
       echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
   fi
   (cd "$dir" && python -m mutmut results --all true >"$dir/results.txt" 2>/dev/null) || true
+  if [ "${MUTATION_SURVIVORS:-0}" = 1 ] && [ -s "$dir/results.before.txt" ]; then
+    python - "$dir/results.before.txt" "$dir/results.txt" <<'PY'
+import sys
+before, now = sys.argv[1:]
+def read(path):
+    out = {}
+    for row in open(path):
+        name, sep, verdict = row.strip().rpartition(": ")
+        if sep:
+            out[name] = verdict
+    return out
+merged = read(before)
+merged.update({k: v for k, v in read(now).items() if v != "not checked"})
+open(now, "w").write("".join(f"{k}: {v}\n" for k, v in merged.items()))
+PY
+    rm "$dir/results.before.txt"
+  fi
   line="$(python - "$dir/results.txt" "$module" $((SECONDS - start)) "$root/tests/mutation_equivalent.txt" \
            "${MUTATION_SAMPLE:-}" "${names[@]}" <<'PY'
 import collections, fnmatch, math, sys

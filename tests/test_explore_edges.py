@@ -12,16 +12,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import tacticli.explore as ex
 from tacticli.errors import InputError
 from tacticli.explore import (
     benefit_per_second,
+    bhattacharyya_coefficient,
     biased_benefit,
     choose_pair,
     confusion_matrix,
+    expected_information_gain,
     rank,
     scimeca_eq8,
     unbiased_benefit,
 )
+from tests.gaussians import bc_loop, random_spd
 from tests.test_explore import _three_pair_beliefs
 
 
@@ -107,3 +111,41 @@ def test_benefit_of_a_ruled_out_class_far_from_the_others_is_zero_not_nan():
     # eq. 9 term 0 / 0, which counts as nothing (classes with P_k = 0 add nothing).
     assert float(unbiased_benefit(np.eye(2), [1.0, 0.0])) == 1.0
     assert float(unbiased_benefit(np.eye(3), [0.5, 0.5, 0.0])) == pytest.approx(0.5 / 0.5 * 0.5 * 2)
+
+
+def test_bc_in_chunks_equals_the_textbook_loop(monkeypatch):
+    rng = np.random.default_rng(11)
+    n, d = 10, 3
+    mi, mj = rng.normal(size=(n, d)), rng.normal(size=(n, d))
+    Si, Sj = random_spd(rng, d, (n,)), random_spd(rng, d, (n,))
+    ref = [bc_loop(mi[k], Si[k], mj[k], Sj[k]) for k in range(n)]
+    monkeypatch.setattr(ex, "_CHUNK", 3)  # 4 passes, the last one short
+    np.testing.assert_allclose(bhattacharyya_coefficient(mi, Si, mj, Sj), ref, rtol=1e-10)
+
+
+def test_bc_at_the_ends_of_float_range_equals_the_textbook_value():
+    rng = np.random.default_rng(12)
+    mi, mj = rng.normal(size=2), rng.normal(size=2)
+    Si, Sj = random_spd(rng, 2, ()), random_spd(rng, 2, ())
+    ref = bc_loop(mi, Si, mj, Sj)
+    for unit in (1e-120, 1e120):  # metres as picometres or as light years, squared: ~1e±240
+        got = bhattacharyya_coefficient(mi * unit, Si * unit**2, mj * unit, Sj * unit**2)
+        assert float(got) == pytest.approx(ref, rel=1e-9)
+    # 40 dimensions of very different widths: the determinants leave float range
+    d, s1, s2 = 40, 1e-8, 2.0
+    per_dim = math.log(math.sqrt(2 * math.sqrt(s1 * s2) / (s1 + s2)))
+    got = bhattacharyya_coefficient(np.zeros(d), s1 * np.eye(d), np.zeros(d), s2 * np.eye(d))
+    assert math.log(float(got)) == pytest.approx(d * per_dim, rel=1e-9)
+
+
+def test_bc_and_information_gain_errors_name_their_field():
+    with pytest.raises(InputError, match=r"^cov: covariance matrices must be symmetric positive"):
+        bhattacharyya_coefficient([0.0, 0.0], np.diag([0.0, 1.0]), [1.0, 0.0], np.diag([0.0, 1.0]))
+    b = _three_pair_beliefs()
+    rng = np.random.default_rng(0)
+    with pytest.raises(InputError, match=r"^n_samples: expected an integer >= 1"):
+        expected_information_gain(b, rng=rng, n_samples=0)
+    with pytest.raises(InputError, match=r"^pairs: unknown pair"):
+        expected_information_gain(b, ["nope@none"], rng=rng)
+    with pytest.raises(InputError, match=r"^prior: expected a \(2, 3\) prior, one row per pair"):
+        expected_information_gain(b, ["far@none", "mid@none"], np.full((3, 3), 1 / 3), rng)
