@@ -149,3 +149,12 @@ def test_bc_and_information_gain_errors_name_their_field():
         expected_information_gain(b, ["nope@none"], rng=rng)
     with pytest.raises(InputError, match=r"^prior: expected a \(2, 3\) prior, one row per pair"):
         expected_information_gain(b, ["far@none", "mid@none"], np.full((3, 3), 1 / 3), rng)
+
+
+def test_shape_and_prior_errors_say_what_was_expected():
+    with pytest.raises(
+        InputError, match=r"^cov: expected \(\.\.\., d, d\) covariances, got shape \(2, 3\)$"
+    ):
+        bhattacharyya_coefficient([0.0, 0.0], np.ones((2, 3)), [0.0, 0.0], np.eye(2))
+    with pytest.raises(InputError, match=r"^prior: prior probabilities must be finite and >= 0$"):
+        unbiased_benefit(np.eye(2), [-1.0, 2.0])

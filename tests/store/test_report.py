@@ -8,7 +8,8 @@ import dataclasses
 
 import pytest
 
-from tacticli.store.reader import ReadReport
+from tacticli.errors import StoreError
+from tacticli.store.reader import ReadReport, recover
 
 DAMAGE = {
     "chunks_damaged": 1,
@@ -53,3 +54,13 @@ def test_as_dict_holds_every_counted_field_by_name():
     assert list(got)[:2] == ["path", "intact"]
     got["problems"].append("x")  # a copy: the report itself is not changed through it
     assert rep.problems == ["chunk at 100: bad CRC"]
+
+
+def test_recover_with_nothing_to_recover_names_the_source_and_leaves_dst_alone(tmp_path):
+    src = tmp_path / "junk.mcap"
+    src.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
+    dst = tmp_path / "fixed.mcap"
+    with pytest.raises(StoreError) as err:
+        recover(src, dst)
+    assert str(err.value) == f"{src}: nothing could be recovered"
+    assert not dst.exists() and list(tmp_path.iterdir()) == [src]
