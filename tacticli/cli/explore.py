@@ -376,7 +376,7 @@ def coopt(
         --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz --spawn
     """
     from tacticli.live.coopt import CooptOptions, OperatorMount, RigMount, explore_coopt
-    from tacticli.live.identify import Operator, RobotCommand
+    from tacticli.live.rig import Operator, RobotCommand
     from tacticli.sim.objects import resolve_objects
     from tacticli.yamlfile import load_yaml
 

@@ -43,14 +43,8 @@ from typing import Any
 import numpy as np
 
 from tacticli.errors import InputError
-from tacticli.live.identify import (
-    DECISION_TOPIC,
-    CommandChannel,
-    Quit,
-    RigLink,
-    movements_of,
-    trial_from_frames,
-)
+from tacticli.live.identify import DECISION_TOPIC
+from tacticli.live.rig import CommandChannel, Quit, RigLink, movements_of, trial_from_frames
 from tacticli.records import Morphology, Trial, split_pair
 from tacticli.rig import serial as acq
 from tacticli.rig.observe import Observer, SessionInfo
