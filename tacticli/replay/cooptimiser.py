@@ -63,6 +63,7 @@ class _HeldOut:
         # gathered trials per (pair, object), for held_out="gathered"
         self.gathered: dict[tuple[int, int], list[tuple[np.ndarray, Any]]] = {}
         self.beliefs: PairBeliefs | None = None
+        self._accuracy: dict[int, float] = {}  # a pair's accuracy changes only when it is added to
 
     def _expand(
         self, X: np.ndarray, y: np.ndarray, pair: np.ndarray, obj: np.ndarray
@@ -78,6 +79,8 @@ class _HeldOut:
     def add(self, X: np.ndarray, y: np.ndarray, pair: np.ndarray, obj: np.ndarray) -> None:
         """New trials: features (n, D), class labels, pair and object indices (n,)."""
         self.collected.append((X, y, pair, obj))
+        for q in set(pair.tolist()):
+            self._accuracy.pop(int(q), None)
         for r in range(len(X)):
             self.gathered.setdefault((int(pair[r]), int(obj[r])), []).append((X[r], y[r]))
         if self.incremental and self.beliefs is not None:
@@ -89,6 +92,11 @@ class _HeldOut:
         ).fit(*self._expand(*every))
 
     def accuracy(self, p: int) -> float:
+        if p not in self._accuracy:
+            self._accuracy[p] = self._compute(p)
+        return self._accuracy[p]
+
+    def _compute(self, p: int) -> float:
         if self.test is not None:
             X, y, cc = self.test[p]
         else:
