@@ -1,0 +1,130 @@
+"""Options of ``explore identify`` and ``replay session`` checked for their effect (issue 19
+part 4), over a real pty against an in-process bridge:
+
+- ``--supervised --learn wrong --half-life``: the memory decays by 0.5**(1/half-life) and learns
+  the trials of the wrong claims only; ``--policy random --seed --run --phase``: the choices
+  ``replay session`` re-derives from those streams; ``replay session --json --atol``: a
+  posterior nudged by 1e-6 differs at the default tolerance and passes at 1e-3.
+- ``--robot-cmd --robot-shell``: the movement is made by a shell command (its ``>>`` works only
+  through a shell); ``--trigger duration --duration``: each trial is cut at that length.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from tacticli.beliefs import read_beliefs
+from tacticli.live.identify import DECISION_TOPIC
+from tacticli.rig import emulate as em
+from tacticli.store import ReadReport, SessionWriter, iter_file
+from tests.live.helpers import BridgeThread, xu_session
+from tests.live.test_movers import fifo_lines
+
+from .conftest import invoke
+
+
+@pytest.fixture(scope="module")
+def xu(tmp_path_factory):
+    return xu_session(tmp_path_factory.mktemp("xu-live"))
+
+
+def _records(path):
+    rep = ReadReport()
+    trials = list(iter_file(path, report=rep))
+    return trials, rep
+
+
+def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
+    recorded, _, original = xu
+    beliefs = tmp_path / "memory.npz"
+    shutil.copy(original, beliefs)
+    pools = em.replay_draws(recorded, seed=5, per_object=2, session="day2")
+    answers = "".join(f"{o}\n" for o in pools.schedule)  # the operator names the truth
+    out = tmp_path / "sup.mcap"
+    with BridgeThread(pools) as b:
+        res = invoke(
+            "explore", "identify", b.path, "--sensor", "biotac", "--beliefs", beliefs, "-o", out,
+            "--session", "day2", "--policy", "random", "--seed", "5", "--run", "1", "--phase",
+            "correct", "--budget", "2", "--supervised", "--learn", "wrong", "--half-life", "2",
+            "--baud", "115200", "--json", input=answers,
+        )  # fmt: skip
+    doc = json.loads(res.stdout)
+    rows = doc["rows"]
+    assert [r["truth"] for r in rows] == list(pools.schedule)
+    trials, rep = _records(out)
+    decisions = [d for topic, _, d in rep.records if topic == DECISION_TOPIC]
+    assert {(d["seed"], d["run"], d["phase"]) for d in decisions} == {(5, 1, "correct")}
+    # --half-life 2: the memory's weights times 0.5**(1/2) first; --learn wrong: only the
+    # trials of wrong claims joined the memory
+    journal = (tmp_path / "memory.npz.journal").read_text().splitlines()
+    assert json.loads(journal[0]) == {"decay": pytest.approx(0.5**0.5)}
+    before, _ = read_beliefs(tmp_path / "memory.npz.before-day2.npz")
+    after, _ = read_beliefs(beliefs)
+    wrong = {r["presentation"] for r in rows if r["claim"] != r["truth"]}
+    n_wrong_trials = sum(d["outcome"] == "done" and d["presentation"] in wrong for d in decisions)
+    assert 0 < len(wrong) < len(rows)  # both kinds happened, so the test can tell them apart
+    assert round(float((after.counts_ - before.counts_).sum())) == n_wrong_trials
+    # the audit re-derives every random choice from the recorded seed, run and phase
+    audit = invoke("replay", "session", out, "--beliefs", tmp_path / "memory.npz.before-day2.npz",
+                   "--json")  # fmt: skip
+    assert json.loads(audit.stdout) == {"decisions": len(decisions), "differences": []}
+    # a posterior nudged by 1e-6: a difference at the default --atol, none at 1e-3
+    bad = tmp_path / "nudged.mcap"
+    with SessionWriter(bad) as w:
+        for t in trials:
+            w.write_trial(t)
+        for i, (topic, t_ns, d) in enumerate(rep.records):
+            if topic == DECISION_TOPIC and i == 1:
+                post = d["posterior_after"]
+                first = next(iter(post))
+                d = {**d, "posterior_after": {**post, first: post[first] + 1e-6}}
+            name, schema = rep.record_schemas[topic]
+            w.write_record(topic, name, json.loads(schema), t_ns, d)
+    mem = tmp_path / "memory.npz.before-day2.npz"
+    strict = invoke("replay", "session", bad, "--beliefs", mem, "--json", ok=False)
+    assert strict.exit_code == 1 and len(json.loads(strict.stdout)["differences"]) == 1
+    loose = invoke("replay", "session", bad, "--beliefs", mem, "--json", "--atol", "1e-3")
+    assert json.loads(loose.stdout)["differences"] == []
+
+
+def test_robot_shell_command_and_duration_trigger(xu, tmp_path):
+    recorded, _, beliefs = xu
+    fifo = tmp_path / "robot.fifo"
+    import os
+
+    os.mkfifo(fifo)
+    day2 = [t for t in recorded if t.session == "day2"]
+    pools = em.Pools(day2, np.random.default_rng(0), object="wood")
+    stop = threading.Event()
+    pty = em.PtyPort()
+    bridge = em.Bridge(pty, pools, commands=False, lines=fifo_lines(fifo, stop))
+    th = threading.Thread(target=bridge.run, daemon=True)
+    th.start()
+    out = tmp_path / "r.mcap"
+    try:
+        res = invoke(
+            "explore", "identify", pty.path, "--sensor", "biotac", "--beliefs", beliefs, "-o",
+            out, "--session", "day2", "--policy", "fixed", "--budget", "2", "--threshold",
+            "0.999999", "--presentations", "1", "--robot-shell", "--robot-cmd",
+            f"echo {{movement}}@{{morphology}} {{presentation}} >> {fifo}",
+            "--trigger", "duration", "--duration", "1.5", "--json",
+        )  # fmt: skip
+    finally:
+        stop.set()
+        with open(fifo, "w"):
+            pass  # wake the reader so it sees stop
+        th.join(10)
+        pty.close()
+    doc = json.loads(res.stdout)
+    trials, rep = _records(out)
+    done = [d for _, _, d in rep.records if d.get("outcome") == "done"]
+    assert len(done) == len(trials) == doc["trials"] == 2  # press, then slide (fixed policy)
+    assert bridge.stats.streamed[0].startswith("day2_wood_press")
+    for t in trials:  # cut at 1.5 s from the trial's start: 150 frames at 100 Hz
+        s = t.streams["biotac/F0"]
+        assert len(s) <= 151 and (s.device_t_ns[-1] - s.device_t_ns[0]) <= 1.5e9
