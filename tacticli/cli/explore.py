@@ -333,6 +333,20 @@ def identify(
     is_flag=True,
     help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
 )
+@click.option(
+    "--trigger",
+    type=click.Choice(["event", "contact", "duration"]),
+    default="event",
+    show_default=True,
+    help="How trials are cut (without the command channel the rig may send no events).",
+)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    default=2.0,
+    show_default=True,
+    help="Trial length in s for --trigger contact|duration.",
+)
 @click.option("--session", help="Session label (default: today's date).")
 @click.option(
     "--resume",
@@ -359,6 +373,8 @@ def coopt(
     mount: str,
     robot_cmd: str | None,
     operator: bool,
+    trigger: str,
+    duration: float,
     session: str | None,
     resume: str | None,
     as_json: bool,
@@ -377,6 +393,7 @@ def coopt(
     """
     from tacticli.live.coopt import CooptOptions, OperatorMount, RigMount, explore_coopt
     from tacticli.live.rig import Operator, RobotCommand
+    from tacticli.rig.serial import Trigger
     from tacticli.sim.objects import resolve_objects
     from tacticli.yamlfile import load_yaml
 
@@ -422,6 +439,7 @@ def coopt(
             mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
             resume=resume,
             observer=observer,
+            trigger=Trigger(trigger, duration_s=duration),
         )  # fmt: skip
     d = result.summary()
     if as_json:

@@ -169,7 +169,9 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
     docs = []
     rrd = tmp_path / "live.rrd"
-    for extra in ([], ["--per-second", "--change-s", "1000", "--rrd", str(rrd)]):
+    runs = (["--trigger", "duration", "--duration", "1.2"],
+            ["--per-second", "--change-s", "1000", "--rrd", str(rrd)])  # fmt: skip
+    for extra in runs:
         stop = threading.Event()
         pty = em.PtyPort()
         bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
@@ -194,6 +196,11 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
         assert sorted({t.object for t in streamed}) == list(OBJECTS)
         assert docs[-1]["trials"] == len(bridge.stats.streamed) == (3 + 6) * len(OBJECTS)
     plain, per_s = docs
+    # run 1 cut its trials 1.2 s after their first frame (device clock), not at the trial
+    # events: a touch's 4 frames are 0.5 s apart, so a cut keeps at most 3 of one touch
+    cut = [t.streams["cyskin/0"] for t in iter_file(tmp_path / "r0.mcap")]
+    assert all(s.device_t_ns[-1] - s.device_t_ns[0] <= 1.2e9 for s in cut)
+    assert min(len(s) for s in cut) == 3
     assert plain["task"] == "texture"  # the beliefs' task
     # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
     assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
