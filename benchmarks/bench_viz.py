@@ -25,6 +25,7 @@ images). Targets: ``.rrd`` <= 2x the MCAP, time with / without ``--rrd`` < 1.2.
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -62,9 +63,12 @@ OVERHEAD_TARGET = 1.2
 
 
 def _cli(*args: str) -> float:
-    t = time.perf_counter()
-    subprocess.run(["tacticli", *args], check=True, capture_output=True)
-    return time.perf_counter() - t
+    """CPU seconds (user + system) of ``tacticli ARGS`` in a child process: on a shared machine
+    other people's load inflates wall time far more than CPU time."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([sys.executable, "-m", "tacticli", *args], check=True, capture_output=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def recordings(repeat: int) -> None:
@@ -102,7 +106,7 @@ def recordings(repeat: int) -> None:
             r = med[a] / med[b]
             rows.append(
                 {
-                    "measure": f"{name}: with / without --rrd",
+                    "measure": f"{name}: CPU with / without --rrd",
                     "ours": f"{med[a]:.2f} s",
                     "reference": f"{med[b]:.2f} s",
                     "ratio": round(r, 2),
@@ -110,7 +114,7 @@ def recordings(repeat: int) -> None:
                     "verdict": verdict(r < OVERHEAD_TARGET),
                 }
             )
-    print_table(f"recordings through the CLI (median of {repeat}, 1080 CySkin touches)", rows)
+    print_table(f"recordings through the CLI (CPU, median of {repeat}, 1080 CySkin touches)", rows)
 
 
 def main() -> None:

@@ -520,14 +520,22 @@ def startup_share(data: Data, e: dict[str, str], repeat: int) -> dict[str, Any]:
 
 
 def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
+    """`info --rrd` against `info` (second runs: the trials come from the cache). Any `--rrd`
+    imports rerun, and rerun's arrays make pyarrow import pandas: that import alone is shown
+    beside the ratio, as the part of the overhead no logging code can remove."""
     e = env(TACTICLI_CACHE=str(data.tmp / "rrd-cache"))
     rows = []
     rrd = data.tmp / "info.rrd"
+    imports = [sys.executable, "-c", "import rerun, pandas"]
+    bare = [sys.executable, "-c", "pass"]
     for name, path in data.files:
-        w, p = alternate(
+        subprocess.run(tacticli("info", str(path), "--rrd", str(rrd)), env=e, capture_output=True)
+        w, p, i, b = alternate(
             [
                 lambda p=path: cpu_of(tacticli("info", str(p), "--rrd", str(rrd)), env=e),
                 lambda p=path: cpu_of(tacticli("info", str(p)), env=e),
+                lambda: cpu_of(imports, env=e),
+                lambda: cpu_of(bare, env=e),
             ],
             repeat,
         )
@@ -544,7 +552,8 @@ def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
                 unit="MB",
             )
         )
-        rows.append(row("7 rrd", f"{name}: info --rrd CPU", w, p, "info", "<= 1.2x", w <= 1.2 * p))
+        what = f"{name}: info --rrd CPU (importing rerun+pandas alone: {i - b:.2f} s)"
+        rows.append(row("7 rrd", what, w, p, "info", "<= 1.2x", w <= 1.2 * p))
     return rows
 
 

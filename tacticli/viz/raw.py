@@ -349,6 +349,8 @@ class RawLogger:
                 cols = rr.DepthImage.columns(
                     buffer=np.ascontiguousarray(imgs).reshape(len(imgs), -1).view(np.uint8)
                 )
+            elif vals.shape[1] == 1:  # one scalar per row (PAC samples): rerun's own rows
+                cols = rr.Scalars.columns(scalars=vals.reshape(-1).astype(np.float64))
             else:
                 cols = rr.Scalars.columns(scalars=vals.reshape(-1).astype(np.float64)).partition(
                     np.full(len(vals), vals.shape[1])
@@ -411,7 +413,9 @@ def log_trials(
 def log_dataset(
     sink: Sink, path: str | os.PathLike[str], *, heatmap: str = "trial", **filters: object
 ) -> RawSummary:
-    """Read a session file or folder (decoding every frame) and log its raw streams."""
-    from tacticli.store import iter_trials
+    """Read a session file or folder and log its raw streams. The trials come through the
+    decoded-trials cache (:func:`tacticli.store.cache.read_cached`): a file already read by
+    another command (or a second ``info --rrd``) is not decoded again."""
+    from tacticli.store.cache import read_cached
 
-    return log_trials(sink, iter_trials(path, **filters), heatmap=heatmap)  # type: ignore[arg-type]
+    return log_trials(sink, read_cached(path, **filters), heatmap=heatmap)  # type: ignore[arg-type]

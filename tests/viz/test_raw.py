@@ -170,16 +170,32 @@ def test_biotac_channels_at_their_own_rates(tmp_path: Path, biotac) -> None:
     )
 
 
-def test_info_rrd_logs_the_file_it_summarises(tmp_path: Path, cyskin_file: Path) -> None:
-    out = tmp_path / "info.rrd"
-    res = CliRunner().invoke(cli, ["info", str(cyskin_file), "--rrd", str(out)])
-    assert res.exit_code == 0, res.output
-    assert "trials" in res.output
+def test_info_rrd_logs_the_file_it_summarises(
+    tmp_path: Path, cyskin_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """...and a second look is served by the decoded-trials cache: it decodes nothing."""
+    from tacticli.store import reader
+
+    real = reader.decode_stream
+
+    def headers_only(*args, **kwargs):  # info itself reads headers: decode=False
+        decode = args[2] if len(args) > 2 else kwargs.get("decode", True)
+        assert not decode, "the second info --rrd decoded frames"
+        return real(*args, **kwargs)
+
+    monkeypatch.setenv("TACTICLI_CACHE", str(tmp_path / "cache"))
     stored = read_trials(cyskin_file)
-    c = read_rrd(out)
     want = np.concatenate([t.streams["cyskin/0"]["taxels"] for t in stored])
-    np.testing.assert_array_equal(c["/raw/cyskin/0/taxels"].array("Scalars:scalars", *ORDER), want)
-    assert len(c["/raw/trials"].rows) == len(stored)
+    for i in range(2):
+        out = tmp_path / f"info{i}.rrd"
+        res = CliRunner().invoke(cli, ["info", str(cyskin_file), "--rrd", str(out)])
+        assert res.exit_code == 0, res.output
+        assert "trials" in res.output
+        c = read_rrd(out)
+        taxels = c["/raw/cyskin/0/taxels"].array("Scalars:scalars", *ORDER)
+        np.testing.assert_array_equal(taxels, want)
+        assert len(c["/raw/trials"].rows) == len(stored)
+        monkeypatch.setattr(reader, "decode_stream", headers_only)
 
 
 def test_info_without_options_writes_nothing(tmp_path: Path, cyskin_file: Path) -> None:
