@@ -327,3 +327,27 @@ def test_sigkill_mid_session_then_recover_and_resume_loses_and_wastes_no_trial(e
     assert {t.trial_id for t in before} <= {t.trial_id for t in after}
     assert {t.trial_id for t in before} <= used
     assert audit_session(again, beliefs) == (6, [])
+
+
+def test_a_pair_the_rig_has_no_trial_left_of_is_exhausted_as_in_the_replay(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    _, table, beliefs = exp1
+    emu = emulator("--from", str(src), "--commands", "--coopt", "--seed", "2")
+    try:
+        port = emu.stdout.readline().split()[-1]
+        r = explore(port, "--objects", objects, "--grid", grid, "--beliefs", str(beliefs),
+                    "-o", str(tmp_path / "x.mcap"), "--iterations", "40", "--seed", "2",
+                    "--mount", "rig", "--json")  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
+    data = prepare_coopt(table.subset(keep), "texture")
+    # until every pair is exhausted: 10 recorded touches per object and pair, 1 initial
+    rep = coopt_run(data, "bayes", spawn_seeds(2, 1)[0], held_out="gathered")
+    assert rep.iterations == data.max_iterations == 27
+    assert doc["stopped"] == "exhausted" and doc["iterations"] == 27
+    assert [row["pair"] for row in doc["rows"]] == list(rep.chosen)
+    assert [row["accuracy"] for row in doc["rows"]] == rep.accuracy.tolist()
