@@ -8,11 +8,13 @@ described by a ``ReadReport``. Memory is bounded by the open trial, not the file
 
 from __future__ import annotations
 
+import bisect
 import functools
 import json
 import mmap
 import os
 import struct
+import threading
 import zlib
 from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -28,16 +30,20 @@ from mcap.records import Channel, Metadata, Schema
 
 from tacticli.errors import FormatError, InputError, StoreError
 from tacticli.records import Stream, Trial
-from tacticli.store import schemas
+from tacticli.store import fastdecode, schemas
 from tacticli.store.writer import CHANNEL_METADATA, SESSION_METADATA, TRIAL_TOPIC
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
 _MAX_CHUNK = 1 << 31  # bytes; tacticli writes 256 KiB chunks
 _CHUNK_HEAD = struct.Struct("<QQQI")
+# a message record's header: opcode, length, then the message's channel, sequence and times
+_REC_DTYPE = np.dtype(
+    [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8")]
+)
 
 
 @dataclass
@@ -100,6 +106,23 @@ def _str_at(buf: memoryview, off: int) -> tuple[str, int]:
     return bytes(buf[off + 4 : off + 4 + n]).decode(), off + 4 + n
 
 
+_LOCAL = threading.local()
+
+
+def _decompressor() -> zstandard.ZstdDecompressor:
+    """This thread's decompressor (one is set up per thread, not per chunk)."""
+    d = getattr(_LOCAL, "zstd", None)
+    if d is None:
+        d = _LOCAL.zstd = zstandard.ZstdDecompressor()
+    return d
+
+
+def windows(a: np.ndarray, width: int) -> np.ndarray:
+    """(len(a) - width + 1, width) overlapping views of a 1-D uint8 array: row i is
+    a[i : i + width] (what ``sliding_window_view`` gives, without its checks)."""
+    return np.ndarray((len(a) - width + 1, width), np.uint8, a, 0, (1, 1))
+
+
 def _parse_chunk(content: memoryview) -> bytes:
     """Decompressed records of a chunk; raises ValueError when it is damaged."""
     _start, _end, usize, crc = _CHUNK_HEAD.unpack_from(content, 0)
@@ -111,14 +134,15 @@ def _parse_chunk(content: memoryview) -> bytes:
     if usize > _MAX_CHUNK or (compression and usize > 1024 * n + (1 << 20)):
         # a damaged size field must not make the reader allocate it
         raise ValueError(f"implausible uncompressed size {usize}")
-    data = bytes(content[off : off + n])
     if compression == "zstd":
         try:
-            data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+            data = _decompressor().decompress(content[off : off + n], max_output_size=usize)
         except zstandard.ZstdError as exc:
             raise ValueError(f"zstd: {exc}") from exc
     elif compression:
         raise ValueError(f"unsupported compression {compression!r}")
+    else:
+        data = bytes(content[off : off + n])
     if len(data) != usize:
         raise ValueError("chunk size mismatch")
     if crc and zlib.crc32(data) != crc:
@@ -331,6 +355,145 @@ class _FileScan:
         rep.problems.append(f"unreadable bytes {off}..{len(self.buf)} (file cut short)")
 
 
+class _Rows:
+    """One stream's frames of the open trial, in order: (log_time, publish_time, payload)
+    tuples filed one by one, or runs filed at once as arrays into a chunk's bytes."""
+
+    __slots__ = ("n", "pads", "pending", "pieces")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.pads: dict[int, np.ndarray] = {}  # id(buffer) -> its bytes with zeros after
+        self.pending: list[tuple[int, int, Any]] = []  # tuples not yet made a piece
+        # (buffer, payload starts, payload ends, log times, publish times) per piece
+        self.pieces: list[tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def append(self, row: tuple[int, int, Any]) -> None:
+        self.pending.append(row)
+        self.n += 1
+
+    def add(self, buf: Any, starts: np.ndarray, ends: np.ndarray, log: np.ndarray,
+            pub: np.ndarray, pad: np.ndarray | None = None) -> None:  # fmt: skip
+        self._settle()
+        self.pieces.append((buf, starts, ends, log, pub))
+        self.n += len(starts)
+        if pad is not None:
+            self.pads[id(buf)] = pad
+
+    def _settle(self) -> None:
+        """The pending tuples as one piece (their payloads copied side by side)."""
+        rows, self.pending = self.pending, []
+        if not rows:
+            return
+        sizes = np.fromiter((len(r[2]) for r in rows), np.int64, len(rows))
+        ends = np.cumsum(sizes)
+        self.pieces.append(
+            (
+                b"".join(r[2] for r in rows),
+                ends - sizes,
+                ends,
+                np.fromiter((r[0] for r in rows), np.uint64, len(rows)),
+                np.fromiter((r[1] for r in rows), np.uint64, len(rows)),
+            )
+        )
+
+    def padded(self, buf: Any, width: int) -> np.ndarray:
+        """``buf``'s bytes followed by at least ``width`` zeros."""
+        pad = self.pads.get(id(buf))
+        if pad is not None and len(pad) >= len(buf) + width:
+            return pad
+        out = np.zeros(len(buf) + width, np.uint8)
+        out[: len(buf)] = np.frombuffer(buf, np.uint8)
+        return out
+
+    def __len__(self) -> int:
+        return self.n
+
+    def times(self) -> tuple[np.ndarray, np.ndarray]:
+        """(log times, publish times) as int64, as the message records hold them."""
+        rows = self.pending
+        if not self.pieces:  # tuples only (short trials): no piece needs making
+            n = len(rows)
+            return (
+                np.fromiter((r[0] for r in rows), np.int64, n),
+                np.fromiter((r[1] for r in rows), np.int64, n),
+            )
+        self._settle()
+        log = np.concatenate([p[3] for p in self.pieces])
+        pub = np.concatenate([p[4] for p in self.pieces])
+        return log.astype(np.int64), pub.astype(np.int64)
+
+    def payloads(self) -> list[Any]:
+        self._settle()
+        out: list[Any] = []
+        for buf, starts, ends, _, _ in self.pieces:
+            v = memoryview(buf)
+            out += [v[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+        return out
+
+    def blob(self) -> bytes:
+        """Every payload, one after another."""
+        if not self.pieces:
+            return b"".join(r[2] for r in self.pending)
+        self._settle()
+        if len(self.pieces) == 1 and self.pieces[0][1][:1].tolist() == [0]:
+            buf, starts, ends, _, _ = self.pieces[0]
+            if len(buf) == int(ends[-1]) and bool((starts[1:] == ends[:-1]).all()):
+                return bytes(buf)  # settled tuples: already side by side
+        return b"".join(self.payloads())
+
+
+_HEAD = 9 + _MSG.size  # a message record's bytes before its payload
+_PAD = 1024  # zeros after a chunk's bytes: lets frames up to this long be read as fixed rows
+_RUN = 16  # frames in a row below which filing them one by one is cheaper than in arrays
+
+
+def _chain(
+    data: bytes, heads: np.ndarray, hint: Sequence[bytes]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Offsets and headers (``_REC_DTYPE``) of every record of a decompressed chunk, from its
+    message indexes (the records the writer put after the chunk), or None. The indexes are
+    only a guess: it is taken when the records at those offsets, and any records walked
+    between them, follow one another exactly from the chunk's first byte to its last, which
+    is what walking it would give. ``heads``: (n, _HEAD) windows of the zero-padded chunk."""
+    n = len(data)
+    parts = []
+    for content in hint:
+        if len(content) < 6:
+            return None
+        size = int.from_bytes(content[2:6], "little")
+        if size % 16 or 6 + size != len(content):
+            return None
+        parts.append(np.frombuffer(content, "<u8", size // 8, 6)[1::2])
+    if not parts or n < 9:
+        return None
+    offs = np.sort(np.concatenate(parts))
+    if (offs[1:] == offs[:-1]).any():
+        offs = np.unique(offs)
+    if offs[-1] > n - 9:
+        return None
+    offs = offs.astype(np.int64)
+    head = np.ascontiguousarray(heads[offs]).view(_REC_DTYPE)[:, 0]
+    ends = offs + 9 + head["len"].astype(np.int64)  # wraps only past any real size
+    gaps = np.flatnonzero(ends[:-1] != offs[1:])
+    if offs[0] == 0 and ends[-1] == n and not gaps.size:
+        return offs, head
+    # records the indexes do not list (schemas, channels) are walked from one listed to the next
+    extra: list[int] = []
+    bounds = [(0, int(offs[0]))] + [(int(ends[g]), int(offs[g + 1])) for g in gaps.tolist()]
+    bounds.append((int(ends[-1]), n))
+    for a, b in bounds:
+        while a < b:
+            if a + 9 > b:
+                return None
+            extra.append(a)
+            a += 9 + int.from_bytes(data[a + 1 : a + 9], "little")
+        if a != b:
+            return None
+    offs = np.sort(np.concatenate([offs, np.array(extra, np.int64)]))
+    return offs, np.ascontiguousarray(heads[offs]).view(_REC_DTYPE)[:, 0]
+
+
 class _Assembler:
     """Turns a record stream into trials."""
 
@@ -350,10 +513,13 @@ class _Assembler:
         self.open: dict[str, Any] | None = None
         self.pending: Trial | None = None
         self.skip = False
-        self.frames: dict[str, list[tuple[int, int, bytes]]] = {}
+        self.frames: dict[str, _Rows] = {}
         self.tag = b""  # how the open trial's frames begin (see _trial_tag)
         self.record_topics: set[str] = set()
         self.schema_text: dict[str, str] = {}
+        self.hint: list[bytes] = []  # the message indexes after the chunk being read
+        self.version = 0  # counts changes of the channel table
+        self._kinds: tuple[int, np.ndarray] = (-1, np.zeros(0, bool))
 
     def schema(self, content: memoryview) -> None:
         s = Schema.read(ReadDataStream(BytesIO(bytes(content))))
@@ -364,12 +530,14 @@ class _Assembler:
     def channel(self, content: memoryview) -> None:
         c = Channel.read(ReadDataStream(BytesIO(bytes(content))))
         self.channels[c.id] = (c.topic, self.schemas.get(c.schema_id, ""))
+        self.version += 1
         if c.message_encoding == "json" and c.topic != TRIAL_TOPIC:
             self.record_topics.add(c.topic)
 
     def metadata(self, content: memoryview) -> None:
         m = Metadata.read(ReadDataStream(BytesIO(bytes(content))))
         if m.name == CHANNEL_METADATA:
+            self.version += 1
             cid = int(m.metadata["id"])
             self.channels.setdefault(cid, (m.metadata["topic"], m.metadata["schema"]))
             if m.metadata.get("encoding") == "json" and m.metadata["topic"] != TRIAL_TOPIC:
@@ -398,45 +566,130 @@ class _Assembler:
             self.report.frames_orphaned += 1
             return []
         if not self.skip:
-            self.frames.setdefault(topic, []).append((log_time, pub_time, content[_MSG.size :]))
+            rows = self.frames.get(topic)
+            if rows is None:
+                rows = self.frames[topic] = _Rows()
+            rows.append((log_time, pub_time, content[_MSG.size :]))
         return []
 
     def chunk(self, data: bytes) -> list[Trial]:
         """Every record of a decompressed chunk, or none when one runs past its end.
 
-        The frames of the open trial, nearly every record, are filed in one tight loop (a
-        method call per frame was most of the cost of reading); the rest go to ``_dispatch``.
-        Keep it in step with ``message``: a check that method makes on a frame of the open
-        trial must be made here too (or the frame sent to ``_dispatch``).
+        The frames of the open trial, nearly every record, are filed in runs, as arrays of
+        offsets into the chunk (a method call per frame was most of the cost of reading); the
+        rest go to ``_dispatch`` one by one, in order. Keep it in step with ``message``: a
+        check that method makes on a frame of the open trial must be made here too (or the
+        frame sent to ``_dispatch``). ``hint``: the message indexes after the chunk.
         """
+        hint, self.hint = self.hint, []
         view = memoryview(data)
-        try:
-            spans = _record_spans(view)
-        except ValueError as exc:
-            self.report.problems.append(str(exc))
+        # the chunk's bytes then zeros: every record's first bytes read as one fixed-size row
+        pad = np.zeros(len(data) + _PAD, np.uint8)
+        pad[: len(data)] = np.frombuffer(data, np.uint8)
+        heads = windows(pad, _HEAD)
+        got = _chain(data, heads, hint)
+        if got is None:
+            try:
+                spans = _record_spans(view)
+            except ValueError as exc:
+                self.report.problems.append(str(exc))
+                return []
+            offs = np.array([start - 9 for _, start, _ in spans], np.int64)
+            head = np.ascontiguousarray(heads[offs]).view(_REC_DTYPE)[:, 0]
+        else:
+            offs, head = got
+        k = len(offs)
+        if not k:
             return []
+        ends = offs + 9 + head["len"].astype(np.int64)
+        maybe = (head["op"] == OP_MESSAGE) & (head["len"] >= _MSG.size)
         out: list[Trial] = []
-        channels, head = self.channels, _MSG.unpack_from
-        for op, start, end in spans:
-            if op == OP_MESSAGE and end - start >= _MSG.size and self.open is not None:
-                cid, _seq, log_time, pub_time = head(view, start)
-                ch = channels.get(cid)
-                tag = self.tag
-                body = start + _MSG.size
-                if (
-                    ch is not None
-                    and ch[0] != TRIAL_TOPIC
-                    and ch[0] not in self.record_topics
-                    and view[body : body + len(tag)] == tag
-                ):
-                    if not self.skip:
-                        rows = self.frames.get(ch[0])
-                        if rows is None:
-                            rows = self.frames[ch[0]] = []
-                        rows.append((log_time, pub_time, view[body:end]))
-                    continue
-            out += _dispatch(self, op, view[start:end])
+        ops, starts, stops = head["op"].tolist(), offs.tolist(), ends.tolist()
+        i, p, version, special = 0, 0, None, []
+        while i < k:
+            if version != self.version:  # a channel record changed what holds frames
+                version = self.version
+                frame = maybe & self._frame_channels()[head["ch"]]
+                special = np.flatnonzero(~frame).tolist()
+                p = bisect.bisect_left(special, i)
+            while p < len(special) and special[p] < i:
+                p += 1
+            j = special[p] if p < len(special) else k
+            if j - i >= _RUN:
+                self._run(data, pad, offs[i:j], ends[i:j], head[i:j])
+            elif j > i:
+                self._short(view, starts[i:j], stops[i:j])
+            if j < k:
+                out += _dispatch(self, ops[j], view[starts[j] + 9 : stops[j]])
+            i = j + 1
         return out
+
+    def _short(self, view: memoryview, offs: list[int], ends: list[int]) -> None:
+        """``_run`` for a few frames: one by one, as ``message`` files them."""
+        if self.open is None:
+            self.report.frames_orphaned += len(offs)
+            return
+        tag, skip, frames, channels = self.tag, self.skip, self.frames, self.channels
+        t, unpack = len(tag), _MSG.unpack_from
+        for o, e in zip(offs, ends, strict=True):
+            body = o + _HEAD
+            if view[body : min(body + t, e)] != tag:
+                self.report.frames_orphaned += 1
+                continue
+            if skip:
+                continue
+            cid, _seq, log, pub = unpack(view, o + 9)
+            topic = channels[cid][0]
+            rows = frames.get(topic)
+            if rows is None:
+                rows = frames[topic] = _Rows()
+            rows.append((log, pub, view[body:e]))
+
+    def _frame_channels(self) -> np.ndarray:
+        """(65536,) whether a channel id holds frames (not trials, records, or unknown)."""
+        version, kinds = self._kinds
+        if version != self.version:
+            kinds = np.zeros(0x10000, bool)
+            for cid, (topic, _schema) in self.channels.items():
+                if 0 <= cid <= 0xFFFF:
+                    kinds[cid] = topic != TRIAL_TOPIC and topic not in self.record_topics
+            self._kinds = (self.version, kinds)
+        return kinds
+
+    def _run(self, data: bytes, pad: np.ndarray, offs: np.ndarray, ends: np.ndarray,
+             head: np.ndarray) -> None:  # fmt: skip
+        """Frames of frame channels, one after another: filed into the open trial if they
+        name it, orphaned if not (as ``message`` does one by one)."""
+        tag = self.tag
+        if self.open is None:
+            self.report.frames_orphaned += len(offs)
+            return
+        body = offs + _HEAD
+        if tag:
+            t = len(tag)
+            if t > _PAD - _HEAD:  # a tag longer than the padding: the window would run out
+                pad = np.concatenate([pad, np.zeros(t, np.uint8)])
+            first = windows(pad, t)[body]
+            ok = (ends - body >= t) & (
+                np.ascontiguousarray(first).view(f"V{t}")[:, 0] == np.void(tag)
+            )
+            self.report.frames_orphaned += int(len(ok) - ok.sum())
+            if not ok.all():
+                body, ends, head = body[ok], ends[ok], head[ok]
+        if self.skip or not len(body):
+            return
+        ch = head["ch"]
+        for cid in np.flatnonzero(np.bincount(ch)).tolist():
+            topic = self.channels[cid][0]
+            rows = self.frames.get(topic)
+            if rows is None:
+                rows = self.frames[topic] = _Rows()
+            mine = ch == cid
+            if mine.all():
+                rows.add(data, body, ends, head["log"], head["pub"], pad)
+            else:
+                m = mine
+                rows.add(data, body[m], ends[m], head["log"][m], head["pub"][m], pad)
 
     def _trial_event(self, ev: dict[str, Any]) -> list[Trial]:
         """Trials this event completes. A finished trial is held back until the next trial
@@ -544,7 +797,7 @@ def topic_stream(topic: str) -> str:
 
 def decode_stream(
     schema: str,
-    rows: list[tuple[int, int, bytes]],
+    rows: _Rows | Sequence[tuple[int, int, bytes]],
     decode: bool = True,
     channels: Sequence[str] | None = None,
 ) -> Stream:
@@ -552,12 +805,19 @@ def decode_stream(
 
     ``channels``: the BioTac channels the stream has, when its trial's end record says it has
     only some (a BioTac SP log of electrodes only); the others are absent, not zeros."""
-    t_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
-    dev = np.fromiter((r[1] for r in rows), np.int64, len(rows))
+    if not isinstance(rows, _Rows):
+        listed = _Rows()
+        for r in rows:
+            listed.append(r)
+        rows = listed
+    t_ns, dev = rows.times()
     if not decode:
         return Stream(t_ns=t_ns, fields={}, device_t_ns=dev)
     n = len(rows)
-    bulk = schemas.BULK_CLASSES[schema].FromString(b"".join(r[2] for r in rows))
+    fast = _decode_fast(schema, rows, channels)
+    if fast is not None:
+        return Stream(t_ns=t_ns, fields=fast, device_t_ns=dev)
+    bulk = schemas.BULK_CLASSES[schema].FromString(rows.blob())
     msgs: list[Any] | None = None
 
     def column(name: str, width: int | None, dtype: type) -> np.ndarray:
@@ -570,7 +830,7 @@ def decode_stream(
         # proto3 omits zero scalars and an empty repeated field: decode frame by frame
         if msgs is None:
             cls = schemas.MESSAGE_CLASSES[schema]
-            msgs = [cls.FromString(r[2]) for r in rows]
+            msgs = [cls.FromString(bytes(p)) for p in rows.payloads()]
         if width is None:
             return np.fromiter((getattr(m, name) for m in msgs), dtype, n)
         return np.array([list(getattr(m, name)) for m in msgs], dtype).reshape(n, -1)
@@ -591,6 +851,41 @@ def decode_stream(
         if len(bulk.effort):
             fields["effort"] = column("effort", 0, np.float64)
     return Stream(t_ns=t_ns, fields=fields, device_t_ns=dev)
+
+
+_BIOTAC_SHAPE = {"electrodes": 19, "pdc": None, "tac": None, "tdc": None, "pac": 22}
+
+
+def _decode_fast(
+    schema: str, rows: _Rows, channels: Sequence[str] | None
+) -> dict[str, np.ndarray] | None:
+    """``decode_stream``'s fields from ``fastdecode`` (the same arrays), or None when the
+    frames are too few or do not fit its layouts."""
+    wanted: dict[str, tuple[int | None, Any]]
+    if schema == "tacticli.BioTacFrame":
+        wanted = {
+            name: (width, np.uint16)
+            for name, width in _BIOTAC_SHAPE.items()
+            if channels is None or name in channels
+        }
+    elif schema == "tacticli.CySkinFrame":
+        wanted = {"taxels": (0, np.int32)}
+    else:
+        wanted = {"values": (0, np.float64), "effort": (0, np.float64)}
+    got = fastdecode.decode(schema, rows, wanted)
+    if got is None:
+        return None
+    fields, first = got
+    if schema != "tacticli.Displacement":
+        return fields
+    try:
+        unit = first["unit"].decode() if "unit" in first else "mm"
+    except UnicodeDecodeError:
+        return None  # protobuf refuses it, as before
+    out = {f"disp_{unit}": fields["values"]}
+    if fields["effort"].shape[1]:
+        out["effort"] = fields["effort"]
+    return out
 
 
 def _as_array(values: Any, dtype: type, size: int) -> np.ndarray:
@@ -680,11 +975,20 @@ def _iter_buffer(
 ) -> Iterator[Trial]:
     asm = _Assembler(rep, keep, partial, decode)
     scan = _FileScan(buf, rep)
+    held: bytes | None = None  # a chunk waits for the message indexes that follow it
     for op, payload in scan.records():
+        if held is not None:
+            if op == OP_MESSAGE_INDEX:
+                asm.hint.append(payload)
+                continue
+            yield from asm.chunk(held)
+            held = None
         if op == OP_CHUNK:
-            yield from asm.chunk(payload)
+            held, asm.hint = payload, []
         else:
             yield from _dispatch(asm, op, payload)
+    if held is not None:
+        yield from asm.chunk(held)
     yield from asm.finish()
     if not rep.finished and not any("cut" in p for p in rep.problems):
         rep.problems.append("file was not finished (no footer)")
