@@ -1,6 +1,8 @@
-"""Decoding a 100k-frame BioTac session: cold MCAP decode and cached reads vs np.load of .npy.
+"""A 100k-frame BioTac session: writing it, cold MCAP decode and cached reads.
 
 Targets (issue 2): >= 100k frames/s cold on one core; a cached read within 2x of np.load.
+Issue 14: writing and cold decoding within 2x of the Rust ``mcap`` crate (benchmarks/mcap_ref,
+built with cargo when present) on the same file, in CPU seconds, alternated in one run.
     python benchmarks/bench_store.py [--frames 100000]
 """
 
@@ -44,6 +46,42 @@ def make_session(path: Path, frames: int, per_trial: int = 1000) -> None:
     write_session(path, trials)
 
 
+def _against_rust(path: Path, trials: list, tmp: Path, repeat: int = 5) -> list[dict]:
+    """Write and cold-decode rows beside benchmarks/mcap_ref (empty without cargo)."""
+    import statistics
+    import time
+
+    from run_all import rust_ref, rust_seconds
+
+    exe = rust_ref()
+    if exe is None:
+        return []
+
+    def cpu(fn) -> float:  # type: ignore[no-untyped-def]
+        t = time.process_time()
+        fn()
+        return time.process_time() - t
+
+    runs: dict[str, list[float]] = {k: [] for k in ("w", "rw", "r", "rr")}
+    for _ in range(repeat):  # alternated: the load of others hits both alike
+        runs["w"].append(cpu(lambda: write_session(tmp / "w.mcap", trials)))
+        runs["rw"].append(rust_seconds(exe, "write", str(path), str(tmp / "rw.mcap"), "1"))
+        runs["r"].append(cpu(lambda: read_trials(path)))
+        runs["rr"].append(rust_seconds(exe, "read", str(path), "1"))
+    m = {k: statistics.median(v) for k, v in runs.items()}
+    return [
+        {
+            "step": step,
+            "ours (s)": f"{m[a]:.3f}",
+            "Rust (s)": f"{m[b]:.3f}",
+            "ratio": f"{m[a] / m[b]:.2f}x",
+            "target": "<= 2x",
+            "": verdict(m[a] <= 2 * m[b]),
+        }
+        for step, a, b in (("write_session", "w", "rw"), ("cold decode", "r", "rr"))
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=100_000)
@@ -65,6 +103,7 @@ def main() -> None:
         files = sorted(npy.glob("*.npy"))
         base = timeit_median(lambda: [np.load(f) for f in files], repeat=7, warmup=1)
         n = args.frames
+        native = _against_rust(path, trials, tmp)
         print_table(
             f"BioTac session decode, {n} frames ({path.stat().st_size / 1e6:.1f} MB MCAP)",
             [
@@ -94,6 +133,8 @@ def main() -> None:
                 },
             ],
         )
+        if native:
+            print_table("The same session against the Rust mcap crate (CPU seconds)", native)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -2,8 +2,10 @@
 
 Measured on the real datasets (Scimeca 2020 experiment_1 and PHAC-2 HOLD, imported into MCAP
 first) and on the paths the CLI takes. The machine is shared, so each figure is the median of
-runs alternated with its reference, and CLI commands are timed by the CPU seconds of their
-process (user + system), which other people's load inflates far less than wall time.
+runs alternated with its reference, and everything is timed in CPU seconds (user + system; of
+the process for in-process calls, of the child for CLI commands and the Rust reference), which
+other people's load inflates far less than wall time. Issue 12's CSV import target is the
+``csv`` row (1,000 generated BioTac logs of 800 rows, as ``benchmarks/bench_csv.py``).
 
     python benchmarks/run_all.py                 # every target, short runs (a few minutes)
     python benchmarks/run_all.py --only read,cache
@@ -145,8 +147,17 @@ def rust_ref() -> Path | None:
 
 
 def rust_seconds(exe: Path, *args: str) -> float:
+    """The reference's CPU seconds (every thread: the crate compresses with zstd workers)."""
     out = subprocess.run([str(exe), *args], check=True, capture_output=True, text=True).stdout
-    return float(json.loads(out)["seconds"])
+    got = json.loads(out)
+    return float(got.get("cpu_seconds", got["seconds"]))
+
+
+def cpu(fn: Callable[[], Any]) -> float:
+    """CPU seconds of this process (user + system) spent in ``fn()``."""
+    t = time.process_time()
+    fn()
+    return time.process_time() - t
 
 
 # ------------------------------------------------------------------------------ targets
@@ -160,7 +171,7 @@ def t_write(data: Data, repeat: int) -> list[dict[str, Any]]:
         out = data.tmp / "w-ours.mcap"
 
         def ours(out: Path = out, trials: list = trials) -> float:
-            return wall(lambda: write_session(out, trials))
+            return cpu(lambda: write_session(out, trials))  # import phac/scimeca's writer
 
         n = sum(len(s) for t in trials for s in t.streams.values())
         if exe is not None:
@@ -170,7 +181,15 @@ def t_write(data: Data, repeat: int) -> list[dict[str, Any]]:
 
             o, r = alternate([ours, ref], repeat)
             rows.append(
-                row("1 write", f"{name}: {n} frames", o, r, "Rust mcap", "<= 2x", o <= 2 * r)
+                row(
+                    "1 write",
+                    f"{name}: {n} frames, CPU",
+                    o,
+                    r,
+                    "Rust mcap+prost",
+                    "<= 2x",
+                    o <= 2 * r,
+                )
             )
         plain = _plain_mcap_writer(path, data.tmp / "w-plain.mcap")
         o, p = alternate([ours, plain], repeat)
@@ -200,7 +219,7 @@ def _plain_mcap_writer(src: Path, dst: Path) -> Callable[[], float]:
         ]
 
     def run() -> float:
-        t = time.perf_counter()
+        t = time.process_time()
         with open(dst, "wb") as fh:
             w = Writer(fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
             w.start()
@@ -215,36 +234,44 @@ def _plain_mcap_writer(src: Path, dst: Path) -> Callable[[], float]:
                     )
                 w.add_message(ids[c.id], log_time=log, publish_time=pub, data=payload, sequence=seq)
             w.finish()
-        return time.perf_counter() - t
+        return time.process_time() - t
 
     return run
 
 
 def t_read(data: Data, repeat: int) -> list[dict[str, Any]]:
     from tacticli.store import read_trials
+    from tacticli.store.cache import read_cached
 
     exe = rust_ref()
     rows = []
     for name, path in data.files:
 
         def ours(path: Path = path) -> float:
-            return wall(lambda: read_trials(path))
+            return cpu(lambda: read_trials(path))
+
+        def cli(path: Path = path) -> float:  # what encode/evaluate do on a file never read
+            fresh = Path(tempfile.mkdtemp(dir=data.tmp))
+            try:
+                return cpu(lambda: read_cached(path, cache_root=fresh))
+            finally:
+                shutil.rmtree(fresh, ignore_errors=True)
 
         if exe is None:
             from mcap.reader import make_reader
 
             def ref(path: Path = path) -> float:
-                t = time.perf_counter()
+                t = time.process_time()
                 with open(path, "rb") as f:
                     for _ in make_reader(f).iter_messages():
                         pass
-                return time.perf_counter() - t
+                return time.process_time() - t
 
             o, r = alternate([ours, ref], repeat)
             rows.append(
                 row(
                     "2 read",
-                    f"{name}: cold decode",
+                    f"{name}: cold decode, CPU",
                     o,
                     r,
                     "Python mcap reader, no decode",
@@ -257,11 +284,11 @@ def t_read(data: Data, repeat: int) -> list[dict[str, Any]]:
         def ref(path: Path = path) -> float:
             return rust_seconds(exe, "read", str(path), "1")
 
-        o, r = alternate([ours, ref], repeat)
+        o, c, r = alternate([ours, cli, ref], repeat)
         rows.append(
             row(
                 "2 read",
-                f"{name}: cold decode, CRCs checked",
+                f"{name}: cold decode (read_trials), CRCs checked, CPU",
                 o,
                 r,
                 "Rust mcap+prost",
@@ -269,7 +296,53 @@ def t_read(data: Data, repeat: int) -> list[dict[str, Any]]:
                 o <= 2 * r,
             )
         )
+        rows.append(
+            row(
+                "2 read",
+                f"{name}: first read_cached (decode + hash + cache write), CPU",
+                c,
+                r,
+                "Rust mcap+prost",
+                "<= 2x",
+                c <= 2 * r,
+            )
+        )
     return rows
+
+
+def t_csv(data: Data, repeat: int, files: int = 1000) -> list[dict[str, Any]]:
+    """Issue 12's CSV target: `import csv` of 1,000 BioTac logs of 800 rows, CPU, beside
+    pyarrow.csv.read_csv of the same files (benchmarks/bench_csv.py has the breakdown)."""
+    import pyarrow.csv as pacsv
+    from bench_csv import LABELS, NAMES, write_files
+
+    from tacticli.importers.csv import import_csv
+
+    root = data.tmp / "csv"
+    paths = write_files(root, files, 800)
+    pattern = str(root / "*" / "*_bio.csv")
+    opts = pacsv.ReadOptions(column_names=[*NAMES, "trailing"], skip_rows=1, use_threads=False)
+
+    def ref() -> float:
+        return cpu(lambda: [pacsv.read_csv(p, read_options=opts) for p in paths])
+
+    def ours() -> float:
+        out = data.tmp / "csv.mcap"
+        return cpu(lambda: import_csv(pattern, out, sensor="biotac", labels=LABELS))
+
+    ref()  # page cache and pyarrow's first call
+    o, r = alternate([ours, ref], repeat)
+    return [
+        row(
+            "12 csv",
+            f"import csv, {files} files x 800 rows, CPU",
+            o,
+            r,
+            "pyarrow.csv.read_csv",
+            "< 10 s",
+            o < 10.0,
+        )
+    ]
 
 
 def t_cache(data: Data, repeat: int) -> list[dict[str, Any]]:
@@ -546,6 +619,7 @@ def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
 TARGETS = {
     "write": t_write,
     "read": t_read,
+    "csv": t_csv,
     "cache": t_cache,
     "fit": t_fit,
     "replay": t_replay,

@@ -252,12 +252,15 @@ def _assemble(
 def _matrix(rows: Any) -> tuple[np.ndarray | None, np.ndarray]:
     """(n, longest) payload bytes of every frame (zero-padded) and their lengths."""
     mats: list[np.ndarray] = []
-    lens = np.concatenate([p[2] - p[1] for p in rows.pieces]).astype(np.int64)
+    pieces = rows.settled()
+    if not pieces:
+        return None, np.zeros(0, np.int64)
+    lens = np.concatenate([p[2] - p[1] for p in pieces]).astype(np.int64)
     width = int(lens.max()) if len(lens) else 0
     if width == 0:
         return None, lens
     padded: dict[int, np.ndarray] = {}
-    for buf, starts, _ends, _, _ in rows.pieces:
+    for buf, starts, _ends, _, _ in pieces:
         u8 = padded.get(id(buf))
         if u8 is None:
             u8 = rows.padded(buf, width)

@@ -397,6 +397,11 @@ class _Rows:
             )
         )
 
+    def settled(self) -> list[tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Every frame as pieces (the pending tuples made one)."""
+        self._settle()
+        return self.pieces
+
     def padded(self, buf: Any, width: int) -> np.ndarray:
         """``buf``'s bytes followed by at least ``width`` zeros."""
         pad = self.pads.get(id(buf))
