@@ -15,6 +15,7 @@ from tacticli.cli._common import (
     echo_table,
     json_option,
 )
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 
 
@@ -138,6 +139,7 @@ def explore() -> None:
     help="With --supervised: forget — the memory's weights times 0.5**(1/half-life) at the start.",
 )
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
+@viz_options
 @json_option
 def identify(
     port: str,
@@ -164,6 +166,7 @@ def identify(
     half_life: float | None,
     baud: int,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Identify objects live (Xu 2013 online): the rig's TSF command channel, a robot command
     or the operator makes each movement the policy picks.
@@ -174,6 +177,8 @@ def identify(
         -o day3-live.mcap --threshold 0.98 --budget 8 --policy bayes
     tacticli explore identify /dev/ttyUSB0 --sensor biotac --beliefs memory.beliefs.npz \\
         -o day3.mcap --robot-cmd 'ros2 run touch go --movement {movement} --force {force_n}'
+    tacticli explore identify /dev/pts/5 --sensor biotac --beliefs memory.beliefs.npz \\
+        -o day3-live.mcap --spawn --rrd day3-live.rrd     # the live view, and a copy of it
     """
     from tacticli.live.identify import (
         LiveOptions,
@@ -219,19 +224,21 @@ def identify(
                 err=True,
             )
 
-    result = explore_identify(
-        port,
-        output,
-        beliefs_path,
-        sensor=sensor,
-        session=session or datetime.date.today().isoformat(),
-        options=opt,
-        baud=baud,
-        on_presentation=show,
-        mover=mover,
-        trigger=Trigger(trigger, duration_s=duration),
-        supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
-    )
+    with viz.live("explore identify") as observer:
+        result = explore_identify(
+            port,
+            output,
+            beliefs_path,
+            sensor=sensor,
+            session=session or datetime.date.today().isoformat(),
+            options=opt,
+            baud=baud,
+            on_presentation=show,
+            mover=mover,
+            trigger=Trigger(trigger, duration_s=duration),
+            supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
+            observer=observer,
+        )
     d = result.summary()
     if as_json:
         echo_json({**d, "rows": result.presentations})
@@ -327,6 +334,13 @@ def identify(
     help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
 )
 @click.option("--session", help="Session label (default: today's date).")
+@click.option(
+    "--resume",
+    type=click.Path(exists=True, dir_okay=False),
+    help="Carry on a session that stopped (run `tacticli recover` on a killed one first): its "
+    "trials and decisions are re-run, copied into -o, and the iterations continue.",
+)
+@viz_options
 @json_option
 def coopt(
     port: str,
@@ -346,7 +360,9 @@ def coopt(
     robot_cmd: str | None,
     operator: bool,
     session: str | None,
+    resume: str | None,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Co-optimise morphology and action live (Scimeca 2020 online): each iteration the
     policy picks a pair, the operator mounts its morphology if it changed, and every object
@@ -357,10 +373,10 @@ def coopt(
     tacticli explore coopt /dev/pts/5 --sensor cyskin --objects scimeca2020 --task texture \\
         --beliefs texture.beliefs.npz -o coopt-live.mcap --iterations 40 --mount rig
     tacticli explore coopt /dev/ttyACM0 --sensor cyskin --objects objects.yaml --task texture \\
-        --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz
+        --grid grid.yaml -o coopt-live.mcap --iterations 40 --beliefs texture.beliefs.npz --spawn
     """
     from tacticli.live.coopt import CooptOptions, OperatorMount, RigMount, explore_coopt
-    from tacticli.live.identify import Operator, RobotCommand
+    from tacticli.live.rig import Operator, RobotCommand
     from tacticli.sim.objects import resolve_objects
     from tacticli.yamlfile import load_yaml
 
@@ -388,22 +404,25 @@ def coopt(
                 err=True,
             )
 
-    result = explore_coopt(
-        port,
-        output,
-        beliefs_path,
-        sensor=sensor,
-        session=session or datetime.date.today().isoformat(),
-        objects=objects,
-        task=task,
-        grid=grid,
-        grid_path=grid_path or "grid",
-        options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
-                             per_second=per_second, change_s=change_s, mount=mount),
-        on_iteration=show,
-        mover=mover,
-        mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
-    )  # fmt: skip
+    with viz.live("explore coopt") as observer:
+        result = explore_coopt(
+            port,
+            output,
+            beliefs_path,
+            sensor=sensor,
+            session=session or datetime.date.today().isoformat(),
+            objects=objects,
+            task=task,
+            grid=grid,
+            grid_path=grid_path or "grid",
+            options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
+                                 per_second=per_second, change_s=change_s, mount=mount),
+            on_iteration=show,
+            mover=mover,
+            mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),
+            resume=resume,
+            observer=observer,
+        )  # fmt: skip
     d = result.summary()
     if as_json:
         echo_json({**d, "rows": result.rows, "initial_accuracy": result.initial_accuracy,

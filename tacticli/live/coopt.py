@@ -43,16 +43,11 @@ from typing import Any
 import numpy as np
 
 from tacticli.errors import InputError
-from tacticli.live.identify import (
-    DECISION_TOPIC,
-    CommandChannel,
-    Quit,
-    RigLink,
-    movements_of,
-    trial_from_frames,
-)
+from tacticli.live.identify import DECISION_TOPIC
+from tacticli.live.rig import CommandChannel, Quit, RigLink, movements_of, trial_from_frames
 from tacticli.records import Morphology, Trial, split_pair
 from tacticli.rig import serial as acq
+from tacticli.rig.observe import Observer, SessionInfo
 
 COOPT_DECISION_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -102,6 +97,7 @@ COOPT_DECISION_SCHEMA: dict[str, Any] = {
                     "outcome": {"enum": ["done", "failed", "refused", "timeout"]},
                     "reason": {"type": "string"},
                     "trial_id": {"type": ["string", "null"]},
+                    "reused": {"type": "boolean"},
                 },
             },
         },
@@ -113,8 +109,14 @@ COOPT_DECISION_SCHEMA: dict[str, Any] = {
         "best_accuracy": {"type": ["number", "null"]},
         "n_sampled": {"type": "integer"},
         "iteration_s": {"type": ["number", "null"]},
+        "accuracy_after": {"type": "object", "additionalProperties": {"type": "number"}},
+        "message": {"type": "string"},
     },
 }
+
+
+ROW_KEYS = ("iteration", "pair", "accuracy", "best_so_far", "best_pair", "best_accuracy",
+            "changed", "mounts")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -257,14 +259,20 @@ def explore_coopt(
     mover: Any = None,
     mounter: Any = None,
     trigger: acq.Trigger | None = None,
-    observer: Any = None,
+    observer: Observer | None = None,
+    resume: str | Path | None = None,
 ) -> CooptResult:
     """Co-optimise morphology and action live on the rig at ``port`` (module docstring); the
     session goes to ``output`` (MCAP: labelled trials and ``/tacticli/decision``). The encoder
-    (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels)."""
+    (and the task, unless given) comes from ``beliefs_path``; ``objects`` are (name, labels).
+    ``resume``: the file of a session that stopped (recovered, if it was killed): its trials
+    and decisions are re-run (they must re-run exactly) and copied into ``output``, and the
+    session carries on from its last finished iteration to ``options.iterations``; finished
+    trials no decision used yet (an iteration or initial belief cut short) are used where the
+    protocol asks for that pair and object again, before the rig is."""
     from tacticli.beliefs import read_beliefs
     from tacticli.encode import encoder_from_dict
-    from tacticli.replay.coopt import Cooptimiser, coopt_seed, coopt_setup
+    from tacticli.replay.cooptimiser import Cooptimiser, coopt_seed, coopt_setup
     from tacticli.store import SessionWriter
 
     opt = options or CooptOptions()
@@ -304,6 +312,8 @@ def explore_coopt(
         morphologies=setup.morphologies,
         change_s=opt.change_s,
     )
+    prior = None if resume is None else _restart(resume, encoder, opt, setup)
+    pending = {} if prior is None else prior[3]
     if mounter is None:
         mounter = RigMount()
     ser = acq.open_port(port, baud) if isinstance(port, str) else port
@@ -329,7 +339,7 @@ def explore_coopt(
         status=status,
         trigger=trigger or acq.Trigger("event"),
         source=src,
-        **({"observer": observer} if observer is not None else {}),
+        observer=observer,
     )
     link = RigLink(rec, CommandChannel(ser), mover=mover, timeout_s=opt.timeout_s)
     result = CooptResult(path=str(output), task=task)
@@ -362,6 +372,11 @@ def explore_coopt(
         pair = setup.pairs[p]
         mov, morph = moves[pair], setup.morphologies[p]
         name = setup.objects[o]
+        if pending.get((pair, name)):  # recorded before a restart and not used yet: reuse it
+            tid, x = pending[(pair, name)].pop(0)
+            result.trials += 1
+            return {"pair": pair, "object": name, "outcome": "done", "reason": "",
+                    "trial_id": tid, "reused": True}, x  # fmt: skip
         for _ in range(opt.retries + 1):
             state["n"] += 1
             trial_id = f"{session}-{state['n']:04d}"
@@ -410,9 +425,15 @@ def explore_coopt(
         writer.write_record(
             DECISION_TOPIC, "tacticli.CooptDecision", COOPT_DECISION_SCHEMA, time.time_ns(), doc
         )
-        if observer is not None and hasattr(observer, "on_decision"):
-            observer.on_decision(doc)
+        if observer is not None:  # the live view: iterations on its movement timeline
+            observer.on_decision({**doc, "step": doc["iteration"]})
 
+    if observer is not None:
+        observer.on_start(
+            SessionInfo("coopt", sensor, session, path=str(output), classes=setup.classes,
+                        pairs=setup.pairs, extra={"policy": opt.policy, "task": task,
+                                                  "iterations": opt.iterations})
+        )  # fmt: skip
     base = {
         "kind": "coopt",
         "session": session,
@@ -422,64 +443,95 @@ def explore_coopt(
     }
     reader.start()
     try:
-        # the initial belief: every pair once per object, one mount per morphology
-        X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
-        entries: list[dict[str, Any]] = []
-        stop = None
-        for m in dict.fromkeys(setup.morphologies):
-            need(m)
-            for p in (i for i in range(P) if setup.morphologies[i] == m):
-                for o in range(n_obj):
-                    entry, x = touch(p, o)
-                    entries.append(entry)
-                    if x is None:
-                        stop = entry
+        if prior is not None:  # a restarted session: what it had done is copied over
+            old_trials, old, co_prior, _ = prior
+            for tr in old_trials:
+                writer.write_trial(tr)
+            for d in old:
+                record(d)
+            last = old[-1] if old else {}
+            state.update(n=len(old_trials), presentation=len(old_trials),
+                         mounted=last.get("mounted"))  # fmt: skip
+            if co_prior is not None:
+                co = co_prior
+        if prior is None or prior[2] is None:
+            # the initial belief: every pair once per object, one mount per morphology
+            X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
+            entries: list[dict[str, Any]] = []
+            stop = None
+            for m in dict.fromkeys(setup.morphologies):
+                need(m)
+                for p in (i for i in range(P) if setup.morphologies[i] == m):
+                    for o in range(n_obj):
+                        entry, x = touch(p, o)
+                        entries.append(entry)
+                        if x is None:
+                            stop = entry
+                            break
+                        X0[p][o] = x
+                    if stop:
                         break
-                    X0[p][o] = x
                 if stop:
                     break
-            if stop:
-                break
-        if stop is not None:
-            result.stopped = stop["outcome"]
-            result.reason = f"initial belief: {stop['pair']} on {stop['object']}: {stop['reason']}"
+            if stop is not None:
+                result.stopped = stop["outcome"]
+                result.reason = (
+                    f"initial belief: {stop['pair']} on {stop['object']}: {stop['reason']}"
+                )
+                record(
+                    {
+                        **base,
+                        "iteration": 0,
+                        "pair": None,
+                        "trials": entries,
+                        "outcome": stop["outcome"],
+                        "accuracy": None,
+                        "mounted": state["mounted"],
+                        "changed": False,
+                        "mounts": result.mounts,
+                    }
+                )
+                return result
+            initial = co.start(np.array(X0, dtype=float))
+            result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
             record(
                 {
                     **base,
                     "iteration": 0,
+                    "task": task,
+                    "pairs": list(setup.pairs),
+                    "objects": dict(
+                        zip(
+                            setup.objects,
+                            [setup.classes[c] for c in setup.object_class],
+                            strict=True,
+                        )
+                    ),
+                    "options": options_doc,
                     "pair": None,
                     "trials": entries,
-                    "outcome": stop["outcome"],
+                    "outcome": "done",
                     "accuracy": None,
+                    "initial_accuracy": result.initial_accuracy,
+                    "accuracy_after": result.initial_accuracy,
+                    "message": f"initial belief: {len(entries)} touches, {result.mounts} mounts",
                     "mounted": state["mounted"],
                     "changed": False,
                     "mounts": result.mounts,
                 }
             )
-            return result
-        initial = co.start(np.array(X0, dtype=float))
-        result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
-        record(
-            {
-                **base,
-                "iteration": 0,
-                "task": task,
-                "pairs": list(setup.pairs),
-                "objects": dict(
-                    zip(setup.objects, [setup.classes[c] for c in setup.object_class], strict=True)
-                ),
-                "options": options_doc,
-                "pair": None,
-                "trials": entries,
-                "outcome": "done",
-                "accuracy": None,
-                "initial_accuracy": result.initial_accuracy,
-                "mounted": state["mounted"],
-                "changed": False,
-                "mounts": result.mounts,
-            }
-        )
-        t = 0
+            t = 0
+        else:
+            result.mounts = int(old[-1].get("mounts") or 0)
+            result.initial_accuracy = dict(old[0]["initial_accuracy"])
+            result.trials += sum(e["outcome"] == "done" for d in old for e in d["trials"])
+            done = [d for d in old if d["iteration"] and d["outcome"] == "done"]
+            for d in done:
+                result.rows.append({k: d.get(k) for k in ROW_KEYS})
+            if done:
+                result.best_pair = done[-1]["best_pair"]
+                result.best_accuracy = done[-1]["best_accuracy"]
+            t = len(done)
         while t < opt.iterations:
             p = co.choose()
             if p is None:
@@ -531,18 +583,13 @@ def explore_coopt(
                 best_so_far=co.best_so_far[-1],
                 best_pair=result.best_pair,
                 best_accuracy=result.best_accuracy,
+                accuracy_after=result.final_accuracy,
+                message=f"iteration {t}: {pair} accuracy {a:.4f}"
+                + (" (mounted " + setup.morphologies[p] + ")" if changed else "")
+                + f"; best now {result.best_pair} {result.best_accuracy:.4f}",
             )
             record(doc)
-            row = {
-                "iteration": t,
-                "pair": pair,
-                "accuracy": a,
-                "best_so_far": co.best_so_far[-1],
-                "best_pair": result.best_pair,
-                "best_accuracy": result.best_accuracy,
-                "changed": changed,
-                "mounts": result.mounts,
-            }
+            row = {"iteration": t, **{k: doc[k] for k in ROW_KEYS if k != "iteration"}}
             result.rows.append(row)
             if on_iteration is not None:
                 on_iteration(row)
@@ -559,4 +606,43 @@ def explore_coopt(
         if isinstance(port, str):
             with contextlib.suppress(Exception):
                 ser.close()
+    if observer is not None:
+        observer.on_end(result.summary())
     return result
+
+
+def _restart(
+    path: str | Path, encoder: Any, opt: CooptOptions, setup: Any
+) -> tuple[list[Trial], list[dict[str, Any]], Any, dict[tuple[str, str], list[Any]]]:
+    """(finished trials, decisions, the Cooptimiser as they left it or None before the initial
+    belief was complete, and the finished trials no decision used yet: (pair, object) ->
+    [(trial id, features)] in recorded order) of a session file."""
+    from tacticli.live.audit import device_timed
+    from tacticli.replay.cooptimiser import rerun_coopt_session
+    from tacticli.store import ReadReport, iter_file
+
+    rep = ReadReport()
+    trials = [t for t in iter_file(path, report=rep, partial=True) if t.complete]
+    old = [d for topic, _, d in rep.records if topic == DECISION_TOPIC and d.get("kind") == "coopt"]
+    table = encoder.transform([device_timed(t) for t in trials]) if trials else None
+    features = {} if table is None else dict(zip(table.trial_id.tolist(), table.X, strict=True))
+    used = {e["trial_id"] for d in old for e in d.get("trials", ())}
+    pending: dict[tuple[str, str], list[Any]] = {}
+    for t in trials:
+        if t.trial_id not in used:
+            pending.setdefault((t.pair, t.object), []).append((t.trial_id, features[t.trial_id]))
+    if not old or not old[0].get("pairs"):  # stopped inside the initial belief
+        return trials, old, None, pending
+    first = old[0]
+    for key, mine in (("policy", opt.policy), ("seed", opt.seed), ("run", opt.run)):
+        if first.get(key) != mine:
+            raise InputError(f"the session ran with {key} {first.get(key)!r}, not {mine!r}; "
+                             "give the same", path=path, field=f"--{key}")  # fmt: skip
+    if tuple(first["pairs"]) != setup.pairs or list(first["objects"]) != list(setup.objects):
+        raise InputError("the session explored other pairs or objects (--grid, --objects)",
+                         path=path, field="pairs")  # fmt: skip
+    _, problems, co, _ = rerun_coopt_session(old, features)
+    if problems or co is None:
+        raise InputError(f"the session does not re-run: {problems[0]}", path=path,
+                         field=DECISION_TOPIC)  # fmt: skip
+    return trials, old, co, pending

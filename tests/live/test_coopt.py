@@ -7,9 +7,11 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 from click.testing import CliRunner
@@ -18,9 +20,10 @@ from tacticli.cli.main import cli
 from tacticli.encode import encoder_from_dict
 from tacticli.live.audit import audit_session, device_timed
 from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
-from tacticli.replay.coopt import coopt_seed, replay_coopt_session
+from tacticli.replay.cooptimiser import coopt_seed, replay_coopt_session
 from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, iter_file, write_session
+from tacticli.viz.readback import read_rrd
 
 GRID = "pairs: [a0@0mm, a1@0mm, a0@3mm]\n"
 PAIRS = ("a0@0mm", "a0@3mm", "a1@0mm")  # sorted, as the loop visits them
@@ -165,7 +168,8 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     # the 'robot' touches the object it is given: the rig streams that touch
     robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
     docs = []
-    for extra in ([], ["--per-second", "--change-s", "1000"]):
+    rrd = tmp_path / "live.rrd"
+    for extra in ([], ["--per-second", "--change-s", "1000", "--rrd", str(rrd)]):
         stop = threading.Event()
         pty = em.PtyPort()
         bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
@@ -194,3 +198,125 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
     assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
     assert {row["pair"].split("@")[1] for row in per_s["rows"]} == {"3mm"}
+    # the live view: each iteration's held-out accuracy of every pair, its ranking and log line
+    rep = ReadReport()
+    list(iter_file(tmp_path / "r1.mcap", report=rep))
+    decisions = [d for _, _, d in rep.records]
+    c = read_rrd(rrd)
+    bars = c["/live/accuracy/bars"].values("value", "time")
+    assert bars == [list(d["accuracy_after"].values()) for d in decisions]
+    assert bars[-1] == list(per_s["final_accuracy"].values())
+    ranked = c["/live/ranking/bars"].values("name", "time")
+    assert ranked == [[e["pair"] for e in d["ranking"]] for d in decisions if d.get("ranking")]
+    log = [x[0] for x in c["/live/log"].values("TextLog:text", "time")]
+    assert [x for x in log if x.startswith("iteration ")] == [
+        d["message"] for d in decisions[1:]
+    ] and log[-1].startswith("session ended: ")
+
+
+def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    _, table, beliefs = exp1
+    emu = emulator("--from", str(src), "--commands", "--coopt", "--serve")
+    common = ["--objects", objects, "--grid", grid, "--beliefs", str(beliefs), "--mount", "rig",
+              "--session", "s", "--json"]  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
+        first = tmp_path / "a.mcap"
+        r1 = explore(port, *common, "-o", str(first), "--iterations", "3")
+        assert r1.exit_code == 0, r1.output
+        # the host stopped (here: after 3 iterations); a new one carries on, the same bridge
+        # serving (its draws go on as replay coopt's)
+        r2 = explore(port, *common, "-o", str(tmp_path / "b.mcap"), "--iterations", "7",
+                     "--resume", str(first))  # fmt: skip
+        assert r2.exit_code == 0, r2.output
+        bad = explore(port, *common, "-o", str(tmp_path / "c.mcap"), "--resume", str(first),
+                      "--seed", "1")  # fmt: skip
+        # nothing left to do: the study's table, aligned
+        table_out = explore(port, *common[:-1], "-o", str(tmp_path / "d.mcap"), "--iterations",
+                            "7", "--resume", str(tmp_path / "b.mcap"))  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert bad.exit_code != 0 and "ran with seed 0, not 1" in bad.output
+    assert table_out.exit_code == 0, table_out.output
+    lines = table_out.stdout.splitlines()
+    head = next(ln for ln in lines if ln.split()[:2] == ["iteration", "pair"])
+    rows = [ln for ln in lines if ln.split() and ln.split()[0].isdigit()]
+    assert len(rows) == 7 and all(ln.index(r["pair"]) == head.index("pair")
+                                  for ln, r in zip(rows, json.loads(r2.stdout)["rows"],
+                                                   strict=True))  # fmt: skip
+    best = next(ln for ln in lines if ln.split()[:1] == ["best_pair"])
+    assert best.split()[1] == json.loads(r2.stdout)["best_pair"]
+    a, b = json.loads(r1.stdout), json.loads(r2.stdout)
+    keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
+    data = prepare_coopt(table.subset(keep), "texture")
+    rep = coopt_run(data, "bayes", spawn_seeds(0, 1)[0], iterations=7, held_out="gathered")
+    assert b["rows"][:3] == a["rows"]
+    assert [row["pair"] for row in b["rows"]] == list(rep.chosen)
+    assert [row["accuracy"] for row in b["rows"]] == rep.accuracy.tolist()
+    assert b["trials"] == (3 + 7) * len(OBJECTS) and b["iterations"] == 7
+    # the new file holds the whole session: it audits on its own
+    assert audit_session(tmp_path / "b.mcap", beliefs) == (8, [])
+
+
+def test_sigkill_mid_session_then_recover_and_resume_loses_and_wastes_no_trial(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    beliefs = exp1[2]
+    # a rig at ten times its real rate (1.5 s a touch): the kill lands inside the session
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "tacticli.cli.main", "emulate", "--from", str(src), "--commands",
+         "--coopt", "--serve", "--port", "pty", "--idle", "0", "--speed", "10", "--taxel-offset",
+         "1000"],
+        stdout=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    out = tmp_path / "live.mcap"
+    common = ["--sensor", "cyskin", "--objects", objects, "--grid", grid, "--beliefs",
+              str(beliefs), "--mount", "rig", "--iterations", "5"]  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
+        live = subprocess.Popen(
+            [sys.executable, "-m", "tacticli.cli.main", "explore", "coopt", port, *common,
+             "-o", str(out), "--session", "k"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+        )  # fmt: skip
+
+        def decisions_so_far() -> int:
+            found = sorted(out.parent.glob(out.name + ".*.partial"))
+            if not found or found[0].stat().st_size < 100:
+                return 0
+            rep = ReadReport()
+            list(iter_file(found[0], report=rep, partial=True, decode=False))
+            return len(rep.records)
+
+        end = time.monotonic() + 60
+        while decisions_so_far() < 2:  # the initial belief and one iteration are in the file
+            assert time.monotonic() < end and live.poll() is None, "timed out"
+            time.sleep(0.05)
+        live.send_signal(signal.SIGKILL)
+        live.wait(10)
+        fixed = tmp_path / "fixed.mcap"
+        partial = sorted(out.parent.glob(out.name + ".*.partial"))[0]
+        r = CliRunner().invoke(cli, ["recover", str(partial), "-o", str(fixed)])
+        assert r.exit_code == 0, r.output
+        again = tmp_path / "again.mcap"
+        r = explore(port, *common[2:], "-o", str(again), "--session", "k", "--resume",
+                    str(fixed), "--json")  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    rep = ReadReport()
+    before = [t for t in iter_file(fixed, report=rep, partial=True) if t.complete]
+    old = [d for _, _, d in rep.records]
+    rep2 = ReadReport()
+    after = list(iter_file(again, report=rep2))
+    new = [d for _, _, d in rep2.records]
+    assert doc["iterations"] == 5 and doc["stopped"] == "done"
+    assert new[: len(old)] == old  # the killed session's decisions, as made
+    # every finished trial of the killed session is in the new file, and used
+    used = {e["trial_id"] for d in new for e in d["trials"]}
+    assert {t.trial_id for t in before} <= {t.trial_id for t in after}
+    assert {t.trial_id for t in before} <= used
+    assert audit_session(again, beliefs) == (6, [])
