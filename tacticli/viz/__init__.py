@@ -218,7 +218,7 @@ def spawn_viewer(port: int = 9876) -> None:
 
 
 def serve_web(
-    rrd: str | os.PathLike[str],
+    rrd: str | os.PathLike[str] | None,
     *,
     web_port: int = 9090,
     grpc_port: int = 9876,
@@ -226,15 +226,17 @@ def serve_web(
     open_browser: bool = False,
     timeout_s: float = 30.0,
 ) -> tuple[subprocess.Popen[bytes], str]:
-    """Serve ``rrd`` with Rerun's web viewer on ``bind`` (loopback by default).
+    """Serve ``rrd`` with Rerun's web viewer on ``bind`` (loopback by default); ``rrd`` None:
+    an empty viewer whose gRPC server (``rerun+http://BIND:GRPC_PORT/proxy``) recordings are
+    streamed to as they are made (``--connect``), e.g. a live session.
 
     Returns the server process and the URL that opens the recording. The caller stops the
     process (``terminate``). Waits until both ports accept connections.
     """
     import socket
 
-    path = Path(rrd)
-    if not path.is_file():
+    path = None if rrd is None else Path(rrd)
+    if path is not None and not path.is_file():
         raise InputError("no such .rrd file", path=path)
     cmd = [
         *rerun_executable(),
@@ -245,7 +247,7 @@ def serve_web(
         str(grpc_port),
         "--web-viewer-port",
         str(web_port),
-        str(path),
+        *([] if path is None else [str(path)]),
     ]
     log = tempfile.TemporaryFile()  # noqa: SIM115 - a pipe would fill up and block the server
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)

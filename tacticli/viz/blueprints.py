@@ -76,27 +76,20 @@ def _legend_view(origin: str, name: str = "legend", rows: int = 8) -> rrb.Spatia
 UNITS = {"disp_mm": "mm", "effort": "N"}  # anything else: the sensor's raw counts
 
 
-def raw_view(
-    streams: Mapping[str, Iterable[str]],
-    *,
-    window_s: float = 3.0,
-    timeline: str = "sample_time",
-    name: str = "raw signals",
-) -> rrb.Container:
-    """Raw signals: per stream a time series per channel on ``sample_time`` (trials end to end),
-    showing ``window_s`` either side of the time cursor (a trial or two); CySkin also its heatmap.
-    ``timeline="time"``: as recorded (a live session, idle gaps between trials included).
-
-    ``streams`` maps a stream (``cyskin/0``) to its channels (``taxels``, ``pdc``...).
-    """
+def raw_views(
+    streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0, timeline: str = "sample_time"
+) -> dict[str, list[rrb.View]]:
+    """Per stream, a time series per channel (CySkin also its heatmap) showing ``window_s``
+    either side of the time cursor on ``timeline``."""
     window = rrb.VisibleTimeRange(
         timeline,
         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
         end=rrb.TimeRangeBoundary.cursor_relative(seconds=window_s),
     )
-    rows: list[rrb.Container | rrb.View] = []
+    against = "time in trial" if timeline == "sample_time" else timeline
+    out: dict[str, list[rrb.View]] = {}
     for stream, channels in streams.items():
-        views: list[rrb.View] = []
+        views = out.setdefault(stream, [])
         for ch in channels:
             path = entity("raw", *stream.split("/"), ch)
             if ch == "heatmap":
@@ -108,17 +101,27 @@ def raw_view(
                 views.append(
                     rrb.TimeSeriesView(
                         origin=path,
-                        name=f"{stream} {ch} [{unit}] vs "
-                        + ("time in trial" if timeline == "sample_time" else timeline),
+                        name=f"{stream} {ch} [{unit}] vs {against}",
                         time_ranges=window,
                         plot_legend=rrb.PlotLegend(visible=False),  # names on hover
                     )
                 )
+    return out
+
+
+def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> rrb.Container:
+    """Raw signals: per stream a time series per channel on ``sample_time`` (trials end to end),
+    showing ``window_s`` either side of the time cursor (a trial or two); CySkin also its heatmap.
+
+    ``streams`` maps a stream (``cyskin/0``) to its channels (``taxels``, ``pdc``...).
+    """
+    rows: list[rrb.Container | rrb.View] = []
+    for stream, views in raw_views(streams, window_s=window_s).items():
         rows.append(
             rrb.Horizontal(*views, name=stream) if len(views) <= 3 else _grid(views, stream)
         )
     rows.append(rrb.TextLogView(origin=entity("raw", "trials"), name="trials"))
-    return rrb.Vertical(*rows, row_shares=[3] * (len(rows) - 1) + [1], name=name)
+    return rrb.Vertical(*rows, row_shares=[3] * (len(rows) - 1) + [1], name="raw signals")
 
 
 # ---------------------------------------------------------------------- encodings and beliefs
@@ -285,8 +288,9 @@ def live_view(
         )
     )
     rows: list[rrb.Container | rrb.View] = []
-    if streams:
-        rows.append(raw_view(streams, window_s=window_s, timeline="time", name="raw"))
+    raw = [v for vs in raw_views(streams, window_s=window_s, timeline="time").values() for v in vs]
+    if raw:
+        rows.append(rrb.Grid(*raw, grid_columns=min(len(raw), 3), name="raw signals"))
     rows.append(rrb.Horizontal(*charts, name="decisions"))
     rows.append(
         rrb.Horizontal(
@@ -295,5 +299,5 @@ def live_view(
             column_shares=[1, 2],
         )
     )
-    shares = ([4] if streams else []) + [3, 1]
+    shares = ([3] if raw else []) + [3, 2]
     return rrb.Vertical(*rows, row_shares=shares, name="live")

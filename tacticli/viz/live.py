@@ -143,10 +143,12 @@ class LiveView(Observer):
             )
             self._bars["posterior"] = "posterior after the latest movement"
             self._bars["ranking"] = "ranking of the next movement"
+        # on the timeline, not static: static data would hide every later line of the log
+        self.rec.reset_time()
+        self.rec.set_time("time", timestamp=np.datetime64(time.time_ns(), "ns"))
         self.rec.log(
             entity("live", "log"),
             rr.TextLog(f"{info.kind} session {info.session} on {info.sensor} -> {info.path}"),
-            static=True,
         )
         self._layout()
 

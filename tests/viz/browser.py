@@ -14,7 +14,7 @@ import os
 import shutil
 import socket
 import time
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import urlparse
@@ -93,24 +93,29 @@ class BrowserResult:
 
 
 def open_in_browser(
-    rrd: Path,
+    rrd: Path | None,
     screenshot: Path,
     *,
     expect_paths: Collection[str] = (),
     timeout_s: float = 240.0,
     settle_s: float = 3.0,
     viewport: tuple[int, int] = (1280, 800),
+    during: Callable[[str], object] | None = None,
 ) -> BrowserResult:
     """Open ``rrd`` in the web viewer; wait until the viewer's own copy of the recording holds
     every entity of ``expect_paths`` (or any entity), then screenshot. SwiftShader is slow: a
-    frame can take seconds on a busy machine, hence the generous timeout."""
+    frame can take seconds on a busy machine, hence the generous timeout.
+
+    ``rrd`` None and ``during``: the viewer opens empty, then ``during(grpc_url)`` streams a
+    recording to it as it is made (``--connect grpc_url``): the viewer follows it live."""
     from playwright.sync_api import sync_playwright
 
     from tacticli.viz import serve_web
     from tacticli.viz.readback import read_rrd
 
     t0 = time.monotonic()
-    proc, url = serve_web(rrd, web_port=free_port(), grpc_port=free_port())
+    grpc_port = free_port()
+    proc, url = serve_web(rrd, web_port=free_port(), grpc_port=grpc_port)
     console: list[str] = []
     blocked: list[str] = []
     saved: Path | None = None
@@ -138,7 +143,10 @@ def open_in_browser(
                 page.on("pageerror", lambda e: console.append(f"pageerror: {e}"))
                 page.add_init_script(_HOOK)
                 page.goto(url)
-                deadline = t0 + timeout_s
+                if during is not None:
+                    page.wait_for_timeout(3000)  # the viewer is up before the data come
+                    during(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
+                deadline = time.monotonic() + timeout_s
                 copy = screenshot.with_suffix(".saved.rrd")
                 while time.monotonic() < deadline:
                     data = page.evaluate(_SAVE)

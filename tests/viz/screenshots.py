@@ -1,10 +1,12 @@
 """Regenerate the README screenshots, one per main view, from the real Scimeca 2020 data (and,
 for identification, the simulated Xu 2013 rig: three days of drift).
 
-    python -m tests.viz.screenshots docs/img [raw beliefs ranking replay identify]
+    python -m tests.viz.screenshots docs/img [raw beliefs ranking replay identify live]
 
 Each view is logged to its own .rrd (so it opens on that view), served with Rerun's web viewer on
-127.0.0.1 and captured in headless Chromium by :func:`tests.viz.browser.open_in_browser`.
+127.0.0.1 and captured in headless Chromium by :func:`tests.viz.browser.open_in_browser`. The
+live view (``live``) is a real session: ``explore identify --rrd`` over a pty against the
+emulated rig answering at the recording's own speed (:func:`live_session`).
 """
 
 from __future__ import annotations
@@ -49,8 +51,70 @@ def identify_result():
     )
 
 
+def live_session(viz: list[str], tmp: Path, presentations: int = 4) -> None:
+    """A live identification on the simulated Xu rig (10 objects), drawn as it went: memory from
+    day 1 (Student-t beliefs), the emulated rig answers from drifted day 2 in replay identify's
+    draw order, in real time; ``tacticli explore identify`` with ``viz`` (``--rrd PATH`` or
+    ``--connect URL``) draws it."""
+    import threading
+
+    from click.testing import CliRunner
+
+    from tacticli.beliefs import PairBeliefs, write_beliefs
+    from tacticli.cli.main import cli
+    from tacticli.encode.biotac import BioTacFeatures
+    from tacticli.rig import emulate as em
+    from tacticli.sim import simulate_biotac
+
+    trials = [em.as_sent(t) for t in simulate_biotac(trials=5, sessions=2, seed=0)]
+    table = BioTacFeatures().fit_transform(trials)
+    day1 = table.session == "day1"
+    b = PairBeliefs(density="student").fit(table.X[day1], table.object[day1], table.pair[day1])
+    beliefs = tmp / "memory.beliefs.npz"
+    write_beliefs(beliefs, b, task="object", durations_s=table.durations(), encoder=table.encoder)
+    pools = em.replay_draws([t for t in trials if t.session == "day2"], seed=0, per_object=1)
+    pty = em.PtyPort()
+    bridge = em.Bridge(pty, pools, speed=1.0)
+    thread = threading.Thread(target=bridge.run, daemon=True)
+    thread.start()
+    try:
+        r = CliRunner().invoke(
+            cli,
+            ["explore", "identify", pty.path, "--sensor", "biotac", "--beliefs", str(beliefs),
+             "-o", str(tmp / "day2-live.mcap"), "--session", "day2", "--budget", "8",
+             "--presentations", str(presentations), *viz],
+        )  # fmt: skip
+        if r.exit_code != 0:
+            raise SystemExit(f"explore identify failed: {r.output}")
+        print(r.stderr if hasattr(r, "stderr") else r.output)
+    finally:
+        thread.join(20)
+        pty.close()
+
+
+def shoot_live(out: Path) -> None:
+    """The web viewer open while the session streams to it (``--connect``), as on a rig."""
+    with tempfile.TemporaryDirectory() as tmp:
+        res = open_in_browser(
+            None,
+            out / "live.png",
+            settle_s=8.0,
+            viewport=(1600, 1000),
+            # the viewer (software-rendered) lags: wait until it holds the last presentation
+            expect_paths={"/identify/3/posterior", "/live/claim", "/raw/biotac/F0/pdc"},
+            during=lambda url: live_session(["--connect", url], Path(tmp)),
+        )
+        (out / "live.saved.rrd").unlink(missing_ok=True)
+        print(f"{out / 'live'}.png: {res.seconds:.0f} s, viewer held the recording:"
+              f" {res.saved_rrd is not None}")  # fmt: skip
+
+
 def main(out: Path, only: set[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
+    if only is None or "live" in only:
+        shoot_live(out)
+        if only == {"live"}:
+            return
     trials = list(read_scimeca(datasets_dir() / "scimeca2020" / "experiment_1"))
     table = PairPCA().fit_transform(trials)
     beliefs = PairBeliefs().fit(table.X, table.y_for(TASK), table.pair)

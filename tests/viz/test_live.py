@@ -116,14 +116,19 @@ def test_explore_identify_rrd_is_the_session_as_it_went(xu, tmp_path):
     last_claim = [d for d in decisions if d["claim"]][-1]
     assert any(f"claims {last_claim['claim']}" in x for x in claims)
     log = [x[0] for x in _time_order(c["/live/log"], "TextLog:text")]
-    assert len(log) == len(decisions) + 1 and log[-1].startswith("session ended: ")
+    # every line on the timeline (a static line would hide the others in the viewer)
+    assert "TextLog:text" not in c["/live/log"].static
+    assert log[0].startswith("identify session day2 on biotac -> ")
+    assert len(log) == len(decisions) + 2 and log[-1].startswith("session ended: ")
     assert "stopped=refused" in log[-1]
     refused = [i for i, d in enumerate(decisions) if d["outcome"] == "refused"]
-    assert refused and all("refused" in log[i] for i in refused)
+    assert refused and all("refused" in log[i + 1] for i in refused)
     # the raw signals exactly as the session file holds them, on the session's own clock
     for contents in (c, got):
         ent = contents["/raw/biotac/F0/pdc"]
-        np.testing.assert_array_equal(ent.array("Scalars:scalars", "time")[:, 0], pdc)
+        np.testing.assert_array_equal(
+            ent.array("Scalars:scalars", "trial", "sample_time")[:, 0], pdc
+        )
         assert contents.timelines("/raw/biotac/F0/pdc") == {"time", "trial", "sample_time"}
     t_raw = np.asarray(c["/raw/biotac/F0/pdc"].sorted("time").column("time").to_numpy(), "i8")
     t_dec = np.asarray(bars.sorted("time").column("time").to_numpy(), "i8")
@@ -182,7 +187,7 @@ def test_acquire_serial_rrd_and_connect_show_the_frames_as_recorded(tmp_path):
     c = read_rrd(rrd)
     for contents in (c, got):
         ent = contents["/raw/cyskin/0/taxels"]
-        np.testing.assert_array_equal(ent.array("Scalars:scalars", "time"), taxels)
+        np.testing.assert_array_equal(ent.array("Scalars:scalars", "trial", "sample_time"), taxels)
         assert sorted(set(ent.rows.column("trial").to_pylist())) == [0, 1]
     # one heatmap per trial: its peak frame (the contact), on the trial's time
     heat = c["/raw/cyskin/0/heatmap"].sorted("time")
@@ -197,3 +202,45 @@ def test_acquire_serial_rrd_and_connect_show_the_frames_as_recorded(tmp_path):
     assert active_timeline(rrd) == "time"
     log = [x[0] for x in c["/live/log"].values("TextLog:text", "time")]
     assert log[-1].startswith("session ended:") and "stopped=done" in log[-1]
+
+
+def test_ctrl_c_mid_trial_still_writes_the_rrd_with_what_came(tmp_path):
+    from tacticli.rig import serial as acq
+    from tacticli.viz import Sink
+    from tacticli.viz.live import LiveView
+
+    class Interrupted(LiveView):
+        """Ctrl-C arrives during the 100th frame (as SIGINT does: in the loop's thread)."""
+
+        n = 0
+
+        def on_frame(self, *args) -> None:
+            self.n += 1
+            if self.n == 100:
+                raise KeyboardInterrupt
+            super().on_frame(*args)
+
+    frames = list(em.session_frames(cyskin_touches()))
+    rrd = tmp_path / "s.rrd"
+    with em.PtyPort() as pty:
+        port = acq.open_port(pty.path)
+        emu = em.Emulator(frames, pty.write, speed=np.inf)
+        th = threading.Thread(target=emu.run, daemon=True)
+        th.start()
+        with Sink(rrd, command="acquire serial") as sink:
+            spec = acq.TrialSpec("sponge", Movement("press"))
+            res = acq.acquire_serial(port, tmp_path / "s.mcap", [spec] * 2, sensor="cyskin",
+                                     session="s", trigger=acq.Trigger("event"),
+                                     observer=Interrupted(sink))  # fmt: skip
+        port.close()
+        th.join(10)
+    assert res.stopped == "interrupted"
+    kept = read_trials(tmp_path / "s.mcap", partial=True)
+    assert [t.complete for t in kept] == [True, False]  # cut 10 frames into the second trial
+    taxels = np.concatenate([t.streams["cyskin/0"]["taxels"] for t in kept])
+    c = read_rrd(rrd)
+    got = c["/raw/cyskin/0/taxels"].array("Scalars:scalars", "trial", "sample_time")
+    # every frame the view was told of (the 100th was written, then Ctrl-C came)
+    assert len(taxels) == 100
+    np.testing.assert_array_equal(got, taxels[:99])
+    assert "stopped=interrupted" in c["/live/log"].values("TextLog:text", "time")[-1][0]
