@@ -62,7 +62,7 @@ text += (
     'also_copy = ["recipes/", "datasets/", "docs/", "examples/", "README.md"]\n'
     f"only_mutate = {json.dumps([pattern])}\n"
     f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
-    'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
+    'pytest_add_cli_args = ["-p", "no:cacheprovider", "-p", "tests.mutation_ids", "-q"]\n'
 )
 open(path, "w").write(text)
 PY

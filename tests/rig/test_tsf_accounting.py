@@ -33,7 +33,9 @@ def test_every_byte_is_in_a_frame_or_counted_as_skipped(junk, cut):
 
 
 @pytest.mark.parametrize(
-    "taxels", [np.zeros((2, 2)), list(range(256)), [-1, 0], [0, 65536]], ids=str
+    "taxels",
+    [np.zeros((2, 2)), list(range(256)), [-1, 0], [0, 65536]],
+    ids=["2d", "256", "negative", "65536"],
 )
 def test_cyskin_values_outside_the_format_are_refused(taxels):
     with pytest.raises(ValueError, match=r"255 taxel values in 0\.\.65535"):

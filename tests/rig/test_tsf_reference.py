@@ -19,6 +19,15 @@ from tests.rig.test_tsf import crc_ccitt_false, frame_by_hand, spi_bytes
 EVENTS = (1, 2, 3, 4)
 
 
+def _id(v) -> str:
+    """Plain test ids (mutmut passes node ids back to pytest: no escapes in them)."""
+    if isinstance(v, int):
+        return f"0x{v:02x}"
+    if isinstance(v, bytes):
+        return f"{len(v)}bytes{sum(v)}"
+    return "".join(c for c in str(v) if c.isalnum())[:24]
+
+
 def reference_payload(typ: int, p: bytes):
     """PROTOCOL.md's payload layouts, decoded with struct; None if the payload does not fit."""
     n = len(p)
@@ -399,6 +408,7 @@ def test_line_parser_header_sets_columns_and_csv_helpers_write_what_it_reads():
         (0x31, b"\x01\x00\x01\xff", r"^reply text is not UTF-8$"),
         (0x7E, b"", r"^unknown frame type 0x7e$"),
     ],
+    ids=_id,
 )
 def test_a_payload_that_does_not_fit_says_what_is_wrong(typ, payload, message):
     assert reference_payload(typ, payload) is None
@@ -417,6 +427,7 @@ def test_a_payload_that_does_not_fit_says_what_is_wrong(typ, payload, message):
         ),
         (frame_by_hand(0x20, 0, 0, 0, b"\x01")[:-1] + b"\x00", r"^CRC mismatch$"),
     ],
+    ids=_id,
 )
 def test_decode_says_what_is_wrong_with_a_frame(frame, message):
     with pytest.raises(ProtocolError, match=message):
@@ -475,7 +486,9 @@ def test_raw_spi_many_equals_the_per_frame_codec(rows):
 
 
 @pytest.mark.parametrize(
-    "words", [np.zeros(44), np.zeros((1, 43)), [[4096] + [0] * 43], [[-1] + [0] * 43]]
+    "words",
+    [np.zeros(44), np.zeros((1, 43)), [[4096] + [0] * 43], [[-1] + [0] * 43]],
+    ids=["1d", "43words", "4096", "negative"],
 )
 def test_raw_spi_encoders_refuse_what_the_wire_cannot_carry(words):
     with pytest.raises(ValueError):
