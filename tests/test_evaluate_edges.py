@@ -12,7 +12,13 @@ import numpy as np
 
 from tacticli.beliefs import PairBeliefs
 from tacticli.encode import PairPCA
-from tacticli.evaluate import PairScore, assign_kfold, kfold_accuracy, n_combinations
+from tacticli.evaluate import (
+    PairScore,
+    assign_kfold,
+    best_pair_accuracy,
+    kfold_accuracy,
+    n_combinations,
+)
 from tests.encode.conftest import cyskin_trials
 from tests.test_evaluate import synthetic_table
 
@@ -66,3 +72,29 @@ def test_pair_scores_serialise_every_field_under_its_name():
     assert s.as_dict() == {**want, "per_combination": [0.5, 1.0], "calibration": {"n_claims": 3}}
     bare = dataclasses.replace(s, calibration=None).as_dict()
     assert "calibration" not in bare and bare["std"] == 0.1 and bare["n_train"] == 48.0
+
+
+def test_an_evaluation_serialises_its_fields_and_what_follows_from_them():
+    tab = synthetic_table(np.random.default_rng(2), per_object=4)
+    for ev in (
+        best_pair_accuracy(tab, "stiffness", max_combinations=4, rng=np.random.default_rng(0)),
+        kfold_accuracy(tab, "stiffness", folds=3),
+    ):
+        d = ev.as_dict()
+        for f in dataclasses.fields(ev):
+            if f.name in ("scores", "combinations", "objects", "classes", "notes"):
+                continue
+            if f.name in ("folds", "threshold") and not ev.folds:
+                assert f.name not in d
+                continue
+            assert d[f.name] == getattr(ev, f.name), f.name
+        assert d["classes"] == list(ev.classes) and d["notes"] == list(ev.notes)
+        assert d["objects"] == {k: list(v) for k, v in ev.objects.items()}
+        assert d["combinations"] == [list(c) for c in ev.combinations]
+        assert d["n_combinations"] == len(ev.combinations)
+        accs = {s.pair: s.accuracy for s in ev.scores}
+        assert d["best_pair"] == max(accs, key=accs.get) and d["best_accuracy"] == max(
+            accs.values()
+        )
+        assert d["mean_accuracy"] == np.mean(list(accs.values())) and d["chance"] == 0.5
+        assert d["pairs"] == [s.as_dict() for s in ev.scores]
