@@ -541,3 +541,14 @@ def test_clock_blocks_window_and_offset():
     e.observe(5, 0)
     e.observe(5, 0)  # equal differences keep the minimum
     assert e.estimate_ns == 5
+
+
+def test_encoder_defaults_and_the_largest_counts():
+    assert tsf.encode_event(3) == b"\x03"
+    assert tsf.encode_command(1, 2) == b"\x01\x00\x02"
+    assert tsf.encode_reply(1, 0) == b"\x01\x00\x00"
+    assert tsf.decode(tsf.encode_frame(tsf.EVENT, 0, 0, 0, b"\x01")).host_ns == 0
+    full = tsf.encode_displacement(np.zeros(255))  # the u8 count holds 255
+    assert full[0] == 255 and len(full) == 1 + 4 * 255
+    with pytest.raises(ValueError, match=r"^expected at most 255 displacement values$"):
+        tsf.encode_displacement(np.zeros(256))
