@@ -48,7 +48,11 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.command("serial")
 @click.argument("port")
 @click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
-@click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), help="Sensor of the session.")
+@click.option(
+    "--sensor",
+    type=click.Choice(["biotac", "biotac-sp", "cyskin"]),
+    help="Sensor of the session (biotac-sp: a BioTac SP, 24 electrodes, frames of type 0x04).",
+)
 @click.option(
     "-o",
     "--output",
@@ -174,7 +178,9 @@ def serial(
         spec = acq.TrialSpec(obj, Movement(movement), Morphology(morphology), _labels(labels))
         specs = [spec] * trials
     if sensor is None:
-        raise InputError("give --sensor biotac|cyskin (or `sensor:` in the plan)", field="--sensor")
+        raise InputError(
+            "give --sensor biotac|biotac-sp|cyskin (or `sensor:` in the plan)", field="--sensor"
+        )
     session = session or datetime.date.today().isoformat()
     use_prompt = bool(plan) if prompt is None else prompt
     err = click.get_text_stream("stderr")
@@ -248,6 +254,13 @@ def serial(
 )
 @click.option(
     "--trials", type=click.IntRange(min=1), default=5, show_default=True, help="Simulated trials."
+)
+@click.option(
+    "--model",
+    type=click.Choice(["biotac", "sp"]),
+    default="biotac",
+    show_default=True,
+    help="Simulated BioTac model; sp: a BioTac SP (24 electrodes, sent as type-0x04 frames).",
 )
 @click.option("--object", "obj", help="Simulated object (or filter of --from).")
 @click.option("--movement", help="Simulated movement (or filter of --from).")
@@ -378,6 +391,7 @@ def emulate(
     baud: int,
     speed: str,
     trials: int,
+    model: str,
     obj: str | None,
     movement: str | None,
     morphology: str | None,
@@ -409,6 +423,7 @@ def emulate(
 
     \b
     tacticli emulate biotac --port pty --object copper --movement static
+    tacticli emulate biotac --model sp --port pty --trials 2
     tacticli emulate --from day1.mcap --port pty --speed 20 --junk-rate 0.01 --flip-rate 0.01
     tacticli emulate --from day3.mcap --commands --port pty --object copper
     tacticli emulate --from xu.mcap --commands --session day3 --per-object 10 --seed 0
@@ -418,7 +433,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json, taxel_offset, serve)  # fmt: skip
+                as_json, taxel_offset, serve, model)  # fmt: skip
         return
 
     try:
@@ -435,7 +450,7 @@ def emulate(
         }
         trial_iter = em.trials_from_file(source, **filters)
     elif sensor:
-        trial_iter = em.simulated_trials(sensor, trials, obj, movement, morphology, seed)
+        trial_iter = em.simulated_trials(sensor, trials, obj, movement, morphology, seed, model)
     else:
         raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
     if fmt == "csv":
@@ -478,7 +493,7 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False,
+    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False, model: str = "biotac",
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -494,7 +509,7 @@ def _bridge(
     if source:
         pool = list(em.trials_from_file(source, **({"sessions": [session_]} if session_ else {})))
     elif sensor:
-        pool = list(em.simulated_trials(sensor, n, obj, None, None, seed))
+        pool = list(em.simulated_trials(sensor, n, obj, None, None, seed, model))
     else:
         raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
     if per_object is not None:

@@ -54,20 +54,14 @@ def _stream_rows(name: str, stream: Any, raw_spi: bool) -> tuple[int, int, list[
     n = len(stream)
     if kind == "biotac":
         f = stream.fields
-        words = np.column_stack(
-            [
-                np.asarray(f["electrodes"]).reshape(n, -1),
-                np.asarray(f["pdc"]).reshape(n, 1),
-                np.asarray(f["tac"]).reshape(n, 1),
-                np.asarray(f["tdc"]).reshape(n, 1),
-                np.asarray(f["pac"]).reshape(n, -1),
-            ]
-        )
+        cols = {c: np.asarray(f[c]).reshape(n, -1) for c in _BIOTAC_ORDER if c in f}
+        if not cols:
+            raise InputError("a BioTac stream without channels", field=name)
+        widths = {c: a.shape[1] for c, a in cols.items()}
+        if widths != _CLASSIC:
+            return _sp_rows(name, cols, raw_spi)
+        words = np.column_stack(list(cols.values()))
         words = _as_uint(words, 0xFFF if raw_spi else 0xFFFF, name)
-        if words.shape[1] != tsf.BIOTAC_WORDS:
-            raise InputError(
-                f"expected 44 BioTac words per frame, got {words.shape[1]}", field=name
-            )
         if raw_spi:
             blob = tsf.encode_raw_spi_many(words)
             payloads = [bytes(row) for row in blob]
@@ -91,6 +85,35 @@ def _stream_rows(name: str, stream: Any, raw_spi: bool) -> tuple[int, int, list[
         payloads = [head + row.tobytes() for row in vals]
         return tsf.DISPLACEMENT, _index_of(name), payloads, [tuple(r) for r in vals.tolist()]
     raise InputError("cannot emulate this stream kind", field=name)
+
+
+_BIOTAC_ORDER = ("electrodes", "pdc", "tac", "tdc", "pac")
+_CLASSIC = {"electrodes": 19, "pdc": 1, "tac": 1, "tdc": 1, "pac": 22}
+
+
+def _sp_rows(
+    name: str, cols: dict[str, np.ndarray], raw_spi: bool
+) -> tuple[int, int, list[bytes], list[Any]]:
+    """A BioTac SP stream (24 electrodes) or one with only some channels as type-0x04 frames."""
+    if raw_spi:
+        have = ", ".join(f"{c}[{a.shape[1]}]" for c, a in cols.items())
+        raise InputError(
+            "raw SPI frames (0x02) carry a BioTac's 19 electrodes and every channel, this "
+            f"stream has {have}: send it without --raw-spi (as BioTac SP frames, 0x04)",
+            field=name,
+        )
+    cols = {c: _as_uint(a, 0xFFFF, name) for c, a in cols.items()}
+    fields = {c: a[:, 0] if c in tsf.SP_SCALARS else a for c, a in cols.items()}
+    try:
+        payloads = tsf.encode_biotac_sp_many(fields)
+    except ValueError as exc:
+        raise InputError(f"cannot go on the wire as BioTac SP frames: {exc}", field=name) from exc
+    lists = {c: a.tolist() for c, a in fields.items()}
+    values = [
+        {c: tuple(v[i]) if c in ("electrodes", "pac") else v[i] for c, v in lists.items()}
+        for i in range(len(payloads))
+    ]
+    return tsf.BIOTAC_SP, _index_of(name), payloads, values
 
 
 def _as_uint(a: np.ndarray, top: int, name: str) -> np.ndarray:
@@ -246,6 +269,12 @@ def csv_lines(
         if len(kinds) != 1:
             raise InputError("line mode carries one sensor kind per session", field=trial.trial_id)
         typ = kinds.pop()
+        if typ == tsf.BIOTAC_SP:
+            raise InputError(
+                "line mode (PROTOCOL.md) has columns for a BioTac's 44 channels only; send a "
+                "BioTac SP or partial-channel session with --format tsf",
+                field=trial.trial_id,
+            )
         multi = len(names) > 1 or any(r[1] != 0 for r in rows)
         h = tsf.csv_header(typ, len(rows[0][3][0]), with_sensor=multi)
         if h != header:
@@ -629,8 +658,10 @@ def simulated_trials(
     movement: str | None = None,
     morphology: str | None = None,
     seed: int = 0,
+    model: str = "biotac",
 ) -> Iterator[Trial]:
-    """The first ``n`` trials of a simulated rig (``tacticli.sim.biotac``, ``.cyskin``) filtered."""
+    """The first ``n`` trials of a simulated rig (``tacticli.sim.biotac``, ``.cyskin``) filtered;
+    ``model="sp"``: the BioTac SP (24 electrodes, what ``acquire sim biotac --model sp`` makes)."""
     import importlib
     import inspect
     import itertools
@@ -663,6 +694,10 @@ def simulated_trials(
         "sessions": 1,
         "seed": seed,
     }
+    if model != "biotac":
+        if "model" not in params:
+            raise InputError(f"the simulated {sensor} rig has no model {model!r}", field="--model")
+        kwargs["model"] = model
     if morphology is not None and "morphologies" in params:
         kwargs["morphologies"] = [morphology]
     default_moves = params["movements"].default if "movements" in params else None

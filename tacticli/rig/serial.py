@@ -5,14 +5,17 @@ frames as they come, so nothing backs up while the operator is at a prompt. The 
 trials — by a fixed duration, by the contact trigger, or by the bridge's event frames — and writes
 every frame of a trial as it arrives through ``SessionWriter.begin_trial / write_frame /
 end_trial``, flushing about once a second, so Ctrl-C, a closed port or a killed process loses at
-most the open chunk. Frames outside trials are parsed and counted, not stored.
+most the open chunk. Frames outside trials are parsed and counted, not stored. BioTac SP frames
+(type 0x04, docs/tsf-biotac-sp.md) are stored with the channels they carry; the others are absent.
 
 Contact trigger (as the papers start a touch on contact): after arming, the first
 ``baseline_frames`` frames of the trigger stream give a baseline mean and noise sigma of its
-signal (BioTac PDC, CySkin taxel sum); contact is the first frame above mean + k * max(sigma,
-min_sigma). The trial keeps ``pre_s`` seconds before onset and lasts ``duration_s`` after it;
-before the next baseline the signal must fall halfway back from the trial's peak to its baseline
-(or below the threshold, whichever is higher), so a slowly drifting rest level is no obstacle.
+signal (BioTac PDC; without PDC, as a BioTac SP of electrodes only, the electrodes' summed
+distance from their first frame; CySkin taxel sum); contact is the first frame above
+mean + k * max(sigma, min_sigma). The trial keeps ``pre_s`` seconds before onset and lasts
+``duration_s`` after it; before the next baseline the signal must fall halfway back from the
+trial's peak to its baseline (or below the threshold, whichever is higher), so a slowly drifting
+rest level is no obstacle.
 """
 
 from __future__ import annotations
@@ -35,8 +38,10 @@ from tacticli.rig import tsf
 from tacticli.yamlfile import load_yaml
 
 TRIGGERS = ("duration", "contact", "event")
-_DATA_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.CYSKIN, tsf.DISPLACEMENT)
-_BIOTAC_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI)
+_DATA_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.BIOTAC_SP, tsf.CYSKIN, tsf.DISPLACEMENT)
+_BIOTAC_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.BIOTAC_SP)
+SENSORS = ("biotac", "biotac-sp", "cyskin")
+RATES_HZ = {"biotac": 100.0, "biotac-sp": 100.0, "cyskin": 50.0}
 
 
 # -- labels and plans -----------------------------------------------------------------------
@@ -124,8 +129,8 @@ def load_plan(path: str | Path) -> Plan:
         specs += [spec] * repeats
     session = doc.get("session")
     sensor = doc.get("sensor")
-    if sensor is not None and sensor not in ("biotac", "cyskin"):
-        raise InputError("expected biotac or cyskin", path=p, field="sensor")
+    if sensor is not None and sensor not in SENSORS:
+        raise InputError(f"expected one of {', '.join(SENSORS)}", path=p, field="sensor")
     return Plan(tuple(specs), None if session is None else str(session), sensor)
 
 
@@ -200,6 +205,7 @@ class AcquireResult:
     discarded: list[str] = field(default_factory=list)
     frames_written: int = 0
     frames_idle: int = 0
+    mismatched: int = 0
     events: int = 0
     stopped: str = "done"
     parser: dict[str, int] = field(default_factory=dict)
@@ -213,6 +219,7 @@ class AcquireResult:
             "discarded": list(self.discarded),
             "frames_written": self.frames_written,
             "frames_idle": self.frames_idle,
+            "mismatched": self.mismatched,
             "events": self.events,
             "stopped": self.stopped,
             "elapsed_s": round(self.elapsed_s, 3),
@@ -328,7 +335,11 @@ class Acquisition:
         self.clock = reader.parser.clock
         self.result = AcquireResult(path=str(getattr(writer, "path", "")))
         self._backlog: deque[tsf.Frame] = deque()
-        self._trig_types = _BIOTAC_TYPES if sensor == "biotac" else (tsf.CYSKIN,)
+        self._trig_types = (tsf.CYSKIN,) if sensor == "cyskin" else _BIOTAC_TYPES
+        self._rest: dict[int, np.ndarray] = {}
+        # per stream, the channels (and widths) of the open trial: a frame with others is
+        # counted in ``mismatched`` and skipped, since a stream's rows must share one shape
+        self._layouts: dict[str, tuple[tuple[str, int], ...]] = {}
         self._release: float | None = None
         self._n_written = 0
         self._names: dict[tuple[int, int], str] = {}
@@ -393,7 +404,17 @@ class Acquisition:
             self.trigger = _replace_sensor(self.trigger, f.sensor)
         if f.sensor != self.trigger.sensor:
             return None
-        return float(f.value[19]) if f.type in _BIOTAC_TYPES else float(sum(f.value))
+        if f.type == tsf.CYSKIN:
+            return float(sum(f.value))
+        if f.type != tsf.BIOTAC_SP:
+            return float(f.value[19])
+        if "pdc" in f.value:
+            return float(f.value["pdc"])
+        # no PDC (an electrodes-only SP): the electrodes' summed distance from their first
+        # frame, which contact raises whichever way each electrode moves
+        e = np.asarray(f.value.get("electrodes", ()), float)
+        rest = self._rest.setdefault(f.sensor, e)
+        return float(np.abs(e - rest).sum()) if rest.shape == e.shape else None
 
     # -- one trial --------------------------------------------------------------------------
     def _record(self, spec: TrialSpec, trial_id: str) -> None:
@@ -441,6 +462,7 @@ class Acquisition:
             source=self.source,
         )
         self.writer.begin_trial(trial)
+        self._layouts = {}
         self._current = trial_id
         last_ns = start_ns
         peak = -np.inf
@@ -523,16 +545,20 @@ class Acquisition:
 
     def _write(self, f: tsf.Frame) -> None:
         typ = f.type
-        if typ in _BIOTAC_TYPES:
-            fields = tsf.biotac_fields(f.value)
-        elif typ == tsf.CYSKIN:
-            fields = {"taxels": f.value}
-        else:
-            fields = {self.disp_key: f.value}
         key = (typ, f.sensor)
         name = self._names.get(key)
         if name is None:
             name = self._names[key] = stream_name(typ, f.sensor)
+        if typ in _BIOTAC_TYPES:
+            fields = f.value if typ == tsf.BIOTAC_SP else tsf.biotac_fields(f.value)
+            layout = tuple((c, np.size(v)) for c, v in fields.items())
+            if self._layouts.setdefault(name, layout) != layout:
+                self.result.mismatched += 1
+                return
+        elif typ == tsf.CYSKIN:
+            fields = {"taxels": f.value}
+        else:
+            fields = {self.disp_key: f.value}
         self.writer.write_frame(name, f.host_ns, fields, self.clock.to_host(f.device_us))
         self._n_written += 1
         if self.collect is not None:
@@ -628,8 +654,8 @@ def acquire_serial(
     """Open the port (a URL/path or an open pyserial object), record ``specs`` into ``output``."""
     from tacticli.store import SessionWriter
 
-    if sensor not in ("biotac", "cyskin"):
-        raise InputError("expected biotac or cyskin", field="sensor")
+    if sensor not in SENSORS:
+        raise InputError(f"expected one of {', '.join(SENSORS)}", field="sensor")
     if not specs:
         raise InputError("no trials to record", field="trials")
     trigger = trigger or Trigger()
@@ -642,7 +668,7 @@ def acquire_serial(
         "baud": str(baud),
         "format": fmt,
         "trigger": trigger.mode,
-        "rates_hz": {"biotac": 100.0, "cyskin": 50.0}[sensor],
+        "rates_hz": RATES_HZ[sensor],
     }
     writer = SessionWriter(output, metadata=meta)
     acq = Acquisition(

@@ -12,6 +12,11 @@ is either part of an intact frame or counted in ``stats.skipped_bytes``; frames 
 not fit their type are counted as ``malformed``; sequence gaps per (type, sensor) are counted as
 ``lost``. ``LineParser`` does the same for line mode (``--format csv``).
 
+Type 0x04 (BioTac SP frame) is tacticli's addition to PROTOCOL.md's types, documented in
+``docs/tsf-biotac-sp.md``: u8 electrode count E, u8 PAC count P, u8 mask (bit 0 PDC, 1 TAC,
+2 TDC), then the words of the channels present (E electrodes, the masked scalars, P PAC). It
+carries 24 electrodes and any subset of channels; an absent channel sends nothing.
+
 Device time: the u32 microsecond counter is unwrapped into ``Frame.device_us`` (one clock per
 bridge, shared by every type and sensor; a step back of less than 2**31 us is a small reordering,
 not a wrap). ``ClockMap`` maps it to host time with an offset = min(host_ns - device_ns) over a
@@ -29,7 +34,7 @@ from __future__ import annotations
 import binascii
 import struct
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from time import time_ns
 from typing import Any
@@ -47,6 +52,7 @@ FRAME_OVERHEAD = HEADER_SIZE + 2
 BIOTAC = 0x01
 BIOTAC_RAW_SPI = 0x02
 CYSKIN = 0x03
+BIOTAC_SP = 0x04
 DISPLACEMENT = 0x10
 EVENT = 0x20
 COMMAND = 0x30
@@ -55,6 +61,7 @@ TYPE_NAMES = {
     BIOTAC: "biotac",
     BIOTAC_RAW_SPI: "biotac-spi",
     CYSKIN: "cyskin",
+    BIOTAC_SP: "biotac-sp",
     DISPLACEMENT: "displacement",
     EVENT: "event",
     COMMAND: "command",
@@ -84,6 +91,12 @@ BIOTAC_CHANNELS: tuple[str, ...] = (
     "tdc",
     *(f"pac{i}" for i in range(1, 23)),
 )
+
+# BioTac SP frame (0x04, docs/tsf-biotac-sp.md): u8 electrode count E, u8 PAC count P, u8 mask
+# (bit 0 PDC, bit 1 TAC, bit 2 TDC; bits 3..7 reserved, zero), then E electrode words, the
+# masked ones of PDC, TAC, TDC, and P PAC words. A channel is absent iff its count or bit is 0.
+SP_SCALARS: tuple[str, ...] = ("pdc", "tac", "tdc")
+SP_MAX_WORDS = (MAX_PAYLOAD - 3) // 2
 
 _HEAD = struct.Struct("<BBBHIH")  # ver, type, sensor, seq, device_time_us, L (after the sync)
 _BIOTAC = struct.Struct("<44H")
@@ -143,8 +156,9 @@ class Frame:
 
     ``device_us`` is the unwrapped device time (may exceed 2**32); ``host_ns`` the host receive
     time of the chunk it came in; ``value`` the decoded payload: a tuple of 44 ints in canonical
-    BioTac order for types 0x01 and 0x02, a tuple of taxel ints for 0x03, a tuple of floats for
-    0x10, ``(code, text)`` for 0x20,
+    BioTac order for types 0x01 and 0x02, a dict of the channels present for 0x04
+    (``electrodes`` and ``pac`` tuples, ``pdc``/``tac``/``tdc`` ints), a tuple of taxel ints for
+    0x03, a tuple of floats for 0x10, ``(code, text)`` for 0x20,
     ``(request id, code or status, text)`` for 0x30 and 0x31. ``seq`` is None in line mode.
     """
 
@@ -180,6 +194,72 @@ def encode_biotac(values: Sequence[int]) -> bytes:
     if v.shape != (BIOTAC_WORDS,) or v.min() < 0 or v.max() > 0xFFFF:
         raise ValueError(f"expected {BIOTAC_WORDS} words in 0..65535, got shape {v.shape}")
     return v.astype("<u2").tobytes()
+
+
+def encode_biotac_sp(fields: Mapping[str, Any]) -> bytes:
+    """The channels present (``electrodes``, ``pdc``, ``tac``, ``tdc``, ``pac``; any subset but
+    none, words in 0..65535) as a type-0x04 payload; see :func:`decode_biotac_sp`."""
+    unknown = set(fields) - {"electrodes", *SP_SCALARS, "pac"}
+    if unknown:
+        raise ValueError(f"unknown BioTac channel(s) {', '.join(sorted(unknown))}")
+    e = np.asarray(fields.get("electrodes", ()), np.int64).ravel()
+    p = np.asarray(fields.get("pac", ()), np.int64).ravel()
+    scal = [c for c in SP_SCALARS if c in fields]
+    if len(e) > 255 or len(p) > 255 or any(np.ndim(fields[c]) for c in scal):
+        raise ValueError("expected at most 255 electrodes and PAC samples, one word per scalar")
+    words = np.concatenate([e, np.asarray([fields[c] for c in scal], np.int64), p])
+    if not len(words) or len(words) > SP_MAX_WORDS:
+        raise ValueError(f"expected 1..{SP_MAX_WORDS} words, got {len(words)}")
+    if words.min() < 0 or words.max() > 0xFFFF:
+        raise ValueError("BioTac SP words must lie in 0..65535")
+    mask = sum(1 << i for i, c in enumerate(SP_SCALARS) if c in fields)
+    return bytes([len(e), len(p), mask]) + words.astype("<u2").tobytes()
+
+
+def encode_biotac_sp_many(fields: Mapping[str, np.ndarray]) -> list[bytes]:
+    """(F, E) electrodes, (F,) scalars, (F, P) PAC of F frames (one channel set) -> payloads."""
+    cols = []
+    n = None
+    for name in ("electrodes", *SP_SCALARS, "pac"):
+        if name in fields:
+            a = np.asarray(fields[name], np.int64)
+            n = len(a) if n is None else n
+            cols.append(a.reshape(n, -1))
+    if n is None:
+        raise ValueError("a BioTac SP frame needs at least one channel")
+    if n == 0:
+        return []
+    head = encode_biotac_sp({k: np.asarray(v)[0] for k, v in fields.items()})[:3]
+    words = np.concatenate(cols, axis=1)
+    if words.shape[1] > SP_MAX_WORDS or words.min() < 0 or words.max() > 0xFFFF:
+        raise ValueError(f"expected at most {SP_MAX_WORDS} words in 0..65535 per frame")
+    return [head + row.tobytes() for row in words.astype("<u2")]
+
+
+def decode_biotac_sp(payload: bytes) -> dict[str, Any]:
+    """Type-0x04 payload -> the channels present: ``electrodes``/``pac`` tuples, scalars ints."""
+    n = len(payload)
+    if n < 3:
+        raise MalformedPayload(f"BioTac SP payload of {n} bytes has no channel header")
+    e, p, mask = payload[0], payload[1], payload[2]
+    if mask & ~0b111:
+        raise MalformedPayload(f"BioTac SP channel mask 0x{mask:02x} sets reserved bits")
+    scal = [c for i, c in enumerate(SP_SCALARS) if mask >> i & 1]
+    words = e + len(scal) + p
+    if not words or n != 3 + 2 * words:
+        raise MalformedPayload(
+            f"BioTac SP payload of {n} bytes does not match its counts (E={e}, P={p}, "
+            f"mask 0x{mask:02x}: {3 + 2 * words} bytes)"
+        )
+    w = struct.unpack_from(f"<{words}H", payload, 3)
+    out: dict[str, Any] = {}
+    if e:
+        out["electrodes"] = w[:e]
+    for k, c in enumerate(scal):
+        out[c] = w[e + k]
+    if p:
+        out["pac"] = w[e + len(scal) :]
+    return out
 
 
 def encode_raw_spi(values: Sequence[int]) -> bytes:
@@ -255,6 +335,8 @@ def decode_payload(type: int, payload: bytes) -> Any:
         return _BIOTAC.unpack(payload)
     if type == BIOTAC_RAW_SPI:
         return decode_raw_spi(payload)
+    if type == BIOTAC_SP:
+        return decode_biotac_sp(payload)
     if type == CYSKIN:
         if n < 1 or n != 1 + 2 * payload[0]:
             raise MalformedPayload(f"CySkin payload of {n} bytes does not match its taxel count")
