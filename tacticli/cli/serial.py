@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
+from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.records import Morphology, Movement
 
@@ -132,6 +133,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.option(
     "--disp-unit", default="mm", show_default=True, help="Unit of displacement frames (mm, rad)."
 )
+@viz_options
 @json_option
 def serial(
     port: str,
@@ -157,13 +159,15 @@ def serial(
     idle_timeout: float | None,
     disp_unit: str,
     as_json: bool,
+    viz: VizTarget,
 ) -> None:
     """Record labelled trials from a rig streaming TSF frames (or CSV lines) over a serial port.
 
     \b
     tacticli acquire serial /dev/ttyUSB0 --baud 921600 --sensor biotac -o day1.mcap \\
         --session day1 --object copper --movement static --trials 5 --trigger contact
-    tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap
+    tacticli acquire serial /dev/ttyACM0 --sensor cyskin --plan plan.yaml -o day1.mcap \\
+        --spawn                              # watch the signals arrive in Rerun
     """
     from tacticli.rig import serial as acq
 
@@ -185,7 +189,7 @@ def serial(
     use_prompt = bool(plan) if prompt is None else prompt
     err = click.get_text_stream("stderr")
     show = err.isatty() if status is None else status
-    with _sigterm_as_interrupt():
+    with _sigterm_as_interrupt(), viz.live("acquire serial") as observer:
         result = acq.acquire_serial(
             port,
             output,
@@ -210,6 +214,7 @@ def serial(
             status=(lambda s: click.echo("\r" + s, err=True, nl=False)) if show else None,
             idle_timeout=idle_timeout,
             disp_unit=disp_unit,
+            observer=observer,
         )
     if show:
         click.echo(err=True)
@@ -358,6 +363,12 @@ def serial(
     "draws of `replay identify --seed SEED` (run --run, phase --phase).",
 )
 @click.option(
+    "--coopt",
+    is_flag=True,
+    help="With --commands: draw what `replay coopt --seed SEED` run --run draws (each object's "
+    "trials of a pair in the replay's order, none reused; the command names the object).",
+)
+@click.option(
     "--run", type=click.IntRange(min=0), default=0, show_default=True, help="Replay run index."
 )
 @click.option(
@@ -412,6 +423,7 @@ def emulate(
     linger: float,
     commands: bool | None,
     per_object: int | None,
+    coopt: bool,
     run: int,
     phase: str,
     session_: str | None,
@@ -433,7 +445,7 @@ def emulate(
     if commands is not None:
         _bridge(source, sensor, trials, obj, seed, commands, per_object, run, phase, session_,
                 speed, raw_spi, idle_s, gap_s, junk_rate, flip_rate, drop_rate, junk_max, port,
-                as_json, taxel_offset, serve, model)  # fmt: skip
+                as_json, taxel_offset, serve, coopt, model)  # fmt: skip
         return
 
     try:
@@ -493,7 +505,8 @@ def _bridge(
     source: Any, sensor: Any, n: int, obj: Any, seed: int, commands: bool, per_object: Any,
     run: int, phase: str, session_: Any, speed: str, raw_spi: bool, idle_s: float,
     gap_s: float, junk_rate: float, flip_rate: float, drop_rate: float, junk_max: int,
-    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False, model: str = "biotac",
+    port: str, as_json: bool, taxel_offset: int = 0, serve: bool = False, coopt: bool = False,
+    model: str = "biotac",
 ) -> None:  # fmt: skip
     """``emulate --commands|--no-commands``: a bridge that answers (or an operator's rig)."""
     import numpy as np
@@ -512,14 +525,14 @@ def _bridge(
         pool = list(em.simulated_trials(sensor, n, obj, None, None, seed, model))
     else:
         raise InputError("give a SENSOR to simulate or --from FILE.mcap", field="SENSOR")
+    if sum((per_object is not None, obj is not None, coopt)) > 1:
+        raise InputError("give one of --object, --per-object and --coopt", field="--coopt")
     if per_object is not None:
         pools = em.replay_draws(pool, seed=seed, run=run, phase=phase, per_object=per_object)
-    elif obj is not None:
+    elif coopt:
+        pools = em.coopt_draws(pool, seed=seed, run=run)
+    else:  # one object throughout, or (neither) the object each command names
         pools = em.Pools(pool, np.random.default_rng(seed), object=obj)
-    else:
-        raise InputError(
-            "give --object (one object) or --per-object N (a schedule)", field="--object"
-        )
     faults = em.Faults(junk_rate, flip_rate, drop_rate, junk_max, seed)
     with _sigterm_as_interrupt(), em.PtyPort() as out:
         click.echo(f"pty: {out.path}")

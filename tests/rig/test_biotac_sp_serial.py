@@ -110,6 +110,8 @@ def acquired(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Trial], Pat
     res = _acquire(
         # at the real rate: features are timed by receive time, which a faster stream bunches up
         _emulate("--from", str(src), speed="1"),
+        "--rrd",
+        str(folder / "live.rrd"),
         "-o",
         str(got),
         "--plan",
@@ -161,13 +163,16 @@ def test_the_acquired_sp_recording_encodes_and_replays(acquired, tmp_path):
     assert row["accuracy"] > 0.9
 
 
-def test_info_rrd_of_an_sp_recording_logs_24_electrodes_and_only_the_channels_present(
-    acquired, tmp_path
+@pytest.mark.parametrize("command", ["acquire serial", "info"])
+def test_rrd_of_an_sp_recording_logs_24_electrodes_and_only_the_channels_present(
+    acquired, tmp_path, command
 ):
     _, got = acquired
-    out = tmp_path / "sp.rrd"
-    r = CliRunner().invoke(cli, ["info", str(got), "--rrd", str(out)])
-    assert r.exit_code == 0, r.output
+    out = got.with_name("live.rrd")  # written by acquire serial --rrd as it recorded
+    if command == "info":
+        out = tmp_path / "sp.rrd"
+        r = CliRunner().invoke(cli, ["info", str(got), "--rrd", str(out)])
+        assert r.exit_code == 0, r.output
     c = read_rrd(out)
     assert set(c.paths("/raw/biotac/F0")) == {f"/raw/biotac/F0/{ch}" for ch in PRESENT}
     stored = read_trials(got)
