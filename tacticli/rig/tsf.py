@@ -659,15 +659,16 @@ class LineParser:
 
     def _header(self, cols: list[str]) -> bool:
         names = cols[1:]
-        self._has_sensor = bool(names) and names[0] == "sensor"
-        if self._has_sensor:
+        has_sensor = bool(names) and names[0] == "sensor"
+        if has_sensor:
             names = names[1:]
         if tuple(names) == BIOTAC_CHANNELS:
             self._type = BIOTAC
         elif names and names == [f"taxel{i}" for i in range(1, len(names) + 1)]:
             self._type = CYSKIN
         else:
-            return False
+            return False  # a header that does not parse leaves the current one in force
+        self._has_sensor = has_sensor
         self.columns = cols
         self._ncols = len(cols)
         return True

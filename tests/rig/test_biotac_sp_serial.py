@@ -28,33 +28,34 @@ OBJECTS = ("mug", "cup", "box")
 PRESENT = {"electrodes", "pdc", "pac"}  # no TAC, no TDC: a bridge that reads only these
 
 
-def sp_trials(per_object: int = 4, n: int = 60, seed: int = 0) -> list[Trial]:
-    """24 electrodes, PDC and 2 PAC samples a frame at 100 Hz, plus a displacement stream; a
-    press from frame 20 whose depth tells the objects apart."""
+def sp_trials(per_object: int = 4, n: int = 100, seed: int = 0) -> list[Trial]:
+    """24 electrodes, PDC and 2 PAC samples a frame at 100 Hz, plus a displacement stream: PDC
+    steps up at frame 20 (the contact onset), the probe and the electrodes ramp over 0.2 s and
+    hold, by a depth that tells the objects apart. The hold outlasts the encoder's 0.5 s
+    read-out window, so the features do not hang on receive times (which bunch the frames that
+    came in one read, more so on a loaded machine)."""
     rng = np.random.default_rng(seed)
     out = []
     k0 = 1_700_000_000 * 10**9
+    press = np.clip((np.arange(n) - 20) / 20, 0, 1)[:, None]
     for rep in range(per_object):
         for k, obj in enumerate(OBJECTS):
             rest = rng.integers(1500, 2500, 24)
-            on = (np.arange(n) >= 20)[:, None]
-            e = rest + on * (40 + 30 * k) * np.linspace(0.2, 1.0, 24) + rng.normal(0, 2, (n, 24))
+            depth = (40 + 30 * k) * np.linspace(0.2, 1.0, 24)
+            e = rest + press * depth + rng.normal(0, 2, (n, 24))
             t = k0 + np.arange(n, dtype=np.int64) * 10_000_000
             k0 = int(t[-1]) + 10**9
+            on = np.arange(n) >= 20
+            pdc = 2000 + on * rng.normal(100 + 50 * k, 10) + rng.normal(0, 3, n)
             bio = {
                 "electrodes": np.clip(np.round(e), 0, 4095).astype(np.uint16),
-                "pdc": np.round(
-                    2000 + on[:, 0] * rng.normal(100 + 50 * k, 10) + rng.normal(0, 3, n)
-                ).astype(np.uint16),
+                "pdc": np.round(pdc).astype(np.uint16),
                 "pac": rng.integers(1900, 2100, (n, 2)).astype(np.uint16),
             }
-            ramp = np.clip((np.arange(n) - 20) / 20, 0, 1)[:, None] * 2.0 + rng.normal(
-                0, 0.01, (n, 1)
-            )
-            disp = ramp.astype(np.float32).astype(np.float64)
+            disp = (press * 2.0 + rng.normal(0, 0.01, (n, 1))).astype(np.float32)
             streams = {
                 "biotac/F0": Stream(t, bio),
-                "robot/displacement": Stream(t.copy(), {"disp_mm": disp}),
+                "robot/displacement": Stream(t.copy(), {"disp_mm": disp.astype(np.float64)}),
             }
             out.append(
                 Trial(
@@ -70,9 +71,9 @@ def sp_trials(per_object: int = 4, n: int = 60, seed: int = 0) -> list[Trial]:
     return out
 
 
-def _emulate(*args: str, speed: str = "max") -> subprocess.Popen:
+def _emulate(*args: str, speed: str = "max", idle: str = "0") -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "tacticli", "emulate", *args, "--speed", speed, "--idle", "0",
+        [sys.executable, "-m", "tacticli", "emulate", *args, "--speed", speed, "--idle", idle,
          "--gap", "0.05"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
@@ -108,8 +109,9 @@ def acquired(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Trial], Pat
     )
     got = folder / "got.mcap"
     res = _acquire(
-        # at the real rate: features are timed by receive time, which a faster stream bunches up
-        _emulate("--from", str(src), speed="1"),
+        # at the real rate, after rest frames (outside the trials) that take the first burst:
+        # features are timed by receive time, which a faster stream bunches up
+        _emulate("--from", str(src), speed="1", idle="0.3"),
         "--rrd",
         str(folder / "live.rrd"),
         "-o",
@@ -133,7 +135,7 @@ def test_an_emulated_sp_recording_is_acquired_equal_to_its_source(acquired):
         assert set(g.streams) == set(s.streams)
         bio = g.streams["biotac/F0"]
         assert set(bio.fields) == PRESENT  # absent channels stay absent, not zeros
-        assert bio["electrodes"].shape == (60, 24) and bio["pac"].shape == (60, 2)
+        assert bio["electrodes"].shape == (100, 24) and bio["pac"].shape == (100, 2)
         for name, stream in s.streams.items():
             for k, v in stream.fields.items():
                 np.testing.assert_array_equal(g.streams[name][k], v, err_msg=f"{name}.{k}")

@@ -36,6 +36,17 @@ def reference_payload(typ: int, p: bytes):
         return (*words[0::2], *words[1::2])
     if typ == 0x03:
         return struct.unpack(f"<{p[0]}H", p[1:]) if n and n == 1 + 2 * p[0] else None
+    if typ == 0x04:  # docs/tsf-biotac-sp.md: E, P, mask (PDC, TAC, TDC), then the words present
+        if n < 3 or p[2] > 7:
+            return None
+        scalars = [name for bit, name in enumerate(("pdc", "tac", "tdc")) if p[2] >> bit & 1]
+        w = p[0] + len(scalars) + p[1]
+        if w == 0 or n != 3 + 2 * w:
+            return None
+        words = struct.unpack(f"<{w}H", p[3:])
+        out = {"electrodes": words[: p[0]]} if p[0] else {}
+        out.update(zip(scalars, words[p[0] : p[0] + len(scalars)], strict=True))
+        return {**out, "pac": words[w - p[1] :]} if p[1] else out
     if typ == 0x10:
         return struct.unpack(f"<{p[0]}f", p[1:]) if n and n == 1 + 4 * p[0] else None
     try:
@@ -105,7 +116,7 @@ def reference_parse(data: bytes) -> tuple[list[tuple], dict]:
         value = reference_payload(typ, payload)
         i = end
         if value is None:
-            known = typ in (0x01, 0x02, 0x03, 0x10, 0x20, 0x30, 0x31)
+            known = typ in (0x01, 0x02, 0x03, 0x04, 0x10, 0x20, 0x30, 0x31)
             c["malformed" if known else "unknown_type"] += 1
             continue
         out.append((typ, sensor, seq, dev, payload, value))
@@ -114,7 +125,7 @@ def reference_parse(data: bytes) -> tuple[list[tuple], dict]:
 
 def _payloads(draw) -> tuple[int, bytes]:
     kind = draw(
-        st.sampled_from(["biotac", "spi", "cyskin", "disp", "event", "cmd", "reply", "any"])
+        st.sampled_from(["biotac", "spi", "cyskin", "sp", "disp", "event", "cmd", "reply", "any"])
     )
     if kind == "biotac":
         return 0x01, tsf.encode_biotac(
@@ -126,6 +137,9 @@ def _payloads(draw) -> tuple[int, bytes]:
         return 0x02, bytes(b for w in wire for b in spi_bytes(w))
     if kind == "cyskin":
         return 0x03, tsf.encode_cyskin(draw(st.lists(st.integers(0, 65535), max_size=8)))
+    if kind == "sp":
+        head = [draw(st.integers(0, 26)), draw(st.integers(0, 3)), draw(st.integers(0, 8))]
+        return 0x04, bytes(head) + draw(st.binary(max_size=60))
     if kind == "disp":
         vals = draw(st.lists(st.floats(-1e3, 1e3, width=32), max_size=4))
         return 0x10, bytes([len(vals)]) + struct.pack(f"<{len(vals)}f", *vals)
@@ -135,9 +149,9 @@ def _payloads(draw) -> tuple[int, bytes]:
         head = struct.pack("<HB", draw(st.integers(0, 65535)), draw(st.integers(0, 4)))
         return (0x30 if kind == "cmd" else 0x31), head + draw(st.binary(max_size=6))
     # anything at all, including unknown types and payloads of the wrong size
-    return draw(st.sampled_from([0x01, 0x02, 0x03, 0x10, 0x20, 0x30, 0x31, 0x04, 0x7F])), draw(
-        st.binary(max_size=90)
-    )
+    return draw(
+        st.sampled_from([0x01, 0x02, 0x03, 0x04, 0x10, 0x20, 0x30, 0x31, 0x05, 0x7F])
+    ), draw(st.binary(max_size=90))
 
 
 @st.composite
