@@ -112,8 +112,6 @@ def acquired(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Trial], Pat
         # at the real rate, after rest frames (outside the trials) that take the first burst:
         # features are timed by receive time, which a faster stream bunches up
         _emulate("--from", str(src), speed="1", idle="0.3"),
-        "--rrd",
-        str(folder / "live.rrd"),
         "-o",
         str(got),
         "--plan",
@@ -165,18 +163,20 @@ def test_the_acquired_sp_recording_encodes_and_replays(acquired, tmp_path):
     assert row["accuracy"] > 0.9
 
 
-@pytest.mark.parametrize("command", ["acquire serial", "info"])
-def test_rrd_of_an_sp_recording_logs_24_electrodes_and_only_the_channels_present(
-    acquired, tmp_path, command
+def test_info_rrd_of_an_sp_recording_logs_24_electrodes_and_only_the_channels_present(
+    acquired, tmp_path
 ):
     _, got = acquired
-    out = got.with_name("live.rrd")  # written by acquire serial --rrd as it recorded
-    if command == "info":
-        out = tmp_path / "sp.rrd"
-        r = CliRunner().invoke(cli, ["info", str(got), "--rrd", str(out)])
-        assert r.exit_code == 0, r.output
+    out = tmp_path / "sp.rrd"
+    r = CliRunner().invoke(cli, ["info", str(got), "--rrd", str(out)])
+    assert r.exit_code == 0, r.output
+    check_sp_rrd(out, got, PRESENT, pac=2)
+
+
+def check_sp_rrd(out: Path, got: Path, present: set[str], pac: int) -> None:
+    """The recording logs 24 electrodes and only the channels ``present``, values as stored."""
     c = read_rrd(out)
-    assert set(c.paths("/raw/biotac/F0")) == {f"/raw/biotac/F0/{ch}" for ch in PRESENT}
+    assert set(c.paths("/raw/biotac/F0")) == {f"/raw/biotac/F0/{ch}" for ch in present}
     stored = read_trials(got)
     el = c["/raw/biotac/F0/electrodes"]
     assert el.static["SeriesLines:names"] == [f"E{i}" for i in range(1, 25)]
@@ -188,15 +188,15 @@ def test_rrd_of_an_sp_recording_logs_24_electrodes_and_only_the_channels_present
         # as a multiset, not in an order the timeline cannot give
         got, want = values[trial == i], t.streams["biotac/F0"]["electrodes"]
         np.testing.assert_array_equal(got[np.lexsort(got.T)], want[np.lexsort(want.T)])
-    pac = c["/raw/biotac/F0/pac"].array("Scalars:scalars")
-    assert pac.shape == (2 * len(values), 1)  # 2 samples a frame, each its own row
+    samples = c["/raw/biotac/F0/pac"].array("Scalars:scalars")
+    assert samples.shape == (pac * len(values), 1)  # each PAC sample of a frame its own row
 
 
 def test_emulate_the_simulated_sp_rig(tmp_path):
     got = tmp_path / "sim.mcap"
     res = _acquire(
         _emulate("biotac", "--model", "sp", "--trials", "1"),
-        "-o", str(got), "--object", "x", "--movement", "y",
+        "--rrd", str(tmp_path / "live.rrd"), "-o", str(got), "--object", "x", "--movement", "y",
     )  # fmt: skip
     assert res["trials"] == 1 and res["frames_written"] > 0
     (want,) = em.simulated_trials("biotac", 1, model="sp")
@@ -205,6 +205,8 @@ def test_emulate_the_simulated_sp_rig(tmp_path):
     for k, v in want.streams["biotac/F0"].fields.items():
         np.testing.assert_array_equal(trial.streams["biotac/F0"][k], v, err_msg=k)
     assert trial.streams["biotac/F0"]["electrodes"].shape[1] == 24
+    # the live view, drawn while it recorded
+    check_sp_rrd(tmp_path / "live.rrd", got, {"electrodes", "pdc", "tac", "tdc", "pac"}, pac=22)
 
 
 @pytest.mark.parametrize(
@@ -241,8 +243,17 @@ def test_contact_trigger_without_pdc_fires_on_the_electrodes(tmp_path):
     assert result.trials == ["s-001"], result
     (got,) = read_trials(tmp_path / "c.mcap")
     e = got.streams["biotac/F0"]["electrodes"]
-    # 0.1 s (10 frames) before the onset at frame 20, then 0.3 s from the onset
-    np.testing.assert_array_equal(e, src.streams["biotac/F0"]["electrodes"][10:50])
+    # the onset, computed here by the trigger's definition: the first frame after the 20
+    # baseline ones whose summed distance from the first frame exceeds mean + 5 sigma
+    src_e = src.streams["biotac/F0"]["electrodes"].astype(float)
+    dist = np.abs(src_e - src_e[0]).sum(axis=1)
+    threshold = dist[:20].mean() + 5 * max(dist[:20].std(ddof=1), 1.0)
+    onset = 20 + int(np.argmax(dist[20:] > threshold))
+    assert 20 < onset < 30  # during the ramp
+    # 0.1 s (10 frames) before the onset, then 0.3 s from it
+    np.testing.assert_array_equal(
+        e, src.streams["biotac/F0"]["electrodes"][onset - 10 : onset + 30]
+    )
     assert set(got.streams["biotac/F0"].fields) == {"electrodes"}
 
 
