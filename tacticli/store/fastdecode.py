@@ -224,6 +224,14 @@ def _assemble(
 ) -> np.ndarray | None:
     """One field of all frames from its groups, in frame order: a scalar absent from a frame
     is 0 (proto3); a repeated field needs the same count in every frame."""
+    kind = np.dtype(dtype).kind
+    if len(parts) == 1 and (width is not None or parts[0][1].shape[1] == 1):
+        v = parts[0][1] if width is not None else parts[0][1][:, 0]  # one group: frame order
+        if kind in "iu" and v.size:
+            info = np.iinfo(dtype)
+            if int(v.min()) < info.min or int(v.max()) > info.max:
+                return None
+        return v.astype(dtype)
     counts = {v.shape[1] for _, v in parts}
     if width is None:
         if counts - {0, 1}:
@@ -236,7 +244,6 @@ def _assemble(
         if len(counts) != 1:
             return None
         (c,) = counts
-        kind = np.dtype(dtype).kind
         out = np.zeros((n, c), np.float64 if kind == "f" else np.int64)
         for idx, v in parts:
             if kind != "f" and v.size and int(v.max()) >= 1 << 63:
