@@ -139,6 +139,11 @@ def _ints(m: np.ndarray, spans: list[tuple[int, int]]) -> np.ndarray:
         while j < len(spans) and spans[j] == (start + q * (j - i), q):
             j += 1
         stop = start + q * (j - i)
+        if q == 2 and m.strides[1] == 1:  # a 12-bit count: both bytes as one uint16
+            x = m[:, start:stop].view("<u2")
+            out[:, i:j] = (x & 0x7F) | ((x & 0x7F00) >> 1)
+            i = j
+            continue
         dt = np.uint32 if q <= 4 else np.uint64
         v = (m[:, start:stop:q] & 0x7F).astype(dt)
         for b in range(1, q):
