@@ -169,7 +169,9 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
     robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
     docs = []
     rrd = tmp_path / "live.rrd"
-    for extra in ([], ["--per-second", "--change-s", "1000", "--rrd", str(rrd)]):
+    runs = (["--trigger", "duration", "--duration", "1.2"],
+            ["--per-second", "--change-s", "1000", "--rrd", str(rrd)])  # fmt: skip
+    for extra in runs:
         stop = threading.Event()
         pty = em.PtyPort()
         bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
@@ -194,6 +196,11 @@ def test_robot_command_path_and_per_second_weighs_the_mount_cost(exp1, tmp_path)
         assert sorted({t.object for t in streamed}) == list(OBJECTS)
         assert docs[-1]["trials"] == len(bridge.stats.streamed) == (3 + 6) * len(OBJECTS)
     plain, per_s = docs
+    # run 1 cut its trials 1.2 s after their first frame (device clock), not at the trial
+    # events: a touch's 4 frames are 0.5 s apart, so a cut keeps at most 3 of one touch
+    cut = [t.streams["cyskin/0"] for t in iter_file(tmp_path / "r0.mcap")]
+    assert all(s.device_t_ns[-1] - s.device_t_ns[0] <= 1.2e9 for s in cut)
+    assert min(len(s) for s in cut) == 3
     assert plain["task"] == "texture"  # the beliefs' task
     # a change costing 1000 s against 4 touches of 1 s: per second never changes the filter
     assert per_s["morphology_changes"] == 1 < plain["morphology_changes"]
@@ -320,3 +327,27 @@ def test_sigkill_mid_session_then_recover_and_resume_loses_and_wastes_no_trial(e
     assert {t.trial_id for t in before} <= {t.trial_id for t in after}
     assert {t.trial_id for t in before} <= used
     assert audit_session(again, beliefs) == (6, [])
+
+
+def test_a_pair_the_rig_has_no_trial_left_of_is_exhausted_as_in_the_replay(exp1, tmp_path):
+    _, src, objects, grid = small(exp1, tmp_path)
+    _, table, beliefs = exp1
+    emu = emulator("--from", str(src), "--commands", "--coopt", "--seed", "2")
+    try:
+        port = emu.stdout.readline().split()[-1]
+        r = explore(port, "--objects", objects, "--grid", grid, "--beliefs", str(beliefs),
+                    "-o", str(tmp_path / "x.mcap"), "--iterations", "40", "--seed", "2",
+                    "--mount", "rig", "--json")  # fmt: skip
+    finally:
+        emu.kill()
+        emu.wait(10)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
+    data = prepare_coopt(table.subset(keep), "texture")
+    # until every pair is exhausted: 10 recorded touches per object and pair, 1 initial
+    rep = coopt_run(data, "bayes", spawn_seeds(2, 1)[0], held_out="gathered")
+    assert rep.iterations == data.max_iterations == 27
+    assert doc["stopped"] == "exhausted" and doc["iterations"] == 27
+    assert [row["pair"] for row in doc["rows"]] == list(rep.chosen)
+    assert [row["accuracy"] for row in doc["rows"]] == rep.accuracy.tolist()
