@@ -1,3 +1,3 @@
-from tacticli.cli.main import main
+from tacticli._entry import main
 
 main()

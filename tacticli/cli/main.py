@@ -10,6 +10,7 @@ import click
 from click.utils import make_default_short_help
 
 from tacticli import __version__
+from tacticli._entry import command_body
 from tacticli.errors import TacticliError
 
 # (module, attribute, one-line help) of every command or group; imported lazily so that
@@ -137,14 +138,18 @@ class LazyGroup(click.Group):
         except click.ClickException as exc:
             exc.show()
             sys.exit(exc.exit_code)
-        except click.exceptions.Abort:
+        except click.exceptions.Abort as exc:
+            if isinstance(exc.__cause__, KeyboardInterrupt):  # Ctrl-C outside the command
+                click.echo("interrupted", err=True)
+                sys.exit(130)
             click.echo("aborted", err=True)
             sys.exit(1)
         sys.exit(rv if isinstance(rv, int) else 0)
 
     def invoke(self, ctx: click.Context):  # type: ignore[override]
         try:
-            return super().invoke(ctx)
+            with command_body():  # Ctrl-C raises KeyboardInterrupt here, exits at once elsewhere
+                return super().invoke(ctx)
         except TacticliError as exc:
             click.secho(f"error: {exc}", fg="red", err=True)
             ctx.exit(exc.exit_code)
