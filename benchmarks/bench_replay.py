@@ -7,16 +7,34 @@
 3. Incremental belief updates (partial_fit) vs refitting every belief each iteration, same
    replay. Target: >= 5x.
 
+4. Issue 14 target 5, the rows ``run_all.py`` prints: ``partial_fit`` of ~50 rows of one pair
+   against a plain numpy update of the same statistics (n, W, W2, S1, S2, Q3, Q4 per class),
+   target <= 1.5x; and ``tacticli replay coopt`` of experiment_1 with 50 runs (bayes and
+   systematic, the defaults) against the code of ``REPLAY_REF`` (main when the speed work on
+   replays began, extracted with ``git archive``) on the same settings: >= 3x faster in CPU
+   seconds, and the written results byte for byte identical.
+
     python benchmarks/bench_replay.py            # full
     python benchmarks/bench_replay.py --quick    # fewer seeds and iterations
+    python benchmarks/bench_replay.py --target5  # only the two issue 14 rows
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
+import numpy as np
 from _harness import print_table, verdict
 
 from tacticli.encode.pca import PairPCA
@@ -24,6 +42,9 @@ from tacticli.importers.scimeca import read_scimeca
 from tacticli.parallel import run
 from tacticli.paths import datasets_dir
 from tacticli.replay import coopt_run, prepare_coopt, spawn_seeds
+
+ROOT = Path(__file__).resolve().parent.parent
+REPLAY_REF = "e0414f8"  # main before the replay speed work (issue 14 target 5)
 
 
 def _task(data, seed, iterations: int) -> tuple[float, tuple[str, ...]]:
@@ -63,11 +84,143 @@ def machine_ceiling(n: int = 20_000_000) -> float:
     return serial / parallel
 
 
+def _alternate(fns: list[Callable[[], float]], repeat: int) -> list[float]:
+    """Median of each measurement, the measurements taken in turn ``repeat`` times."""
+    runs: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            runs[i].append(fn())
+    return [statistics.median(r) for r in runs]
+
+
+def partial_fit_vs_plain(table, repeat: int = 3, calls: int = 200) -> dict[str, Any]:
+    """Seconds per ``partial_fit`` of ~50 rows of one pair in 2-D, and per plain numpy update
+    of the same sufficient statistics (per class: n, W, W2, S1, S2, Q3, Q4)."""
+    from tacticli.beliefs import PairBeliefs
+
+    y = np.asarray(table.y_for("texture")).astype(str)
+    pair = np.asarray(table.pair).astype(str)
+    X = np.asarray(table.X)
+    first = np.zeros(len(y), bool)
+    for p in np.unique(pair):  # one trial per (pair, class) as the initial belief
+        for c in np.unique(y):
+            first[np.flatnonzero((pair == p) & (y == c))[0]] = True
+    rest = np.flatnonzero(~first & (pair == pair[0]))[:50]  # ~50 rows of one pair
+    Xb, yb, pb = X[rest], y[rest], pair[rest]
+    model = PairBeliefs().fit(X[first], y[first], pair[first])
+    cols = model.columns(pair[0])
+    K = len(model.classes_)
+    k = np.searchsorted(model.classes_, yb)
+
+    def plain() -> None:
+        Z = Xb[:, cols]
+        u = Z - Z.mean(axis=0)
+        onehot = np.eye(K)[k]
+        uu = u * u
+        w = np.ones(len(u))
+        (
+            onehot.sum(0),
+            onehot.T @ w,
+            onehot.T @ (w * w),
+            onehot.T @ u,
+            np.einsum("nk,ni,nj->kij", onehot, u, u),
+            np.einsum("nk,ni,nj->kij", onehot, uu, u),
+            np.einsum("nk,ni,nj->kij", onehot, uu, uu),
+        )
+
+    def loop(fn: Callable[[], Any]) -> float:
+        t = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        return (time.perf_counter() - t) / calls
+
+    ours, ref = _alternate(
+        [lambda: loop(lambda: model.partial_fit(Xb, yb, pb)), lambda: loop(plain)], repeat
+    )
+    return {"ours_s": ours, "ref_s": ref, "rows": len(rest), "ratio": ours / ref}
+
+
+def _child_cpu(cmd: list[str], env: dict[str, str]) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def coopt_vs_reference(
+    table, runs: int = 50, task: str = "texture", repeat: int = 1
+) -> dict[str, Any]:
+    """CPU seconds of ``tacticli replay coopt`` (defaults, ``--runs``) with this code and with
+    the code of :data:`REPLAY_REF`, alternated; and whether both wrote the same results."""
+    from tacticli.features import write_table
+
+    tmp = Path(tempfile.mkdtemp(prefix="tacticli-coopt-"))
+    try:
+        old = tmp / "old"
+        old.mkdir()
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", REPLAY_REF, "tacticli"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        feats = tmp / "features.parquet"
+        write_table(table, feats)
+        outs = {"new": tmp / "coopt-new.json", "old": tmp / "coopt-old.json"}
+
+        def run(which: str) -> float:
+            env = dict(os.environ)
+            env.update(
+                PYTHONPATH=str(old if which == "old" else ROOT),
+                OPENBLAS_NUM_THREADS="1",
+                OMP_NUM_THREADS="1",
+                TACTICLI_CACHE=str(tmp / f"cache-{which}"),
+            )
+            cmd = [sys.executable, "-m", "tacticli", "replay", "coopt", str(feats)]
+            cmd += ["--task", task, "--runs", str(runs), "-o", str(outs[which])]
+            return _child_cpu(cmd, env)
+
+        ours, ref = _alternate([lambda: run("new"), lambda: run("old")], repeat)
+        same = outs["new"].read_bytes() == outs["old"].read_bytes()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"ours_s": ours, "ref_s": ref, "speedup": ref / ours, "identical": same}
+
+
+def target5_rows(table, runs: int = 50, repeat: int = 3) -> list[dict[str, Any]]:
+    """The two rows of issue 14 target 5 (replay): partial_fit, and replay coopt."""
+    pf = partial_fit_vs_plain(table, repeat)
+    co = coopt_vs_reference(table, runs)
+    return [
+        {
+            "case": f"partial_fit, {pf['rows']} rows of one pair in 2-D",
+            "ours": f"{pf['ours_s'] * 1e6:.1f} us",
+            "reference": f"{pf['ref_s'] * 1e6:.1f} us (plain numpy update)",
+            "ratio": f"{pf['ratio']:.2f}x",
+            "target": "<= 1.5x",
+            "verdict": verdict(pf["ratio"] <= 1.5),
+        },
+        {
+            "case": f"replay coopt texture, {runs} runs, CLI CPU (identical: {co['identical']})",
+            "ours": f"{co['ours_s']:.1f} s",
+            "reference": f"{co['ref_s']:.1f} s (code of {REPLAY_REF})",
+            "ratio": f"{co['speedup']:.2f}x faster",
+            "target": ">= 3x faster, identical",
+            "verdict": verdict(co["speedup"] >= 3 and co["identical"]),
+        },
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--task", default="texture")
+    ap.add_argument("--target5", action="store_true", help="only issue 14 target 5's rows")
     args = ap.parse_args()
+    if args.target5:
+        trials = list(read_scimeca(datasets_dir() / "scimeca2020" / "experiment_1"))
+        print_table("issue 14 target 5 (replay)", target5_rows(PairPCA().fit_transform(trials)))
+        return
     seeds = 24 if args.quick else 100
     seed_iters = 10 if args.quick else 20
     refit_iters = 30 if args.quick else 60

@@ -7,7 +7,7 @@ process (user + system), which other people's load inflates far less than wall t
 
     python benchmarks/run_all.py                 # every target, short runs (a few minutes)
     python benchmarks/run_all.py --only read,cache
-    python benchmarks/run_all.py --full          # also replay coopt, 50 runs, vs the old code
+    python benchmarks/run_all.py --only replay   # target 5 (replay coopt runs 50 seeds twice)
 
 The Rust reference (benchmarks/mcap_ref, the ``mcap`` crate with prost) is built with cargo
 when cargo is on the PATH (the first build takes minutes); without it the write and read rows
@@ -36,7 +36,6 @@ from _harness import print_table
 
 ROOT = Path(__file__).resolve().parent.parent
 REF = Path(__file__).resolve().parent / "mcap_ref"
-OLD_COMMIT = "e0e5300"  # main when issue 14's work started: the "today" of the replay target
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -345,117 +344,39 @@ def t_fit(data: Data, repeat: int) -> list[dict[str, Any]]:
     ]
 
 
-def t_replay(data: Data, repeat: int, full: bool) -> list[dict[str, Any]]:
-    from tacticli.beliefs import PairBeliefs
+def t_replay(data: Data, repeat: int) -> list[dict[str, Any]]:
+    """Target 5, measured by bench_replay.py: partial_fit against a plain numpy update of the
+    same statistics, and ``replay coopt`` (50 runs) against the code before the replay work."""
+    from bench_replay import REPLAY_REF, coopt_vs_reference, partial_fit_vs_plain
+
     from tacticli.encode.pca import PairPCA
     from tacticli.store import read_trials
 
-    trials = read_trials(data.sci)
-    table = PairPCA().fit_transform(trials)
-    y = np.asarray(table.y_for("texture")).astype(str)
-    pair = np.asarray(table.pair).astype(str)
-    X = np.asarray(table.X)
-    first = np.zeros(len(y), bool)
-    for p in np.unique(pair):  # one trial per (pair, class) as the initial belief
-        for c in np.unique(y):
-            first[np.flatnonzero((pair == p) & (y == c))[0]] = True
-    rest = np.flatnonzero(~first & (pair == pair[0]))[:50]  # ~50 rows of one pair, as a replay adds
-    Xb, yb, pb = X[rest], y[rest], pair[rest]
-    model = PairBeliefs().fit(X[first], y[first], pair[first])
-    classes = list(model.classes_)
-    k = np.searchsorted(classes, yb)
-
-    def plain() -> None:  # the same statistics (n, W, W2, S1, S2, T3, T4) in plain numpy
-        u = Xb[:, :2] - Xb[:, :2].mean(axis=0)
-        onehot = np.eye(len(classes))[k]
-        uu = np.einsum("ni,ni->n", u, u)
-        (
-            onehot.sum(0),
-            onehot.sum(0),
-            onehot.sum(0),
-            onehot.T @ u,
-            np.einsum("nk,ni,nj->kij", onehot, u, u),
-            onehot.T @ (uu[:, None] * u),
-            onehot.T @ (uu * uu),
-        )
-
-    def loop(fn: Callable[[], Any], n: int = 200) -> float:
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        return (time.perf_counter() - t) / n
-
-    upd = lambda: loop(lambda: model.partial_fit(Xb, yb, pb))  # noqa: E731
-    ref = lambda: loop(plain)  # noqa: E731
-    o, r = alternate([upd, ref], repeat)
-    rows = [
+    table = PairPCA().fit_transform(read_trials(data.sci))
+    pf = partial_fit_vs_plain(table, repeat)
+    co = coopt_vs_reference(table, runs=50)
+    return [
         row(
             "5 replay",
-            f"partial_fit, {len(rest)} rows in 2-D",
-            o * 1e6,
-            r * 1e6,
+            f"partial_fit, {pf['rows']} rows of one pair in 2-D",
+            pf["ours_s"] * 1e6,
+            pf["ref_s"] * 1e6,
             "plain numpy update",
             "<= 1.5x",
-            o <= 1.5 * r,
+            pf["ratio"] <= 1.5,
             unit="us",
-        )
+        ),
+        row(
+            "5 replay",
+            f"replay coopt texture, 50 runs, CLI CPU (identical: {co['identical']})",
+            co["ours_s"],
+            co["ref_s"],
+            f"code of {REPLAY_REF}",
+            ">= 3x faster, identical",
+            co["speedup"] >= 3 and co["identical"],
+            faster=True,
+        ),
     ]
-    if not full:
-        rows.append(
-            {
-                "target": "5 replay",
-                "measure": "coopt 50 runs vs the old code: --full",
-                "": "not run",
-            }
-        )
-        return rows
-    rows.append(_coopt_vs_old(data, table))
-    return rows
-
-
-def _coopt_vs_old(data: Data, table: Any) -> dict[str, Any]:
-    from tacticli.features import write_table
-
-    old = data.tmp / "old"
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", OLD_COMMIT, "tacticli"], check=True, capture_output=True
-    ).stdout
-    old.mkdir()
-    subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
-    feats = data.tmp / "sci.parquet"
-    write_table(table, feats)
-    outs = {k: data.tmp / f"coopt-{k}.json" for k in ("new", "old")}
-
-    def run(which: str, runs_flag: str) -> float:
-        e = env(PYTHONPATH=str(old if which == "old" else ROOT))
-        return cpu_of(
-            tacticli(
-                "replay",
-                "coopt",
-                str(feats),
-                "--task",
-                "texture",
-                runs_flag,
-                "50",
-                "-o",
-                str(outs[which]),
-            ),
-            env=e,
-        )
-
-    n, o = alternate([lambda: run("new", "--runs"), lambda: run("old", "--seeds")], 1)
-    same = json.loads(outs["new"].read_text()).get("summary") == json.loads(
-        outs["old"].read_text()
-    ).get("summary")
-    return row(
-        "5 replay",
-        f"coopt texture, 50 runs, CPU (same summary: {same})",
-        n,
-        o,
-        f"code of {OLD_COMMIT}",
-        ">= 3x faster, same",
-        o >= 3 * n and same,
-    )
 
 
 def t_startup(data: Data, repeat: int) -> list[dict[str, Any]]:
@@ -560,7 +481,6 @@ def main() -> None:
         "--only", default=",".join(TARGETS), help="comma-separated: " + ",".join(TARGETS)
     )
     ap.add_argument("--repeat", type=int, default=3, help="alternated runs per figure")
-    ap.add_argument("--full", action="store_true", help="also replay coopt (50 runs) vs old code")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="tacticli-bench-"))
     os.environ["TACTICLI_CACHE"] = str(tmp / "cache")
@@ -569,9 +489,8 @@ def main() -> None:
         rows: list[dict[str, Any]] = []
         for name in args.only.split(","):
             fn = TARGETS[name.strip()]
-            kw = {"full": args.full} if fn is t_replay else {}
             print(f"measuring {name} ...", file=sys.stderr)
-            rows += fn(data, args.repeat, **kw)
+            rows += fn(data, args.repeat)
         print_table("Issue 14 targets (medians of alternated runs)", rows)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -46,7 +46,7 @@ import numpy as np
 from sklearn.base import clone
 from threadpoolctl import threadpool_limits
 
-from tacticli.beliefs import PairBeliefs
+from tacticli.beliefs import DEFAULT_COVARIANCE, PairBeliefs
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable
 from tacticli.records import Trial
@@ -245,7 +245,7 @@ def best_pair_accuracy(
     task: str,
     *,
     encoder: Any | None = None,
-    covariance: str = "auto",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     max_combinations: int | None = None,
     rng: np.random.Generator | None = None,

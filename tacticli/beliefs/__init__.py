@@ -68,7 +68,7 @@ identity). Posterior: ``κn = κ0 + W``, ``νn = ν0 + W``, ``μn = (κ0 μ0 + W
 Bhattacharyya confusion in :mod:`tacticli.explore` uses (a moment-matched Gaussian).
 """
 
-from tacticli.beliefs.covariance import COVARIANCES
+from tacticli.beliefs.covariance import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.beliefs.densities import DENSITIES
 from tacticli.beliefs.formats import BELIEFS_FORMAT, read_beliefs, read_prior, write_beliefs
 from tacticli.beliefs.model import BeliefGroup, PairBeliefs
@@ -80,6 +80,7 @@ __all__ = [
     "CALIBRATIONS",
     "CANDIDATES",
     "COVARIANCES",
+    "DEFAULT_COVARIANCE",
     "DENSITIES",
     "BeliefGroup",
     "PairBeliefs",

@@ -7,6 +7,7 @@ with one or no effective sample; the ridge. The Student-t predictive lives in
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -14,6 +15,8 @@ import numpy as np
 from tacticli.beliefs.densities import factors, student_predictive
 
 COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")
+# what every command, recipe step and library protocol uses unless told: chosen per pair
+DEFAULT_COVARIANCE = "auto"
 
 
 def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarray]:
@@ -25,6 +28,17 @@ def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarr
     shrinkage target and the Cholesky factors work in the pair's standardised units (each feature
     divided by its own pooled within-class standard deviation).
     """
+    return estimate_many([params], None, n, W, W2, shift, S1, S2, Q3, Q4)
+
+
+def estimate_many(
+    specs: Sequence[Any], which: np.ndarray | None, n, W, W2, shift, S1, S2, Q3, Q4
+) -> dict[str, np.ndarray]:
+    """:func:`estimate` with pair row i under ``specs[which[i]]`` (all under ``specs[0]`` if
+    ``which`` is None): what every density shares (moments, pooled and total covariances, the
+    pair's units) is computed once for the batch, each density's own step on its rows only, and
+    one batched Cholesky factors them all. Every number is the one :func:`estimate` gives for
+    that row alone (the steps never mix pair rows)."""
     R, K, d = S1.shape
     eye = np.eye(d)
     has = W > 0
@@ -60,40 +74,61 @@ def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarr
     total = 0.5 * (total + np.swapaxes(total, -1, -2))
     base = np.where(pooled_ok[:, None, None], pooled, total)  # (R, d, d)
     var = feature_variances(base, total)  # (R, d) the pair's units
-    ridge = params.reg * var[:, None, :, None] * eye
-
     empty = ~has
     mean = np.where(empty[..., None], mean_t[:, None, :], mean)
-    dof = np.full((R, K), np.inf)
 
-    if params.density == "student":
-        mean, fac, cov_out, dof = student_predictive(
-            params, W, has, shift, delta, mean_t, M2, base, ridge
-        )
+    args = (W, W2, has, valid, empty, shift, delta, S1, S2, Q3, Q4, M2, cov, mean, mean_t, base,
+            total, var)  # fmt: skip
+    if which is None or len(specs) == 1:
+        means, fac, cov_out, dof = _density(specs[0], *args)
     else:
-        fallback = np.broadcast_to(base[:, None], cov.shape)
-        if params.covariance == "pooled":
-            c = np.broadcast_to(base[:, None], cov.shape).copy()
-        else:
-            c = np.where(valid[..., None, None], cov, fallback)
-            if params.covariance == "diag":
-                c = c * eye
-            elif params.covariance == "shrunk":
-                inv_sd = 1.0 / np.sqrt(var)[:, None, :]  # (R, 1, d)
-                s = shrinkage(params.shrinkage, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd)
-                c_std = c * inv_sd[..., :, None] * inv_sd[..., None, :]
-                mu_t = np.trace(c_std, axis1=-2, axis2=-1) / d
-                target = mu_t[..., None, None] * (var[:, None, :, None] * eye)
-                c = np.where(
-                    valid[..., None, None],
-                    (1.0 - s)[..., None, None] * c + s[..., None, None] * target,
-                    c,
-                )
-        c = np.where(empty[..., None, None], total[:, None], c)
-        fac = c + ridge
-        cov_out = fac
+        # each density over every row (its steps are per row, so a row's numbers are those of
+        # a batch of its own), kept on its rows: cheaper than cutting every input per density
+        means, fac, cov_out = np.empty((R, K, d)), np.empty((R, K, d, d)), np.empty((R, K, d, d))
+        dof = np.empty((R, K))
+        for i, sp in enumerate(specs):
+            rows = np.flatnonzero(which == i)
+            if rows.size == 0:
+                continue
+            res = _density(sp, *args)
+            for out, val in zip((means, fac, cov_out, dof), res, strict=True):
+                out[rows] = val[rows]
     linv, logdet = factors(fac, var[:, None, :])
-    return {"means": mean, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
+    return {"means": means, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
+
+
+def _density(
+    params, W, W2, has, valid, empty, shift, delta, S1, S2, Q3, Q4, M2, cov, mean, mean_t, base,
+    total, var,
+):  # fmt: skip
+    """(means, factored matrix, covariance, dof) of one density for the rows given."""
+    R, K, d = S1.shape
+    eye = np.eye(d)
+    ridge = params.reg * var[:, None, :, None] * eye
+    dof = np.full((R, K), np.inf)
+    if params.density == "student":
+        return student_predictive(params, W, has, shift, delta, mean_t, M2, base, ridge)
+    fallback = np.broadcast_to(base[:, None], cov.shape)
+    if params.covariance == "pooled":
+        c = np.broadcast_to(base[:, None], cov.shape).copy()
+    else:
+        c = np.where(valid[..., None, None], cov, fallback)
+        if params.covariance == "diag":
+            c = c * eye
+        elif params.covariance == "shrunk":
+            inv_sd = 1.0 / np.sqrt(var)[:, None, :]  # (R, 1, d)
+            s = shrinkage(params.shrinkage, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd)
+            c_std = c * inv_sd[..., :, None] * inv_sd[..., None, :]
+            mu_t = np.trace(c_std, axis1=-2, axis2=-1) / d
+            target = mu_t[..., None, None] * (var[:, None, :, None] * eye)
+            c = np.where(
+                valid[..., None, None],
+                (1.0 - s)[..., None, None] * c + s[..., None, None] * target,
+                c,
+            )
+    c = np.where(empty[..., None, None], total[:, None], c)
+    fac = c + ridge
+    return mean, fac, fac, dof
 
 
 def feature_variances(base: np.ndarray, total: np.ndarray) -> np.ndarray:

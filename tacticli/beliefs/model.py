@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs._grouping import _Batch, _batches, _split_by, _view
-from tacticli.beliefs.covariance import COVARIANCES, estimate
+from tacticli.beliefs.covariance import COVARIANCES, estimate, estimate_many
 from tacticli.beliefs.densities import DENSITIES, rows_log_density
 from tacticli.beliefs.selection import CALIBRATIONS, candidates, select, spec
 from tacticli.beliefs.statistics import _STATS, _STATS_V1, _Group, add_rows
@@ -139,6 +139,7 @@ class PairBeliefs:
         else:
             classes = np.unique(y)
         self.classes_ = classes
+        self.__dict__.pop("_class_order", None)  # the sort order of the last fit's classes
         self.n_features_in_ = X.shape[1]
         self._pairs: list[str] = []
         self._columns: dict[str, np.ndarray] = {}
@@ -148,7 +149,8 @@ class PairBeliefs:
         self._choice: dict[str, str] = {}
         self._beta: dict[str, float] = {}
         self._scores: dict[str, dict[str, float]] = {}
-        self._accumulate(X, y, pairs, w, sign=1.0)
+        self._stale: dict[int, set[int]] = {}
+        self._accumulate(X, y, pairs, w, sign=1.0, eager=True)
         return self
 
     def partial_fit(
@@ -160,9 +162,84 @@ class PairBeliefs:
         """
         if not hasattr(self, "classes_"):
             return self.fit(X, y, pair, sample_weight)
+        known = self._known_rows(X, y, pair, sample_weight)
+        if known is not None:  # a replay's update: rows of fitted pairs, nothing new to check
+            d, r, Z, k = known
+            with np.errstate(over="ignore", invalid="ignore"):
+                add_rows(self._groups[d], r, Z, k, np.ones(len(k)), 1.0)
+            self._stale.setdefault(d, set()).update(np.unique(r).tolist())
+            return self
         X, y, pairs, w = self._validate(X, y, pair, sample_weight)
         self._accumulate(X, y, pairs, w, sign=1.0)
         return self
+
+    def _known_rows(self, X: Any, y: Any, pair: Any, sample_weight: Any | None):
+        """(d, group rows (N,), features Z (N, d), class indices (N,)) when every row is a valid
+        unweighted trial of a fitted pair, all pairs of one width using the same columns; else
+        None (the general path then checks and says what is wrong). :func:`add_rows` sums each
+        (pair, class) over its rows in their given order, so it gets the same numbers as by the
+        general path, which first groups the rows by pair."""
+        if sample_weight is not None:
+            return None
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_features_in_ or X.shape[0] == 0:
+            return None
+        n = X.shape[0]
+        rows = self._rows_of(pair, n)
+        if rows is None or isinstance(y, str) or not isinstance(y, Sequence | np.ndarray):
+            return None
+        d, r, cols = rows
+        if len(y) != X.shape[0]:
+            return None
+        y = np.asarray(y)
+        if y.dtype.kind == "O" and self.classes_.dtype.kind == "U":
+            ys = y.astype(str)  # labels handed over as Python strings, if they all are
+            if not (ys == y).all():
+                return None
+            y = ys
+        if y.dtype.kind != self.classes_.dtype.kind:
+            return None
+        order = self.__dict__.get("_class_order")
+        if order is None:
+            order = self._class_order = np.argsort(self.classes_)
+        pos = np.searchsorted(self.classes_, y, sorter=order)
+        k = order[np.minimum(pos, len(order) - 1)]
+        if not (self.classes_[k] == y).all():  # a label outside classes_
+            return None
+        Z = X[:, cols]
+        if not np.isfinite(Z).all() or np.isinf(X).any():
+            return None
+        return d, r, Z, k
+
+    def _rows_of(self, pair: Any, n: int) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """(d, group row of each of the n rows, columns) when ``pair`` (one id or (n,) ids)
+        names fitted pairs of one width that use the same columns, else None."""
+        if isinstance(pair, str):
+            p, many = pair, None
+        else:
+            pa = np.asarray(pair)
+            if pa.shape != (n,) or n == 0:
+                return None
+            many = None if (pa == pa[0]).all() else pa.tolist()
+            p = pa[0]
+        where = self._where.get(p) if isinstance(p, str) else None
+        if where is None:
+            return None
+        cols = self._columns[p]
+        if many is None:
+            return where[0], np.full(n, where[1]), cols
+        locs = {q: self._where.get(q) for q in set(many)}
+        sig = self.__dict__.setdefault("_colsig", {})  # a pair's columns never change
+        if p not in sig:
+            sig[p] = cols.tobytes()
+        for q, loc in locs.items():
+            if not isinstance(q, str) or loc is None or loc[0] != where[0]:
+                return None
+            if q not in sig:
+                sig[q] = self._columns[q].tobytes()
+            if sig[q] != sig[p]:
+                return None
+        return where[0], np.fromiter((locs[q][1] for q in many), np.intp, n), cols
 
     def update(self, x: Any, y: Any, pair: str, weight: float = 1.0) -> PairBeliefs:
         """Add one trial: ``x`` (D,) or (d_pair,), its class ``y`` and ``pair``; returns self."""
@@ -203,7 +280,7 @@ class PairBeliefs:
             for name in ("W", "S1", "S2", "Q3", "Q4"):
                 getattr(grp, name)[rows] *= factor
             grp.W2[rows] *= factor * factor
-            self._refresh(g, np.asarray(rows))
+            self._stale.setdefault(g, set()).update(rows)
         return self
 
     # ------------------------------------------------------------------ validation
@@ -256,8 +333,17 @@ class PairBeliefs:
 
     # ------------------------------------------------------------------ statistics
     def _accumulate(
-        self, X: np.ndarray, y: np.ndarray, pairs: np.ndarray, w: np.ndarray, sign: float
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        pairs: np.ndarray,
+        w: np.ndarray,
+        sign: float,
+        eager: bool = False,
     ) -> None:
+        """Add (``sign`` +1) or remove (-1) rows. The densities of the pairs they touch are
+        derived again on their next use (:meth:`_fresh`), or here with ``eager`` (``fit``: its
+        errors, such as moments that overflow, belong to the call that brought the data)."""
         k_all = self._class_index(y)
         K = len(self.classes_)
         # validate every pair before changing anything, then grow each group once
@@ -302,7 +388,10 @@ class PairBeliefs:
             fresh = b.repeat([p in new_cols for p in b.pairs]).astype(bool)
             if fresh.any():
                 self._select(d, r_all[fresh], Z[fresh], k_all[b.rows][fresh], w[b.rows][fresh])
-            self._refresh(d, np.unique(r_all))
+            if eager:
+                self._refresh(d, np.unique(r_all))
+            else:
+                self._stale.setdefault(d, set()).update(np.unique(r_all).tolist())
 
     def _select(self, d: int, r: np.ndarray, Z: np.ndarray, k: np.ndarray, w: np.ndarray) -> None:
         """Density choice and temperature of new pairs (group rows ``r``) from their trials."""
@@ -321,6 +410,17 @@ class PairBeliefs:
             self._choice[p], self._beta[p], self._scores[p] = chosen[j], float(beta[j]), scores[j]
 
     # ------------------------------------------------------------------ derived densities
+    def _fresh(self, d: int) -> dict[str, np.ndarray]:
+        """The derived densities of width ``d``, first brought up to date with the statistics
+        (updates mark pairs stale instead of deriving them at once: a replay adds trials to one
+        pair many times between two uses)."""
+        stale = self._stale.get(d)
+        if stale:
+            rows = np.asarray(sorted(stale), dtype=np.intp)
+            self._refresh(d, rows)
+            stale.clear()
+        return self._derived[d]
+
     def _refresh(self, d: int, rows: np.ndarray) -> None:
         grp = self._groups[d]
         P = len(grp.pairs)
@@ -341,10 +441,25 @@ class PairBeliefs:
                 for key in der:
                     der[key][:n_old] = old[key]
             self._derived[d] = der
-        labels = np.asarray([self._choice_of(grp.pairs[i]) for i in rows.tolist()])
-        der["beta"][rows] = [self._beta.get(grp.pairs[i], 1.0) for i in rows.tolist()]
-        for lab in np.unique(labels).tolist():
-            self._estimate_rows(d, rows[labels == lab], spec(self, lab))
+        names = [grp.pairs[i] for i in rows.tolist()]
+        labels = [self._choice_of(p) for p in names]
+        der["beta"][rows] = [self._beta.get(p, 1.0) for p in names]
+        uniq = sorted(set(labels))
+        which = np.asarray([uniq.index(lab) for lab in labels]) if len(uniq) > 1 else None
+        stats = [getattr(grp, name)[rows] for name in _STATS]
+        try:  # every density at once; on trouble, one by one to name the pair
+            with np.errstate(over="ignore", invalid="ignore"):
+                res = estimate_many([spec(self, lab) for lab in uniq], which, *stats)
+            ok = np.isfinite(res["logdet"]).all() and np.isfinite(res["means"]).all()
+        except np.linalg.LinAlgError:
+            ok = False
+        if ok:
+            for key, val in res.items():
+                der[key][rows] = val
+            return
+        lab_arr = np.asarray(labels)
+        for lab in uniq:
+            self._estimate_rows(d, rows[lab_arr == lab], spec(self, lab))
 
     def _choice_of(self, pair: str) -> str:
         if pair not in self._choice:  # statistics read from a file without a choice
@@ -454,12 +569,12 @@ class PairBeliefs:
     def mean(self, pair: str) -> np.ndarray:
         """(K, d_p) class means of ``pair``."""
         d, r = self._locate(pair)
-        return self._derived[d]["means"][r].copy()
+        return self._fresh(d)["means"][r].copy()
 
     def covariance_of(self, pair: str) -> np.ndarray:
         """(K, d_p, d_p) class covariances of ``pair`` (``covariance`` is the constructor param)."""
         d, r = self._locate(pair)
-        return self._derived[d]["covs"][r].copy()
+        return self._fresh(d)["covs"][r].copy()
 
     def counts(self, pair: str) -> np.ndarray:
         """(K,) trials per class of ``pair``."""
@@ -475,7 +590,7 @@ class PairBeliefs:
         pos = {p: i for i, p in enumerate(self._pairs)}
         out = []
         for d in sorted(self._groups):
-            grp, der = self._groups[d], self._derived[d]
+            grp, der = self._groups[d], self._fresh(d)
             out.append(
                 BeliefGroup(
                     n_features=d,
@@ -510,6 +625,15 @@ class PairBeliefs:
         if X.ndim == 1:
             X = X.reshape(1, -1)
         n = X.shape[0]
+        K = len(self.classes_)
+        rows = self._rows_of(pair, n)
+        if rows is not None:  # rows of pairs of one width: no grouping by pair
+            d, r_all, cols = rows
+            Z = X[:, cols] if X.shape[1] == self.n_features_in_ else X
+            if Z.shape[1] == d and np.isfinite(Z).all():
+                der = self._fresh(d)
+                ll = rows_log_density(Z, r_all, der, _LL_CHUNK)
+                return der["beta"][r_all][:, None] * ll if calibrated else ll
         pairs = (
             np.full(n, str(pair), dtype=object)
             if isinstance(pair, str)
@@ -517,14 +641,13 @@ class PairBeliefs:
         )
         if pairs.shape != (n,):
             raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
-        K = len(self.classes_)
         out = np.empty((n, K))
         split = _split_by(pairs)
         where = {p: self._locate(p) for p, _ in split}
         for d, b in _batches(split, lambda p: where[p][0]).items():  # one width at once
             r_all = b.repeat([where[p][1] for p in b.pairs])
             Z = self._gather(X, d, b)
-            der = self._derived[d]
+            der = self._fresh(d)
             ll = rows_log_density(Z, r_all, der, _LL_CHUNK)
             out[b.rows] = der["beta"][r_all][:, None] * ll if calibrated else ll
         return out
@@ -582,7 +705,7 @@ class PairBeliefs:
     def sample(self, pair: str, n: int, rng: np.random.Generator) -> np.ndarray:
         """(K, n, d_p) draws from each class density of ``pair`` (Gaussian or Student-t)."""
         d, r = self._locate(pair)
-        der = self._derived[d]
+        der = self._fresh(d)
         L = np.linalg.inv(der["linv"][r])  # (K, d, d) lower factor of the shape matrix
         z = rng.standard_normal((L.shape[0], n, d))
         x = np.einsum("kij,knj->kni", L, z)
@@ -639,6 +762,7 @@ class PairBeliefs:
                 {},
             )
             self._choice, self._beta, self._scores = {}, {}, {}
+            self._stale = {}
             version = int(data.get("version", 1))
             names = _STATS if version >= 2 else _STATS_V1
             K = len(self.classes_)

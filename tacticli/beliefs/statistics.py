@@ -53,44 +53,63 @@ def add_rows(
     Sums per (pair, class) over contiguous runs of rows sorted by that key: one pass for
     every pair, and no BLAS (tiny products under a threaded BLAS on a busy machine cost far
     more than they compute). Within a run rows keep their order, so the sums are the same
-    numbers whether pairs come together or one at a time.
+    numbers whether pairs come together or one at a time. Every weighted moment of a row sits
+    in one row of a single array, so one ``reduceat`` sums them all (column by column, in the
+    same order as one ``reduceat`` per moment would).
     """
+    N, d = Z.shape
+    if N == 0:
+        return
     K = grp.n.shape[1]
     key = r * K + k
     order = np.argsort(key, kind="stable")
-    key, r, k, Z, w = key[order], r[order], k[order], Z[order], w[order]
-    ukey, starts, cnt = np.unique(key, return_index=True, return_counts=True)
-    rr, cls = np.divmod(ukey, K)
+    key, Z, w = key[order], Z[order], w[order]
+    edge = np.empty(N, bool)
+    edge[0] = True
+    np.not_equal(key[1:], key[:-1], out=edge[1:])
+    starts = np.flatnonzero(edge)
+    cnt = np.diff(np.append(starts, N))
+    rr, cls = np.divmod(key[starts], K)
     new = grp.n[rr, cls] == 0
-    if sign < 0 and new.any():
-        p = grp.pairs[int(rr[new][0])]
-        raise InputError(f"pair {p!r}: cannot remove trials of a class it has none of", field="y")
     if new.any():
+        if sign < 0:
+            p = grp.pairs[int(rr[new][0])]
+            raise InputError(
+                f"pair {p!r}: cannot remove trials of a class it has none of", field="y"
+            )
         # the shift only has to be near the data; the first chunk's class mean is
         mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
         grp.shift[rr[new], cls[new]] = mean
-    u = Z - grp.shift[r, k]
+    u = Z - np.repeat(grp.shift[rr, cls], cnt, axis=0)
     uu = u * u
     sw = sign * w
-    wu = sw[:, None] * u
-    d = Z.shape[1]
-    grp.n[rr, cls] += (sign * cnt).astype(np.int64)
-    grp.W[rr, cls] += np.add.reduceat(sw, starts)
-    grp.W2[rr, cls] += np.add.reduceat(sw * w, starts)
-    grp.S1[rr, cls] += np.add.reduceat(wu, starts, axis=0)
-    outer = (wu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
-    grp.S2[rr, cls] += np.add.reduceat(outer, starts, axis=0).reshape(-1, d, d)
+    dd = d * d
+    M = np.empty((N, 2 + d + 3 * dd))  # sw, sw w, sw u, sw u uᵀ, sw (u∘u) uᵀ, sw (u∘u)(u∘u)ᵀ
+    M[:, 0] = sw
+    np.multiply(sw, w, out=M[:, 1])
+    wu = M[:, 2 : 2 + d]
+    np.multiply(sw[:, None], u, out=wu)
+    o = 2 + d
+    np.multiply(wu[:, :, None], u[:, None, :], out=M[:, o : o + dd].reshape(N, d, d))
     wuu = sw[:, None] * uu
-    q3 = (wuu[:, :, None] * u[:, None, :]).reshape(len(Z), d * d)
-    grp.Q3[rr, cls] += np.add.reduceat(q3, starts, axis=0).reshape(-1, d, d)
-    q4 = (wuu[:, :, None] * uu[:, None, :]).reshape(len(Z), d * d)
-    grp.Q4[rr, cls] += np.add.reduceat(q4, starts, axis=0).reshape(-1, d, d)
-    rows = np.unique(rr)
-    scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
-    bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
-    if bad.any():
-        p = grp.pairs[int(rows[bad][0])]
-        raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
+    np.multiply(wuu[:, :, None], u[:, None, :], out=M[:, o + dd : o + 2 * dd].reshape(N, d, d))
+    np.multiply(wuu[:, :, None], uu[:, None, :], out=M[:, o + 2 * dd :].reshape(N, d, d))
+    T = np.add.reduceat(M, starts, axis=0)
+    G = len(starts)
+    grp.n[rr, cls] += (sign * cnt).astype(np.int64)
+    grp.W[rr, cls] += T[:, 0]
+    grp.W2[rr, cls] += T[:, 1]
+    grp.S1[rr, cls] += T[:, 2:o]
+    grp.S2[rr, cls] += T[:, o : o + dd].reshape(G, d, d)
+    grp.Q3[rr, cls] += T[:, o + dd : o + 2 * dd].reshape(G, d, d)
+    grp.Q4[rr, cls] += T[:, o + 2 * dd :].reshape(G, d, d)
+    rows = rr[np.append(True, rr[1:] != rr[:-1])]  # rr is sorted
+    if sign < 0:  # adding weights >= 0 cannot make counts or weights negative
+        scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
+        bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
+        if bad.any():
+            p = grp.pairs[int(rows[bad][0])]
+            raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
     empty = grp.n[rows] == 0
     if empty.any():  # exact zeros, not rounding residue, once a class has no trials left
         er, ec = np.nonzero(empty)

@@ -10,6 +10,7 @@ import numpy as np
 from tacticli.beliefs import (
     CALIBRATIONS,
     COVARIANCES,
+    DEFAULT_COVARIANCE,
     DENSITIES,
     classify_table,
     fit_table,
@@ -71,7 +72,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
 @click.option(
     "--covariance",
     type=click.Choice(COVARIANCES),
-    default="auto",
+    default=DEFAULT_COVARIANCE,
     show_default=True,
     help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
     "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",

@@ -7,6 +7,7 @@ from typing import Any
 import click
 import numpy as np
 
+from tacticli.beliefs import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import FiniteFloatRange, echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
@@ -57,8 +58,8 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
 )
 @click.option(
     "--covariance",
-    type=click.Choice(["auto", "full", "diag", "pooled", "shrunk"]),
-    default="auto",
+    type=click.Choice(COVARIANCES),
+    default=DEFAULT_COVARIANCE,
     show_default=True,
     help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
     "auto (per pair by cross-validation on each fold's training trials).",

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from tacticli.beliefs import COVARIANCES, DENSITIES
+from tacticli.beliefs import COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
@@ -101,7 +101,7 @@ def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "--covariance",
         type=click.Choice(COVARIANCES),
-        default="auto",
+        default=DEFAULT_COVARIANCE,
         show_default=True,
         help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), "
         "or auto (per pair by cross-validation on the memory's own trials).",

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from tacticli.beliefs.covariance import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.errors import InputError, RecipeError
 from tacticli.features import FeatureTable, check_encoding, read_table, write_table
 from tacticli.fileio import write_atomic
@@ -522,9 +523,7 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("str", required=True),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "half_life": Option("float", None, min=0),
             "calibration": Option("str", "temperature", choices=("temperature", "none")),
@@ -682,9 +681,7 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("list[str]", required=True),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "folds": Option("int", None, min=2),
             "max_combinations": Option("int", None, min=1),
@@ -816,9 +813,7 @@ step_kind(
             "policy": Option("list[str]", ["bayes", "random"], choices=_POLICIES),
             "seeds": Option("int", 10, min=1),
             "seed": Option("int", 0, min=0),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "jobs": Option("int", 1, min=1),
             **_COMMON,

@@ -50,7 +50,7 @@ import numpy as np
 from tacticli.beliefs import PairBeliefs
 from tacticli.errors import InputError
 from tacticli.evaluate import best_pair_accuracy, class_objects, held_out_combinations
-from tacticli.explore import choose_pair, rank
+from tacticli.explore import RankedPair, biased_benefit, choose_pair, rank
 from tacticli.features import FeatureTable
 from tacticli.records import split_pair
 from tacticli.replay.common import Runner, jsonable, sequential, spawn_seeds, streams
@@ -400,6 +400,9 @@ class Cooptimiser:
         self.accuracy: list[float] = []
         self.best_so_far: list[float] = []
         self.ranking: list[Any] | None = None
+        # per pair: its B̂ (ranked alone, n = 1) since its beliefs last changed; only the pair
+        # an iteration updates is scored again (every B̂ depends on its own pair's beliefs only)
+        self._scored: dict[int, RankedPair] = {}
 
     @property
     def n_objects(self) -> int:
@@ -423,6 +426,7 @@ class Cooptimiser:
         obj = np.tile(np.arange(n), P)
         y = self._labels(P)
         self.beliefs = self._new().fit(X, y, np.asarray(self.pairs, dtype=object)[pair])
+        self._scored.clear()
         self.collected.append((X, y, pair))
         self.held.add(X, y, pair, obj)
         self.used += 1
@@ -457,10 +461,7 @@ class Cooptimiser:
         if self.policy == "random":
             return self.pairs.index(choose_pair("random", order=names, rng=self.rng))
         if self.policy == "bayes":
-            self.ranking = rank(
-                self.beliefs, n_sampled={self.pairs[i]: float(self.used[i]) for i in avail},
-                pairs=names,
-            )  # fmt: skip
+            self.ranking = self._bayes_ranking(avail)
             if self.per_second:
                 # biased benefit (>= 0) per second: max B / t
                 s = np.array([r.b_biased / self.iteration_s(self.pairs.index(r.pair))
@@ -471,6 +472,26 @@ class Cooptimiser:
                                 n_info_samples=self.n_info_samples)  # fmt: skip
         return self.pairs.index(choose_pair(self.policy, self.ranking))
 
+    def _bayes_ranking(self, avail: list[int]) -> list[RankedPair]:
+        """What ``rank(beliefs, n_sampled=used, pairs=avail)`` returns, the same numbers, with
+        B̂ recomputed only for the pairs whose beliefs changed since they were last scored."""
+        stale = [self.pairs[i] for i in avail if i not in self._scored]
+        if stale:
+            for r in rank(self.beliefs, pairs=stale):
+                self._scored[self.pairs.index(r.pair)] = r
+        names = [self.pairs[i] for i in avail]
+        b_hat = np.asarray([self._scored[i].b_hat for i in avail])
+        n = np.asarray([float(self.used[i]) for i in avail])
+        b_biased = biased_benefit(b_hat, n)
+        # rank's order: best biased benefit first, then B̂, then the pair's name
+        order = np.lexsort((np.asarray(names), -b_hat, -b_biased)).tolist()
+        bb, nn = b_biased.tolist(), n.tolist()
+        out = []
+        for i in order:
+            r = self._scored[avail[i]]
+            out.append(RankedPair(r.pair, r.b_hat, bb[i], r.u, nn[i], r.confusion))
+        return out
+
     def observe(self, p: int, X: np.ndarray) -> float:
         """One iteration's trials under pair ``p``, (O, D) in object order: the beliefs are
         updated; returns the pair's held-out accuracy after the update."""
@@ -479,9 +500,11 @@ class Cooptimiser:
         pair = np.full(self.n_objects, p)
         obj = np.arange(self.n_objects)
         self.used[p] += 1
+        self._scored.pop(p, None)
         if self.incremental:
             self.beliefs.partial_fit(X, y, self.pairs[p])
         else:
+            self._scored.clear()
             self.collected.append((X, y, pair))
             Xc, yc, pc = (np.concatenate(a) for a in zip(*self.collected, strict=True))
             self.beliefs = self._new().fit(Xc, yc, np.asarray(self.pairs, dtype=object)[pc])
