@@ -13,10 +13,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs.densities import factors, student_predictive
-
-COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")
-# what every command, recipe step and library protocol uses unless told: chosen per pair
-DEFAULT_COVARIANCE = "auto"
+from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE  # noqa: F401 (importable without numpy)
 
 
 def estimate(params: Any, n, W, W2, shift, S1, S2, Q3, Q4) -> dict[str, np.ndarray]:

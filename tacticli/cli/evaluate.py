@@ -7,7 +7,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tacticli.beliefs import COVARIANCES, DEFAULT_COVARIANCE
+from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import FiniteFloatRange, echo_json, echo_table, json_option, progress
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options

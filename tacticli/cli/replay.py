@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from tacticli.beliefs import COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
+from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
