@@ -174,7 +174,7 @@ def fit_temperature(
         lo_known = np.zeros(R, bool)
         tol = 1e-10
         for _ in range(200):
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 own = at - g / h  # Newton from the last evaluated point
                 from_lo = lo - g_lo / h_lo
                 from_hi = hi - g_hi / h_hi
