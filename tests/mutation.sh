@@ -1,12 +1,21 @@
 #!/usr/bin/env bash
 # Mutation testing (issue 19 part 6; not part of CI): mutmut 3 over the modules a silent regression
-# would hurt most, each with the tests that cover it; prints the kill rate per module.
+# would hurt most, each with the fast tests that cover it; prints the kill rate per module.
 #   bash tests/mutation.sh                      # every module below
 #   bash tests/mutation.sh tacticli/rig/tsf.py  # one (or a few) of them
+#   MUTATION_SAMPLE=60 MUTATION_SEED=19 bash tests/mutation.sh tacticli/beliefs/   # a sample
+#   MUTATION_SURVIVORS=1 bash tests/mutation.sh tacticli/explore.py  # after adding tests
 # Each module runs in its own scratch copy of the tracked files (MUTATION_DIR, default
 # /tmp/tacticli-mutation/<module>), so a run never touches the checkout and can be resumed:
-# mutmut remembers finished mutants. `cd <scratch> && mutmut results` / `mutmut show <name>` then
-# list and explain the survivors. MUTATION_CHILDREN sets parallel mutants (default: CPU count).
+# mutmut remembers finished mutants (MUTATION_FRESH=1 starts over). `cd <scratch> && mutmut
+# results` / `mutmut show <name>` list and explain the survivors. Runs are niced (MUTATION_NICE,
+# default 15) with MUTATION_CHILDREN parallel mutants (default 2). A survivor that no test can
+# kill goes into tests/mutation_equivalent.txt with the reason; it is left out of the rate.
+# Mutants per module (2026-12-15): tsf.py ~1020, the recipe cache key 84 (of cache.py's 435),
+# explore.py ~1890, evaluate.py ~900, store/reader.py ~1300, beliefs/ ~2500. On an idle 2-core
+# machine a mutant takes ~1-3 s (killed) to ~10-30 s (survivor, every covering test runs): the key
+# ~5 min, tsf.py ~30 min, explore/evaluate/reader/beliefs 1-3 h each, so sample those. On the
+# shared machine of 2026-12-15 (load 20-50, niced) 60 mutants took 30-60 min.
 set -euo pipefail
 
 declare -A TESTS=(

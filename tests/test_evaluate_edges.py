@@ -9,13 +9,16 @@ import dataclasses
 import itertools
 
 import numpy as np
+import pytest
 
 from tacticli.beliefs import PairBeliefs
 from tacticli.encode import PairPCA
+from tacticli.errors import InputError
 from tacticli.evaluate import (
     PairScore,
     assign_kfold,
     best_pair_accuracy,
+    class_objects,
     kfold_accuracy,
     n_combinations,
 )
@@ -98,3 +101,12 @@ def test_an_evaluation_serialises_its_fields_and_what_follows_from_them():
         )
         assert d["mean_accuracy"] == np.mean(list(accs.values())) and d["chance"] == 0.5
         assert d["pairs"] == [s.as_dict() for s in ev.scores]
+
+
+def test_label_problems_name_the_task():
+    with pytest.raises(InputError, match=r"^stiffness: object 'a' has trials labelled both"):
+        class_objects(["a", "a", "b", "c"], ["soft", "hard", "soft", "hard"], "stiffness")
+    with pytest.raises(InputError, match=r"^stiffness: task 'stiffness' needs at least 2 classes"):
+        class_objects(["a", "b"], ["soft", "soft"], "stiffness")
+    with pytest.raises(InputError, match=r"^stiffness: class 'hard' of task 'stiffness' has one"):
+        class_objects(["a", "b", "c"], ["soft", "soft", "hard"], "stiffness")
