@@ -566,3 +566,21 @@ def test_encoder_defaults_and_the_largest_counts():
     assert full[0] == 255 and len(full) == 1 + 4 * 255
     with pytest.raises(ValueError, match=r"^expected at most 255 displacement values$"):
         tsf.encode_displacement(np.zeros(256))
+
+
+def test_raw_spi_many_takes_any_numeric_array_and_says_what_it_refuses():
+    rows = np.arange(88).reshape(2, 44) * 40
+    want = tsf.encode_raw_spi_many(rows.tolist())
+    assert np.array_equal(tsf.encode_raw_spi_many(rows.astype(float)), want)  # 0.0 .. 3480.0
+    assert np.array_equal(tsf.encode_raw_spi_many(rows.astype(np.uint16)), want)
+    with pytest.raises(ValueError, match=r"^expected \(F, 44\) words, got shape \(44,\)$"):
+        tsf.encode_raw_spi_many(np.zeros(44))
+    with pytest.raises(ValueError, match=r"^raw SPI words must be 12-bit \(0\.\.4095\)$"):
+        tsf.encode_raw_spi_many([[4096] + [0] * 43])
+
+
+def test_a_frame_carries_exactly_the_largest_payload():
+    payload = bytes([1]) + b"b" * (tsf.MAX_PAYLOAD - 1)
+    frame = tsf.encode_frame(tsf.EVENT, 2, 3, 4, payload)
+    assert frame == frame_by_hand(tsf.EVENT, 2, 3, 4, payload)
+    assert tsf.decode(frame).value == (1, "b" * 1023)
