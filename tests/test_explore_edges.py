@@ -158,3 +158,19 @@ def test_shape_and_prior_errors_say_what_was_expected():
         bhattacharyya_coefficient([0.0, 0.0], np.ones((2, 3)), [0.0, 0.0], np.eye(2))
     with pytest.raises(InputError, match=r"^prior: prior probabilities must be finite and >= 0$"):
         unbiased_benefit(np.eye(2), [-1.0, 2.0])
+
+
+def test_confusion_of_pairs_of_every_kind_at_once_equals_the_loop():
+    # one pair with diagonal covariances, one whose classes share one, one full: three paths
+    rng = np.random.default_rng(13)
+    K, d = 4, 3
+    m = rng.normal(size=(3, K, d))
+    S = random_spd(rng, d, (3, K))
+    S[0] = S[0] * np.eye(d)
+    S[1] = S[1, :1]
+    ref = [
+        [[bc_loop(m[p, i], S[p, i], m[p, j], S[p, j]) for j in range(K)] for i in range(K)]
+        for p in range(3)
+    ]
+    np.testing.assert_allclose(confusion_matrix(m, S), ref, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(confusion_matrix(m[::-1], S[::-1]), ref[::-1], rtol=1e-9, atol=1e-14)
