@@ -166,7 +166,10 @@ def coopt_vs_reference(
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
         feats = tmp / "features.parquet"
         write_table(table, feats)
-        outs = {"new": tmp / "coopt-new.json", "old": tmp / "coopt-old.json"}
+        # the same file name in two folders: the results name their iteration table
+        outs = {w: tmp / f"out-{w}" / "coopt.json" for w in ("new", "old")}
+        for path in outs.values():
+            path.parent.mkdir(exist_ok=True)
 
         def run(which: str) -> float:
             env = dict(os.environ)
@@ -181,7 +184,10 @@ def coopt_vs_reference(
             return _child_cpu(cmd, env)
 
         ours, ref = _alternate([lambda: run("new"), lambda: run("old")], repeat)
-        same = outs["new"].read_bytes() == outs["old"].read_bytes()
+        import pyarrow.parquet as pq
+
+        tables = [pq.read_table(outs[w].with_suffix(".iterations.parquet")) for w in outs]
+        same = outs["new"].read_bytes() == outs["old"].read_bytes() and tables[0].equals(tables[1])
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {"ours_s": ours, "ref_s": ref, "speedup": ref / ours, "identical": same}

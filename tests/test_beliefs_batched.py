@@ -153,3 +153,40 @@ def test_stacked_log_densities_match_the_per_pair_loop(U, K, d, student, uneven)
     Z = 3.0 * rng.normal(size=(len(rr), d))
     got = rows_log_density(Z, rr, der, chunk=4096)  # small chunks: several passes
     np.testing.assert_allclose(got, _old_rows_log_density(Z, rr, der), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("covariance", ["auto", "full"])
+def test_update_fast_path_gives_the_general_paths_numbers_to_the_bit(covariance):
+    """partial_fit of rows of fitted pairs (one id, or many ids of one width, labels as an object
+    array as replays pass them) against the general path, forced by explicit unit weights."""
+    from tacticli.beliefs import PairBeliefs
+    from tacticli.beliefs.statistics import _STATS
+
+    rng = np.random.default_rng(5)
+    pairs = np.array([f"a{i}@{i % 3}mm" for i in range(6)], dtype=object)
+    X = rng.normal(size=(120, 2)) * [1.0, 30.0] + 5.0
+    y = np.array(["rough", "smooth", "soft"], dtype=object)[rng.integers(0, 3, 120)]
+    p = pairs[rng.integers(0, 6, 120)]
+    first = np.arange(120) < 60
+    fast = PairBeliefs(covariance=covariance).fit(X[first], y[first], p[first])
+    slow = PairBeliefs(covariance=covariance).fit(X[first], y[first], p[first])
+    for lo, hi, one in ((60, 80, False), (80, 90, True), (90, 120, False)):
+        pp = np.full(hi - lo, pairs[0], dtype=object) if one else p[lo:hi]
+        fast.partial_fit(X[lo:hi], y[lo:hi], str(pairs[0]) if one else pp)
+        slow.partial_fit(X[lo:hi], y[lo:hi], pp, sample_weight=np.ones(hi - lo))
+        np.testing.assert_array_equal(
+            fast.log_likelihood(X, p, calibrated=True), slow.log_likelihood(X, p, calibrated=True)
+        )
+    for a, b in zip(fast.groups(), slow.groups(), strict=True):
+        for name in ("means", "covariances", "linv", "logdet", "beta"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for d in fast._groups:
+        for name in _STATS:
+            np.testing.assert_array_equal(
+                getattr(fast._groups[d], name), getattr(slow._groups[d], name)
+            )
+    # the fast log-likelihood path (one width, same columns) against the per-pair general one
+    ll = fast.log_likelihood(X, p)
+    for q in pairs.tolist():
+        m = p == q
+        np.testing.assert_array_equal(ll[m], fast.log_likelihood(X[m][:, fast.columns(q)], q))
