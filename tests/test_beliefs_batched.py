@@ -190,3 +190,28 @@ def test_update_fast_path_gives_the_general_paths_numbers_to_the_bit(covariance)
     for q in pairs.tolist():
         m = p == q
         np.testing.assert_array_equal(ll[m], fast.log_likelihood(X[m][:, fast.columns(q)], q))
+
+
+def test_a_refit_forgets_the_columns_of_the_last_fit():
+    """The fast paths cache each pair's columns; a new fit starts afresh (here a pair moves to
+    other columns of the same table)."""
+    from tacticli.beliefs import PairBeliefs
+
+    rng = np.random.default_rng(6)
+    X = rng.normal(size=(40, 4))
+    p = np.array(["a@x", "b@x"] * 20, dtype=object)
+    y = np.array(["k", "m"] * 10 + ["m", "k"] * 10)
+    wide = X.copy()
+    wide[p == "a@x", 2:] = np.nan  # a@x uses columns 0, 1
+    wide[p == "b@x", :2] = np.nan  # b@x uses columns 2, 3
+    narrow = X.copy()
+    narrow[:, 2:] = np.nan  # first fit: both pairs on columns 0, 1
+    b = PairBeliefs().fit(narrow, y, p)
+    b.log_likelihood(narrow, p)  # remembered as the same columns
+    b.fit(wide, y, p)
+    got = b.log_likelihood(X, p)  # finite everywhere: each pair must pick its own columns
+    for q in ("a@x", "b@x"):
+        m = p == q
+        np.testing.assert_array_equal(got[m], b.log_likelihood(X[m][:, b.columns(q)], q))
+    b.partial_fit(wide[:4], ["m", "k", "k", "m"], p[:4])
+    assert b.counts("a@x").sum() == 22 and b.counts("b@x").sum() == 22

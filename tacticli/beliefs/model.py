@@ -139,7 +139,9 @@ class PairBeliefs:
         else:
             classes = np.unique(y)
         self.classes_ = classes
-        self.__dict__.pop("_class_order", None)  # the sort order of the last fit's classes
+        # what the last fit's fast paths remembered: its classes' order, its pairs' columns
+        self.__dict__.pop("_class_order", None)
+        self.__dict__.pop("_colsig", None)
         self.n_features_in_ = X.shape[1]
         self._pairs: list[str] = []
         self._columns: dict[str, np.ndarray] = {}
