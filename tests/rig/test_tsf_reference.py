@@ -584,3 +584,11 @@ def test_a_frame_carries_exactly_the_largest_payload():
     frame = tsf.encode_frame(tsf.EVENT, 2, 3, 4, payload)
     assert frame == frame_by_hand(tsf.EVENT, 2, 3, 4, payload)
     assert tsf.decode(frame).value == (1, "b" * 1023)
+
+
+def test_line_values_out_of_range_are_bad_lines_and_feed_stamps_now():
+    p = tsf.LineParser()
+    text = tsf.csv_header(tsf.CYSKIN, 2) + "\n5,1,65536\n6,-1,2\n-7,1,2\n8,65535,0\n"
+    (f,) = p.feed(text.encode())
+    assert f.value == (65535, 0) and p.stats.bad_lines == 3
+    assert f.host_ns > 1_600_000_000 * 10**9  # no time given: the time of receipt

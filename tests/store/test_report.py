@@ -8,7 +8,7 @@ import dataclasses
 
 import pytest
 
-from tacticli.errors import StoreError
+from tacticli.errors import InputError, StoreError
 from tacticli.store.reader import ReadReport, recover
 
 DAMAGE = {
@@ -64,3 +64,12 @@ def test_recover_with_nothing_to_recover_names_the_source_and_leaves_dst_alone(t
         recover(src, dst)
     assert str(err.value) == f"{src}: nothing could be recovered"
     assert not dst.exists() and list(tmp_path.iterdir()) == [src]
+
+
+def test_recover_onto_its_own_source_is_refused_before_anything_is_written(tmp_path):
+    src = tmp_path / "a.mcap"
+    src.write_bytes(b"\x89MCAP0\r\n")
+    with pytest.raises(InputError) as err:
+        recover(src, tmp_path / "." / "a.mcap")
+    assert str(err.value).endswith(": recover writes a new file; give another output path")
+    assert src.read_bytes() == b"\x89MCAP0\r\n"
