@@ -110,3 +110,14 @@ def test_label_problems_name_the_task():
         class_objects(["a", "b"], ["soft", "soft"], "stiffness")
     with pytest.raises(InputError, match=r"^stiffness: class 'hard' of task 'stiffness' has one"):
         class_objects(["a", "b", "c"], ["soft", "soft", "hard"], "stiffness")
+
+
+def test_held_out_scores_carry_their_spread_and_the_table_encoder():
+    tab = synthetic_table(np.random.default_rng(4), per_object=4)
+    enc = dataclasses.replace(tab, encoder={"kind": "lda", "params": {}})
+    ev = best_pair_accuracy(enc, "stiffness")
+    assert ev.encoding == "table (lda)"
+    for s in ev.scores:
+        assert s.std == float(np.std(s.per_combination)) and len(s.per_combination) == 9
+    with pytest.raises(InputError, match=r"^encoder: a features table is already encoded"):
+        best_pair_accuracy(tab, "stiffness", encoder=PairPCA(n_components=2))
