@@ -12,7 +12,7 @@
 # default 15) with MUTATION_CHILDREN parallel mutants (default 2). A survivor that no test can
 # kill goes into tests/mutation_equivalent.txt with the reason; it is left out of the rate.
 # Mutants per module (2026-12-15): tsf.py ~1020, the recipe cache key 84 (of cache.py's 435),
-# explore.py ~1890, evaluate.py ~900, store/reader.py ~1300, beliefs/ ~2500. On an idle 2-core
+# explore.py ~1890, evaluate.py ~900, store/reader.py ~1880, beliefs/ ~4490. On an idle 2-core
 # machine a mutant takes ~1-3 s (killed) to ~10-30 s (survivor, every covering test runs): the key
 # ~5 min, tsf.py ~30 min, explore/evaluate/reader/beliefs 1-3 h each, so sample those. On the
 # shared machine of 2026-12-15 (load 20-50, niced) 60 mutants took 30-60 min.
@@ -24,7 +24,7 @@ declare -A TESTS=(
   [tacticli/explore.py]="tests/test_explore.py tests/test_explore_edges.py tests/test_infogain_mixed.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py tests/test_evaluate_edges.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
   [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py"
-  [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
+  [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_edges.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
        tacticli/store/reader.py tacticli/beliefs/)

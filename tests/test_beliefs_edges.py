@@ -1,0 +1,35 @@
+"""Edges of tacticli.beliefs that a mutation sample found unpinned (issue 19 part 6;
+``MUTATION_SAMPLE=60 bash tests/mutation.sh tacticli/beliefs/``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import softmax
+
+from tacticli.beliefs import PairBeliefs
+from tacticli.errors import InputError
+
+
+def _beliefs() -> tuple[PairBeliefs, np.ndarray]:
+    rng = np.random.default_rng(7)
+    X = np.vstack([rng.normal(size=(10, 2)), rng.normal(size=(10, 2)) + 1.0])
+    y = ["a"] * 10 + ["b"] * 10
+    return PairBeliefs().fit(X, y, "m@none"), X
+
+
+def test_predict_proba_applies_the_prior_it_is_given():
+    b, X = _beliefs()
+    log_prior = np.log([0.9, 0.1])
+    # Bayes by hand: the uniform-prior posterior reweighted by the prior, renormalised
+    want = softmax(np.log(b.predict_proba(X[:5], "m@none")) + log_prior, axis=1)
+    got = b.predict_proba(X[:5], "m@none", log_prior=log_prior)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+
+
+def test_removing_trials_of_an_unknown_pair_names_it():
+    b, X = _beliefs()
+    with pytest.raises(
+        InputError, match=r"^pair: cannot remove trials of unknown pair\(s\) \[.*'x@none'.*\]"
+    ):
+        b.remove(X[:1], ["a"], "x@none")
