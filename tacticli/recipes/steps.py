@@ -20,7 +20,15 @@ import numpy as np
 from tacticli.errors import InputError, RecipeError
 from tacticli.features import FeatureTable, check_encoding, read_table, write_table
 from tacticli.fileio import write_atomic
-from tacticli.recipes.spec import STEP_KINDS, Option, RunContext, Step, StepKind, step_kind
+from tacticli.recipes.spec import (
+    STEP_KINDS,
+    Option,
+    RunContext,
+    Step,
+    StepKind,
+    inside,
+    step_kind,
+)
 from tacticli.records import Trial
 
 # ------------------------------------------------------------------------------ result types
@@ -945,9 +953,18 @@ def _run_explore(ctx: RunContext, step: Step) -> Exploration:
     return Exploration(tuple(res.presentations), stats, name)
 
 
+def _log_explore(ctx: RunContext, step: Step, result: Exploration) -> None:
+    """The session drawn from its file, as ``explore identify --rrd`` draws it live."""
+    from tacticli.viz.live import log_session
+
+    if result.path is not None:
+        log_session(ctx.sink, inside(ctx.recipe.output, result.path))
+
+
 step_kind(
     StepKind(
         name="explore",
+        log=_log_explore,
         help="Live identification against an emulated rig (tacticli emulate --from REC "
         "--commands, then tacticli explore identify on its pty).",
         options={

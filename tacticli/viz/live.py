@@ -32,6 +32,7 @@ import queue
 import threading
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -45,7 +46,8 @@ from tacticli.viz.blueprints import entity, live_view
 from tacticli.viz.charts import hbars, legend
 from tacticli.viz.raw import CYSKIN_HEX_LAYOUT, SECOND_NS, RawLogger
 
-__all__ = ["LiveView"]
+__all__ = ["DECISION_TOPIC", "LiveView", "log_session"]
+DECISION_TOPIC = "/tacticli/decision"  # tacticli.live.identify's (viz imports no loop code)
 
 _SCORE_AXIS = {
     "bayes": "expected confusion (lower is better)",
@@ -64,7 +66,10 @@ class LiveView(Observer):
     thread raised, if anything; ``stop`` ends the thread without drawing the rest.
     """
 
-    def __init__(self, sink: Sink, *, heatmap: str = "trial", send_s: float = 0.25) -> None:
+    def __init__(
+        self, sink: Sink, *, heatmap: str = "trial", send_s: float = 0.25, threaded: bool = True
+    ) -> None:
+        self.threaded = threaded  # False: draw in the caller's thread (a recorded session)
         self._queue: queue.SimpleQueue[tuple[str, tuple[Any, ...]] | None] = queue.SimpleQueue()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="tacticli-live-view", daemon=True)
@@ -84,29 +89,36 @@ class LiveView(Observer):
         self._bars: dict[str, str] = {}
         self._started_ns: dict[int, int] = {}  # presentation -> when its first trial began
         self._last_trial_ns = 0
-        self._thread.start()
+        if threaded:
+            self._thread.start()
 
     # ------------------------------------------------------------------ observer: queue only
     def on_start(self, info: SessionInfo) -> None:
-        self._queue.put(("_start", (info,)))
+        self._put("_start", (info,))
 
     def on_trial(self, header: Trial) -> None:
-        self._queue.put(("_trial_begin", (header,)))
+        self._put("_trial_begin", (header,))
 
     def on_frame(self, stream: str, t_ns: int, device_t_ns: int, fields: Mapping[str, Any]) -> None:
-        self._queue.put(("_frame", (stream, t_ns, device_t_ns, fields)))
+        self._put("_frame", (stream, t_ns, device_t_ns, fields))
 
     def on_trial_end(self, trial_id: str, end_ns: int, complete: bool) -> None:
-        self._queue.put(("_trial_end", ()))
+        self._put("_trial_end", ())
 
     def on_decision(self, decision: Mapping[str, Any]) -> None:
-        self._queue.put(("_decision", (decision, time.time_ns())))
+        self._put("_decision", (decision, time.time_ns()))
 
     def on_end(self, summary: Mapping[str, Any]) -> None:
-        self._queue.put(("_end", (summary, time.time_ns())))
+        self._put("_end", (summary, time.time_ns()))
         self.stop()
         if self._error is not None:
             raise self._error
+
+    def _put(self, handler: str, args: tuple[Any, ...]) -> None:
+        if self.threaded:
+            self._queue.put((handler, args))
+        else:
+            getattr(self, handler)(*args)
 
     def stop(self) -> None:
         """End the view's thread once what is queued so far is done."""
@@ -151,6 +163,18 @@ class LiveView(Observer):
             rr.TextLog(f"{info.kind} session {info.session} on {info.sensor} -> {info.path}"),
         )
         self._layout()
+
+    def draw_trial(self, trial: Trial, *, after_ns: int | None = None) -> None:
+        """A whole recorded trial at once (drawing a session from its file): its frames on
+        ``time`` at their receive times, on ``sample_time`` on the device clock."""
+        self._trial_begin(trial)
+        i, start = self._trial  # type: ignore[misc]
+        for name, st in trial.streams.items():
+            if len(st) and st.fields:
+                dev = st.t_ns if st.device_t_ns is None else st.device_t_ns
+                span = self.raw.add_stream(i, name, st.fields, dev, start, time_ns=st.t_ns)
+                self._span = max(self._span, span)
+        self._trial_end()
 
     def _trial_begin(self, header: Trial) -> None:
         i = self.raw.begin(header)
@@ -353,3 +377,38 @@ class LiveView(Observer):
 
 def _short(v: Any) -> bool:
     return isinstance(v, str | int | float | type(None)) and len(str(v)) < 60
+
+
+def log_session(sink: Sink, path: str | Path, *, heatmap: str = "trial") -> int:
+    """Draw a recorded live session (``explore identify`` / ``coopt``, or ``acquire serial``)
+    as its live view drew it: its trials and its ``/tacticli/decision`` records in the order
+    they were made, on ``time``. Returns the decisions drawn."""
+    from tacticli.store import ReadReport, iter_file
+
+    rep = ReadReport()
+    trials = list(iter_file(path, report=rep, partial=True))
+    decisions = [(int(t), d) for topic, t, d in rep.records if topic == DECISION_TOPIC]
+    view = LiveView(sink, heatmap=heatmap, threaded=False)
+    first = decisions[0][1] if decisions else {}
+    after = first.get("posterior_after")
+    meta = rep.sessions[0] if rep.sessions else {}
+    view.on_start(
+        SessionInfo(
+            str(meta.get("live", "acquire")),
+            str(meta.get("sensor", trials[0].sensor if trials else "")),
+            str(first.get("session", trials[0].session if trials else "")),
+            path=str(path),
+            classes=tuple(after) if isinstance(after, Mapping) else (),
+            threshold=first.get("threshold"),
+        )
+    )
+    events: list[tuple[int, int, Any]] = [(int(t.start_ns), 0, t) for t in trials]
+    events += [(t, 1, d) for t, d in decisions]
+    for t_ns, kind, item in sorted(events, key=lambda e: (e[0], e[1])):
+        if kind == 0:
+            view.draw_trial(item)
+        else:
+            view._decision(item, t_ns)
+    end = max((e[0] for e in events), default=time.time_ns())
+    view._end({"path": str(path), "trials": len(trials), "decisions": len(decisions)}, end)
+    return len(decisions)

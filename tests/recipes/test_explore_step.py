@@ -4,15 +4,21 @@ its session file inside the output folder, cached on what it reads."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from tacticli.cli.main import cli
 from tacticli.errors import RecipeError
 from tacticli.live.audit import audit_session
+from tacticli.live.identify import DECISION_TOPIC
 from tacticli.recipes import load_recipe, run_recipe
 from tacticli.rig import emulate as em
-from tacticli.store import write_session
+from tacticli.store import ReadReport, iter_file, write_session
+from tacticli.viz.readback import read_rrd
 from tests.live.helpers import OBJECTS, xu_session
 from tests.recipes.helpers import quiet, write
 
@@ -21,6 +27,7 @@ from ..live.test_identify import live
 RECIPE = """\
 name: rehearsal
 output: {out}
+rrd: study.rrd
 steps:
   - encode: {{method: biotac, input: {day1}}}
   - fit: {{input: encode, task: object, output: memory.beliefs.npz}}
@@ -51,7 +58,9 @@ def test_a_recipe_rehearses_a_live_identification_and_caches_it(days, tmp_path: 
     out = tmp_path / "out"
     text = RECIPE.format(out=out, day1=day1, day2=day2, seed=3)
     p = write(tmp_path, text)
-    report = run_recipe(load_recipe(p), echo=quiet)
+    r = CliRunner().invoke(cli, ["run", str(p)])  # as `tacticli run`: with the recipe's .rrd
+    assert r.exit_code == 0, r.output
+    report = json.loads((out / "report.json").read_text())
     step = report["steps"][2]
     session = out / "live" / "day2.mcap"
     assert step["files"] == ["live/day2.mcap"] and session.is_file()
@@ -74,6 +83,17 @@ def test_a_recipe_rehearses_a_live_identification_and_caches_it(days, tmp_path: 
     assert checked >= 6 and problems == []
     # nothing outside the output folder but the recipe itself
     assert {f.name for f in tmp_path.iterdir()} == {"r.yaml", "out", "direct.mcap"}
+    # the recipe's recording holds the session as the live view draws it
+    rep = ReadReport()
+    trials = list(iter_file(session, report=rep))
+    decisions = [d for topic, _, d in rep.records if topic == DECISION_TOPIC]
+    c = read_rrd(out / "study.rrd")
+    classes = sorted(OBJECTS)
+    bars = c["/live/posterior/bars"].values("value", "time")
+    assert bars == [[d["posterior_after"][k] for k in classes] for d in decisions]
+    pdc = np.concatenate([t.streams["biotac/F0"]["pdc"] for t in trials])
+    got = c["/raw/biotac/F0/pdc"].array("Scalars:scalars", "trial", "sample_time")[:, 0]
+    np.testing.assert_array_equal(got, pdc)
     # a second run is served from the cache; a changed seed reruns only the explore step
     again = run_recipe(load_recipe(p), echo=quiet)
     assert [st["cached"] for st in again["steps"]] == [True, True, True]
