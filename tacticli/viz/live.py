@@ -70,6 +70,7 @@ class LiveView(Observer):
         self, sink: Sink, *, heatmap: str = "trial", send_s: float = 0.25, threaded: bool = True
     ) -> None:
         self.threaded = threaded  # False: draw in the caller's thread (a recorded session)
+        self.defer_s = 0.02
         self._queue: queue.SimpleQueue[tuple[str, tuple[Any, ...]] | None] = queue.SimpleQueue()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="tacticli-live-view", daemon=True)
@@ -136,6 +137,10 @@ class LiveView(Observer):
                 return
             if self._error is not None:
                 continue  # the view failed: the session goes on, on_end reports it
+            if item[0] in ("_trial_end", "_decision"):
+                # the loop is busy now (encode, update, rank, next command): draw just after
+                # it, not beside it (both hold the GIL), a delay nobody sees
+                time.sleep(self.defer_s)
             try:
                 getattr(self, item[0])(*item[1])
                 if time.monotonic() - self._sent >= self.send_s:
