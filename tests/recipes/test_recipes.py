@@ -61,7 +61,7 @@ def test_unknown_step_and_choice(tmp_path: Path) -> None:
     assert msg.splitlines() == [
         "2 problems in recipe:",
         "  R:2:5: steps[0]: unknown step 'train'; expected one of acquire, classify, encode, "
-        "evaluate, fit, import, rank, replay, view",
+        "evaluate, explore, fit, import, rank, replay, view",
         "  R:3:20: steps[1].acquire.rig: expected one of cyskin, biotac, got 'glove'",
     ]
 
