@@ -14,7 +14,7 @@ from typing import Any
 
 import tacticli
 from tacticli.errors import RecipeError
-from tacticli.fileio import write_atomic
+from tacticli.fileio import output_error, write_atomic
 from tacticli.recipes import cache
 from tacticli.recipes.cache import step_key
 from tacticli.recipes.spec import (
@@ -163,7 +163,10 @@ def folder_lock(folder: Path) -> Iterator[None]:
     nothing stale behind.
     """
     path = folder / LOCK_FILE
-    fh = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held for the whole run
+    try:
+        fh = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held for the whole run
+    except OSError as exc:
+        raise output_error(exc, path) from exc
     try:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -174,13 +177,17 @@ def folder_lock(folder: Path) -> Iterator[None]:
                 f"{folder}: another `tacticli run` is using this output folder ({holder}); "
                 "wait for it to finish or give another folder with -o"
             ) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()}\n")
-        fh.flush()
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"pid {os.getpid()}\n")
+            fh.flush()
+        except OSError as exc:  # a full disk: one line naming the lock file
+            raise output_error(exc, path) from exc
         yield
     finally:
-        fh.close()
+        with contextlib.suppress(OSError):  # the pid line that did not fit: nothing to keep
+            fh.close()
 
 
 def summarize_result(result: Any) -> dict[str, Any]:
