@@ -433,7 +433,7 @@ def coopt(
             grid=grid,
             grid_path=grid_path or "grid",
             options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
-                                 per_second=per_second, change_s=change_s, mount=mount),
+                                 per_second=per_second, change_s=change_s),
             on_iteration=show,
             mover=mover,
             mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),

@@ -134,7 +134,6 @@ class CooptOptions:
     per_second: bool = False
     change_s: float = 60.0
     timeout_s: float = 10.0
-    mount: str = "operator"
     retries: int = 2
 
 
