@@ -6,7 +6,7 @@ from typing import Any
 
 import click
 
-from tacticli.choices import CALIBRATIONS, COVARIANCES, DENSITIES
+from tacticli.choices import CALIBRATIONS, COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
@@ -63,7 +63,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
 @click.option(
     "--covariance",
     type=click.Choice(COVARIANCES),
-    default="auto",
+    default=DEFAULT_COVARIANCE,
     show_default=True,
     help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
     "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",

@@ -19,6 +19,15 @@ from tests.rig.test_tsf import crc_ccitt_false, frame_by_hand, spi_bytes
 EVENTS = (1, 2, 3, 4)
 
 
+def _id(v) -> str:
+    """Plain test ids (mutmut passes node ids back to pytest: no escapes in them)."""
+    if isinstance(v, int):
+        return f"0x{v:02x}"
+    if isinstance(v, bytes):
+        return f"{len(v)}bytes{sum(v)}"
+    return "".join(c for c in str(v) if c.isalnum())[:24]
+
+
 def reference_payload(typ: int, p: bytes):
     """PROTOCOL.md's payload layouts, decoded with struct; None if the payload does not fit."""
     n = len(p)
@@ -36,6 +45,17 @@ def reference_payload(typ: int, p: bytes):
         return (*words[0::2], *words[1::2])
     if typ == 0x03:
         return struct.unpack(f"<{p[0]}H", p[1:]) if n and n == 1 + 2 * p[0] else None
+    if typ == 0x04:  # docs/tsf-biotac-sp.md: E, P, mask (PDC, TAC, TDC), then the words present
+        if n < 3 or p[2] > 7:
+            return None
+        scalars = [name for bit, name in enumerate(("pdc", "tac", "tdc")) if p[2] >> bit & 1]
+        w = p[0] + len(scalars) + p[1]
+        if w == 0 or n != 3 + 2 * w:
+            return None
+        words = struct.unpack(f"<{w}H", p[3:])
+        out = {"electrodes": words[: p[0]]} if p[0] else {}
+        out.update(zip(scalars, words[p[0] : p[0] + len(scalars)], strict=True))
+        return {**out, "pac": words[w - p[1] :]} if p[1] else out
     if typ == 0x10:
         return struct.unpack(f"<{p[0]}f", p[1:]) if n and n == 1 + 4 * p[0] else None
     try:
@@ -105,7 +125,7 @@ def reference_parse(data: bytes) -> tuple[list[tuple], dict]:
         value = reference_payload(typ, payload)
         i = end
         if value is None:
-            known = typ in (0x01, 0x02, 0x03, 0x10, 0x20, 0x30, 0x31)
+            known = typ in (0x01, 0x02, 0x03, 0x04, 0x10, 0x20, 0x30, 0x31)
             c["malformed" if known else "unknown_type"] += 1
             continue
         out.append((typ, sensor, seq, dev, payload, value))
@@ -114,7 +134,7 @@ def reference_parse(data: bytes) -> tuple[list[tuple], dict]:
 
 def _payloads(draw) -> tuple[int, bytes]:
     kind = draw(
-        st.sampled_from(["biotac", "spi", "cyskin", "disp", "event", "cmd", "reply", "any"])
+        st.sampled_from(["biotac", "spi", "cyskin", "sp", "disp", "event", "cmd", "reply", "any"])
     )
     if kind == "biotac":
         return 0x01, tsf.encode_biotac(
@@ -126,6 +146,9 @@ def _payloads(draw) -> tuple[int, bytes]:
         return 0x02, bytes(b for w in wire for b in spi_bytes(w))
     if kind == "cyskin":
         return 0x03, tsf.encode_cyskin(draw(st.lists(st.integers(0, 65535), max_size=8)))
+    if kind == "sp":
+        head = [draw(st.integers(0, 26)), draw(st.integers(0, 3)), draw(st.integers(0, 8))]
+        return 0x04, bytes(head) + draw(st.binary(max_size=60))
     if kind == "disp":
         vals = draw(st.lists(st.floats(-1e3, 1e3, width=32), max_size=4))
         return 0x10, bytes([len(vals)]) + struct.pack(f"<{len(vals)}f", *vals)
@@ -135,9 +158,9 @@ def _payloads(draw) -> tuple[int, bytes]:
         head = struct.pack("<HB", draw(st.integers(0, 65535)), draw(st.integers(0, 4)))
         return (0x30 if kind == "cmd" else 0x31), head + draw(st.binary(max_size=6))
     # anything at all, including unknown types and payloads of the wrong size
-    return draw(st.sampled_from([0x01, 0x02, 0x03, 0x10, 0x20, 0x30, 0x31, 0x04, 0x7F])), draw(
-        st.binary(max_size=90)
-    )
+    return draw(
+        st.sampled_from([0x01, 0x02, 0x03, 0x04, 0x10, 0x20, 0x30, 0x31, 0x05, 0x7F])
+    ), draw(st.binary(max_size=90))
 
 
 @st.composite
@@ -399,6 +422,7 @@ def test_line_parser_header_sets_columns_and_csv_helpers_write_what_it_reads():
         (0x31, b"\x01\x00\x01\xff", r"^reply text is not UTF-8$"),
         (0x7E, b"", r"^unknown frame type 0x7e$"),
     ],
+    ids=_id,
 )
 def test_a_payload_that_does_not_fit_says_what_is_wrong(typ, payload, message):
     assert reference_payload(typ, payload) is None
@@ -417,6 +441,7 @@ def test_a_payload_that_does_not_fit_says_what_is_wrong(typ, payload, message):
         ),
         (frame_by_hand(0x20, 0, 0, 0, b"\x01")[:-1] + b"\x00", r"^CRC mismatch$"),
     ],
+    ids=_id,
 )
 def test_decode_says_what_is_wrong_with_a_frame(frame, message):
     with pytest.raises(ProtocolError, match=message):
@@ -475,7 +500,9 @@ def test_raw_spi_many_equals_the_per_frame_codec(rows):
 
 
 @pytest.mark.parametrize(
-    "words", [np.zeros(44), np.zeros((1, 43)), [[4096] + [0] * 43], [[-1] + [0] * 43]]
+    "words",
+    [np.zeros(44), np.zeros((1, 43)), [[4096] + [0] * 43], [[-1] + [0] * 43]],
+    ids=["1d", "43words", "4096", "negative"],
 )
 def test_raw_spi_encoders_refuse_what_the_wire_cannot_carry(words):
     with pytest.raises(ValueError):
@@ -528,3 +555,14 @@ def test_clock_blocks_window_and_offset():
     e.observe(5, 0)
     e.observe(5, 0)  # equal differences keep the minimum
     assert e.estimate_ns == 5
+
+
+def test_encoder_defaults_and_the_largest_counts():
+    assert tsf.encode_event(3) == b"\x03"
+    assert tsf.encode_command(1, 2) == b"\x01\x00\x02"
+    assert tsf.encode_reply(1, 0) == b"\x01\x00\x00"
+    assert tsf.decode(tsf.encode_frame(tsf.EVENT, 0, 0, 0, b"\x01")).host_ns == 0
+    full = tsf.encode_displacement(np.zeros(255))  # the u8 count holds 255
+    assert full[0] == 255 and len(full) == 1 + 4 * 255
+    with pytest.raises(ValueError, match=r"^expected at most 255 displacement values$"):
+        tsf.encode_displacement(np.zeros(256))
