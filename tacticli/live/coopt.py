@@ -9,13 +9,14 @@ pair is estimated on the trials gathered so far (``held_out="gathered"``: a live
 others), so the same trials give ``coopt_run(..., held_out="gathered")``'s numbers exactly.
 
 Morphologies (filters) are changed by hand: the operator is asked to mount one only when the
-next pair needs another than the one on (``mount="operator"``: a prompt on stdin, Enter when
-mounted, ``q`` stops), and every mount is counted (the first one included). PROTOCOL.md has no
-"mount" command: with ``mount="rig"`` nothing is asked and the rig is trusted to mount what the
-"perform movement" command's ``morphology`` field names (a bridge that cannot refuses; the
-emulator serves that pair's trials). The initial round visits the morphologies in turn (one
-mount each). ``per_second`` weighs the bayes choice by robot time: an iteration costs ``objects
-× the movement's duration`` plus ``change_s`` when it needs a mount.
+next pair needs another than the one on (:class:`OperatorMount`, ``--mount operator``: a
+prompt on stdin, Enter when mounted, ``q`` stops), and every mount is counted (the first one
+included). PROTOCOL.md has no "mount" command: with :class:`RigMount` (``--mount rig``) nothing
+is asked and the rig is trusted to mount what the "perform movement" command's ``morphology``
+field names (a bridge that cannot refuses; the emulator serves that pair's trials). The initial
+round visits the morphologies in turn (one mount each). ``per_second`` weighs the bayes choice
+by robot time: an iteration costs ``objects × the movement's duration`` plus ``change_s`` when
+it needs a mount.
 
 Movements are made as ``explore identify`` makes them (:class:`~tacticli.live.identify.RigLink`:
 the command channel, a robot command or the operator; the "perform movement" JSON also names the
