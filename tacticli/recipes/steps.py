@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.errors import InputError, RecipeError
 from tacticli.features import FeatureTable, check_encoding, read_table, write_table
 from tacticli.fileio import write_atomic
@@ -530,9 +531,7 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("str", required=True),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "half_life": Option("float", None, min=0),
             "calibration": Option("str", "temperature", choices=("temperature", "none")),
@@ -690,9 +689,7 @@ step_kind(
         options={
             "input": Option("step|path", required=True),
             "task": Option("list[str]", required=True),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "folds": Option("int", None, min=2),
             "max_combinations": Option("int", None, min=1),
@@ -824,9 +821,7 @@ step_kind(
             "policy": Option("list[str]", ["bayes", "random"], choices=_POLICIES),
             "seeds": Option("int", 10, min=1),
             "seed": Option("int", 0, min=0),
-            "covariance": Option(
-                "str", "auto", choices=("auto", "full", "diag", "pooled", "shrunk")
-            ),
+            "covariance": Option("str", DEFAULT_COVARIANCE, choices=COVARIANCES),
             "density": Option("str", "gaussian", choices=("gaussian", "student")),
             "jobs": Option("int", 1, min=1),
             **_COMMON,
