@@ -95,7 +95,7 @@ class LiveView(Observer):
 
     # ------------------------------------------------------------------ observer: queue only
     def on_start(self, info: SessionInfo) -> None:
-        self._put("_start", (info,))
+        self._put("_start", (info, time.time_ns()))
 
     def on_trial(self, header: Trial) -> None:
         self._put("_trial_begin", (header,))
@@ -149,7 +149,7 @@ class LiveView(Observer):
                 self._error = exc
 
     # ------------------------------------------------------------------ the view's thread
-    def _start(self, info: SessionInfo) -> None:
+    def _start(self, info: SessionInfo, now: int) -> None:
         self.info = info
         if info.classes:
             legend(
@@ -162,7 +162,7 @@ class LiveView(Observer):
             self._bars["ranking"] = "ranking of the next movement"
         # on the timeline, not static: static data would hide every later line of the log
         self.rec.reset_time()
-        self.rec.set_time("time", timestamp=np.datetime64(time.time_ns(), "ns"))
+        self.rec.set_time("time", timestamp=np.datetime64(now, "ns"))  # when it was told
         self.rec.log(
             entity("live", "log"),
             rr.TextLog(f"{info.kind} session {info.session} on {info.sensor} -> {info.path}"),
@@ -397,18 +397,17 @@ def log_session(sink: Sink, path: str | Path, *, heatmap: str = "trial") -> int:
     first = decisions[0][1] if decisions else {}
     after = first.get("posterior_after")
     meta = rep.sessions[0] if rep.sessions else {}
-    view.on_start(
-        SessionInfo(
-            str(meta.get("live", "acquire")),
-            str(meta.get("sensor", trials[0].sensor if trials else "")),
-            str(first.get("session", trials[0].session if trials else "")),
-            path=str(path),
-            classes=tuple(after) if isinstance(after, Mapping) else (),
-            threshold=first.get("threshold"),
-        )
-    )
     events: list[tuple[int, int, Any]] = [(int(t.start_ns), 0, t) for t in trials]
     events += [(t, 1, d) for t, d in decisions]
+    info = SessionInfo(
+        str(meta.get("live", "acquire")),
+        str(meta.get("sensor", trials[0].sensor if trials else "")),
+        str(first.get("session", trials[0].session if trials else "")),
+        path=str(path),
+        classes=tuple(after) if isinstance(after, Mapping) else (),
+        threshold=first.get("threshold"),
+    )
+    view._start(info, min((e[0] for e in events), default=time.time_ns()))
     for t_ns, kind, item in sorted(events, key=lambda e: (e[0], e[1])):
         if kind == 0:
             view.draw_trial(item)
