@@ -390,7 +390,7 @@ def kfold_accuracy(
     *,
     folds: int = 5,
     encoder: Any | None = None,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     seed: int = 0,
     threshold: float = 0.98,

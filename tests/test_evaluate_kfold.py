@@ -41,7 +41,7 @@ def brute_force(table, task, pair, fold, folds):
 
 def test_object_task_matches_an_independent_loop():
     tab = synthetic_table(np.random.default_rng(1), per_object=10)
-    ev = kfold_accuracy(tab, "object", folds=5, seed=2)
+    ev = kfold_accuracy(tab, "object", folds=5, seed=2, covariance="full")
     fold = assign_kfold(tab.pair, np.asarray(tab.object, object), 5, 2, "object")
     assert ev.protocol == KFOLD_PROTOCOL and ev.folds == 5 and ev.combinations == ()
     assert len(ev.classes) == 6

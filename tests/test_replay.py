@@ -99,7 +99,7 @@ def test_systematic_skips_a_pair_once_it_is_exhausted():
 @pytest.mark.parametrize("policy", ["bayes", "systematic", "random", "infogain"])
 def test_draws_are_without_replacement_and_exhaust_the_table(policy):
     t = coopt_table(n=4, pairs=("p0", "p1", "good"))
-    data = prepare_coopt(t, "kind")
+    data = prepare_coopt(t, "kind", covariance="full")
     run = coopt_run(data, policy, spawn_seeds(1, 1)[0], n_info_samples=16)
     assert run.iterations == data.max_iterations == 9
     used = np.concatenate([run.initial_rows.ravel(), run.drawn.ravel()])
@@ -116,7 +116,7 @@ def test_draws_are_without_replacement_and_exhaust_the_table(policy):
 
 def test_kept_beliefs_are_the_class_means_of_the_gathered_trials():
     t = coopt_table(n=3, pairs=("p0", "good"))
-    data = prepare_coopt(t, "kind")
+    data = prepare_coopt(t, "kind", covariance="full")
     run = coopt_run(data, "random", spawn_seeds(2, 1)[0], keep_beliefs=True)
     assert [b["pair"] for b in run.beliefs] == list(run.chosen)
     last = {b["pair"]: b for b in run.beliefs}  # every pair exhausted: all its trials gathered
@@ -143,7 +143,7 @@ def test_accuracy_of_an_exhausted_pair_is_the_full_data_best_pair_accuracy():
         rows += [(o, p, "0", [shift + rng.normal(), rng.normal()]) for _ in range(4)]
     t = table(rows, LABELS)
     ev = {s.pair: s.accuracy for s in best_pair_accuracy(t, "kind", covariance="full").scores}
-    data = prepare_coopt(t, "kind")
+    data = prepare_coopt(t, "kind", covariance="full")
     run = coopt_run(data, "systematic", spawn_seeds(0, 1)[0], sweep="sorted")
     last = {p: a for p, a in zip(run.chosen, run.accuracy, strict=True)}
     assert last == pytest.approx(ev, abs=1e-12)
@@ -152,7 +152,7 @@ def test_accuracy_of_an_exhausted_pair_is_the_full_data_best_pair_accuracy():
 
 def test_held_out_accuracy_matches_a_brute_force_leave_objects_out_loop():
     t = coopt_table(n=4, pairs=("p0", "good"), seed=2)
-    data = prepare_coopt(t, "kind")
+    data = prepare_coopt(t, "kind", covariance="full")
     run = coopt_run(data, "systematic", spawn_seeds(4, 1)[0], iterations=4, sweep="sorted")
     assert run.chosen == ("good@none", "p0@none") * 2
     # after iteration 4, p0 holds its initial row + 2 draws per object
@@ -168,7 +168,7 @@ def test_held_out_accuracy_matches_a_brute_force_leave_objects_out_loop():
 
 
 def test_incremental_updates_give_the_same_replay_as_refitting():
-    data = prepare_coopt(coopt_table(n=5, pairs=("p0", "p1", "good")), "kind")
+    data = prepare_coopt(coopt_table(n=5, pairs=("p0", "p1", "good")), "kind", covariance="full")
     s = spawn_seeds(9, 1)[0]
     a = coopt_run(data, "bayes", s)
     b = coopt_run(data, "bayes", s, incremental=False)
@@ -250,7 +250,7 @@ def xu_like(test_a: float = 1.5, test_b: float = 2.5, n_test: int = 12) -> Featu
 
 
 def run_xu(t: FeatureTable, policy: str = "bayes", **kw):
-    data = prepare_identify(t, sessions=["1", "2", "3"])
+    data = prepare_identify(t, sessions=["1", "2", "3"], covariance="full")
     opts = {"train_session": "1", "test_session": "3", "n_train": 2, "test_presentations": 2}
     return data, identify_run(data, policy, spawn_seeds(0, 1)[0], **{**opts, **kw})
 
@@ -409,6 +409,7 @@ def test_real_scimeca_bayes_finds_the_best_pair_before_systematic(scimeca_table,
         n_seeds=4,
         iterations=20,
         tolerance=tolerance,
+        covariance="full",  # the paper's model: one full Gaussian per class in PCA-2D
     )
     ev = best_pair_accuracy(scimeca_table, task, covariance=res.data.covariance)
     assert set(res.data.best_pairs) == {

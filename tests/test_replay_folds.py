@@ -57,8 +57,10 @@ def test_folds_are_stratified_disjoint_and_fixed_by_the_seed():
 
 def test_every_fold_uses_its_own_training_trials_only():
     t = one_session(n=10)
-    res = replay_identify_folds(t, policies=["bayes"], n_seeds=2, folds=5, budget=1, threshold=1.0)
-    data = pooled_identify(t)
+    res = replay_identify_folds(
+        t, policies=["bayes"], n_seeds=2, folds=5, budget=1, threshold=1.0, covariance="full"
+    )
+    data = pooled_identify(t, covariance="full")
     fold = assign_folds(data, 5, seed=0)
     assert sorted({r.fold for r in res.runs}) == list(range(5))
     for run in res.runs:

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from tacticli.choices import DEFAULT_COVARIANCE
 from tacticli.errors import InputError
 from tacticli.evaluate import best_pair_accuracy, class_objects, held_out_combinations
 from tacticli.features import FeatureTable
@@ -87,7 +88,7 @@ class CooptData:
     combos: np.ndarray
     full_accuracy: np.ndarray
     best: tuple[int, ...]
-    covariance: str = "full"
+    covariance: str = DEFAULT_COVARIANCE
     density: str = "gaussian"
     source: str = ""
     tolerance: float = 0.0
@@ -106,7 +107,7 @@ def prepare_coopt(
     table: FeatureTable,
     task: str,
     *,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     max_combinations: int | None = None,
     seed: int = 0,
@@ -484,7 +485,7 @@ def replay_coopt(
     seed: int = 0,
     iterations: int | None = None,
     sweep: str = "shuffled",
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     n_info_samples: int = 64,
     keep_beliefs: bool = False,

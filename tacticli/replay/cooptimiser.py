@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs import PairBeliefs
+from tacticli.choices import DEFAULT_COVARIANCE
 from tacticli.errors import InputError
 from tacticli.evaluate import class_objects, held_out_combinations
 from tacticli.explore import RankedPair, biased_benefit, choose_pair, rank
@@ -43,7 +44,7 @@ class _HeldOut:
         n_objects: int,
         combos: np.ndarray,
         *,
-        covariance: str = "full",
+        covariance: str = DEFAULT_COVARIANCE,
         density: str = "gaussian",
         incremental: bool = True,
         test: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
@@ -143,7 +144,7 @@ class Cooptimiser:
         rng: np.random.Generator | None = None,
         sweep: str = "shuffled",
         n_info_samples: int = 64,
-        covariance: str = "full",
+        covariance: str = DEFAULT_COVARIANCE,
         density: str = "gaussian",
         incremental: bool = True,
         test: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,

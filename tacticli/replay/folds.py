@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from tacticli.choices import DEFAULT_COVARIANCE
 from tacticli.errors import InputError
 from tacticli.features import FeatureTable
 from tacticli.records import Trial
@@ -59,7 +60,7 @@ def pooled_identify(
     table: FeatureTable,
     *,
     task: str | None = None,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
 ) -> IdentifyData:
     """``table`` indexed for identification with every session pooled: ``rows[("*", o, m)]``."""
@@ -148,7 +149,7 @@ def replay_identify_folds(
     folds: int = 5,
     task: str | None = None,
     seed: int = 0,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     n_train: int | None = None,
     test_presentations: int | None = None,

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from tacticli.beliefs import PairBeliefs
+from tacticli.choices import DEFAULT_COVARIANCE
 from tacticli.errors import InputError
 from tacticli.explore import (
     benefit_per_second,
@@ -77,7 +78,7 @@ class IdentifyData:
     durations: np.ndarray
     sessions: tuple[str, ...]
     task: str | None = None
-    covariance: str = "full"
+    covariance: str = DEFAULT_COVARIANCE
     density: str = "gaussian"
     obj: np.ndarray | None = None
 
@@ -87,7 +88,7 @@ def prepare_identify(
     *,
     sessions: Sequence[str],
     task: str | None = None,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
 ) -> IdentifyData:
     """Index ``table``: every object must have trials of every movement in each of ``sessions``."""
@@ -661,7 +662,7 @@ def replay_identify(
     correct_session: str | None = None,
     task: str | None = None,
     seed: int = 0,
-    covariance: str = "full",
+    covariance: str = DEFAULT_COVARIANCE,
     density: str = "gaussian",
     runner: Runner | None = None,
     **options: Any,

@@ -75,7 +75,7 @@ def test_live_coopt_on_scimeca_touches_finds_replay_coopts_best_pair(exp1, tmp_p
         emu.kill()
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
-    data = prepare_coopt(table, "texture")
+    data = prepare_coopt(table, "texture", covariance="full")
     ss = spawn_seeds(seed, run + 1)[run]
     # the live loop has only the trials it gathered to test on: the replay's "gathered" estimate
     rep = coopt_run(data, "bayes", ss, iterations=T, held_out="gathered")
@@ -257,7 +257,7 @@ def test_a_restarted_session_carries_on_where_it_stopped(exp1, tmp_path):
     assert best.split()[1] == json.loads(r2.stdout)["best_pair"]
     a, b = json.loads(r1.stdout), json.loads(r2.stdout)
     keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
-    data = prepare_coopt(table.subset(keep), "texture")
+    data = prepare_coopt(table.subset(keep), "texture", covariance="full")
     rep = coopt_run(data, "bayes", spawn_seeds(0, 1)[0], iterations=7, held_out="gathered")
     assert b["rows"][:3] == a["rows"]
     assert [row["pair"] for row in b["rows"]] == list(rep.chosen)
@@ -344,7 +344,7 @@ def test_a_pair_the_rig_has_no_trial_left_of_is_exhausted_as_in_the_replay(exp1,
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
     keep = np.isin(table.object, OBJECTS) & np.isin(table.pair, PAIRS)
-    data = prepare_coopt(table.subset(keep), "texture")
+    data = prepare_coopt(table.subset(keep), "texture", covariance="full")
     # until every pair is exhausted: 10 recorded touches per object and pair, 1 initial
     rep = coopt_run(data, "bayes", spawn_seeds(2, 1)[0], held_out="gathered")
     assert rep.iterations == data.max_iterations == 27
