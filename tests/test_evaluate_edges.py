@@ -28,10 +28,10 @@ from tests.test_evaluate import synthetic_table
 
 def test_kfold_with_student_beliefs_equals_a_loop_over_folds():
     tab = synthetic_table(np.random.default_rng(3), per_object=8)
-    ev = kfold_accuracy(tab, "stiffness", folds=4, seed=1, density="student")
+    ev = kfold_accuracy(tab, "stiffness", folds=4, seed=1, density="student", covariance="full")
     y = np.asarray(tab.y_for("stiffness"), object)
     fold = assign_kfold(tab.pair, y, 4, 1, "stiffness")
-    gauss = kfold_accuracy(tab, "stiffness", folds=4, seed=1)
+    gauss = kfold_accuracy(tab, "stiffness", folds=4, seed=1, covariance="full")
     for s in ev.scores:
         m = tab.rows(s.pair)
         X, yy, fo = tab.X_for(s.pair), y[m], fold[m]

@@ -39,7 +39,12 @@ def coopt_table(seed: int = 0, per: int = 6) -> FeatureTable:
 @pytest.fixture(scope="module")
 def result():
     return replay_coopt(
-        coopt_table(), "texture", policies=("bayes", "systematic"), n_seeds=3, iterations=8
+        coopt_table(),
+        "texture",
+        policies=("bayes", "systematic"),
+        n_seeds=3,
+        iterations=8,
+        covariance="full",  # the rebuilt beliefs are checked against a plain full-covariance fit
     )
 
 
