@@ -46,7 +46,8 @@ def pytest_testnodedown(node, error) -> None:
 
 
 def _complete_run(config: pytest.Config) -> bool:
-    """True when the whole suite was selected (no file, -k, -m, --lf or --deselect narrowing)."""
+    """True when the whole suite was selected and run: no file, -k, -m, --lf, --sw,
+    --deselect, --ignore or --ignore-glob narrowing, and not --collect-only."""
     if config.getoption("option_coverage"):
         return True
     narrowed = (
@@ -54,6 +55,10 @@ def _complete_run(config: pytest.Config) -> bool:
         or config.getoption("markexpr")
         or config.getoption("deselect")
         or config.getoption("lf", False)
+        or config.getoption("stepwise", False)
+        or config.getoption("ignore", None)
+        or config.getoption("ignore_glob", None)
+        or config.getoption("collectonly", False)
     )
     root = Path(config.rootpath)
     whole = {root, root / "tests"}

@@ -170,7 +170,7 @@ class Viz:
     def __init__(self, tmp: Path, connect: Receiver, spawn: Receiver) -> None:
         self.tmp, self.connect, self.spawn = tmp, connect, spawn
 
-    def run(self, *args: object, name: str = "out.rrd", stream: bool = True):
+    def run(self, *args: object, name: str = "out.rrd", stream: bool = True, input=None):
         """The command's ``RrdContents``; with ``stream`` (the default) it also checks that
         both viewers received exactly the file's recording."""
         from tacticli.viz.readback import read_rrd
@@ -179,7 +179,7 @@ class Viz:
         extra = ["--rrd", rrd]
         if stream:
             extra += ["--connect", self.connect.url, "--spawn"]
-        res = invoke(*args, *extra)
+        res = invoke(*args, *extra, input=input)
         assert f"wrote {rrd}" in res.stderr
         contents = read_rrd(rrd)
         if stream:
@@ -191,6 +191,7 @@ class Viz:
                     assert time.monotonic() < deadline, f"{r.saved} never got {want}"
                     time.sleep(0.1)
         contents.stdout = res.stdout  # type: ignore[attr-defined]
+        contents.stderr = res.stderr  # type: ignore[attr-defined]
         return contents
 
 

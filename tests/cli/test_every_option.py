@@ -95,3 +95,38 @@ def test_the_recording_leaves_values_alone():
 
     assert CliRunner().invoke(cmd, ["--n", "21"]).output == "42\n"
     assert CliRunner().invoke(cmd, []).output == "2\n"
+
+
+class _Config:
+    """The parts of a pytest config that tests/conftest.py's completeness check reads."""
+
+    def __init__(self, root, *args, **options):
+        self.rootpath, self.args, self.options = root, [str(a) for a in args], options
+
+    def getoption(self, name, default=None):
+        return self.options.get(name, default)
+
+
+def test_only_a_complete_run_can_fail_on_an_unexercised_option(tmp_path, monkeypatch):
+    from tests.conftest import _complete_run
+
+    root = tmp_path
+    (root / "tests" / "cli").mkdir(parents=True)
+    monkeypatch.chdir(root)
+    assert _complete_run(_Config(root, "tests"))  # `bash tests/run.sh`: the testpaths
+    assert _complete_run(_Config(root, root))
+    assert not _complete_run(_Config(root, "tests/cli"))  # one folder or file
+    assert not _complete_run(_Config(root, "tests/cli/test_x.py::test_y"))
+    for narrowing in (
+        {"keyword": "rrd"},
+        {"markexpr": "slow"},
+        {"deselect": ["tests/a.py::b"]},
+        {"lf": True},
+        {"stepwise": True},
+        {"ignore": ["tests/viz"]},
+        {"ignore_glob": ["*browser*"]},
+        {"collectonly": True},
+    ):
+        assert not _complete_run(_Config(root, "tests", **narrowing)), narrowing
+    # --option-coverage checks whatever ran
+    assert _complete_run(_Config(root, "tests/cli", option_coverage=True))

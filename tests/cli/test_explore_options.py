@@ -92,7 +92,7 @@ def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
     assert json.loads(loose.stdout)["differences"] == []
 
 
-def test_robot_shell_command_and_duration_trigger(xu, tmp_path):
+def test_robot_shell_command_duration_trigger_and_rrd(xu, viz, tmp_path):
     recorded, _, beliefs = xu
     fifo = tmp_path / "robot.fifo"
     import os
@@ -107,7 +107,7 @@ def test_robot_shell_command_and_duration_trigger(xu, tmp_path):
     th.start()
     out = tmp_path / "r.mcap"
     try:
-        res = invoke(
+        res = viz.run(
             "explore", "identify", pty.path, "--sensor", "biotac", "--beliefs", beliefs, "-o",
             out, "--session", "day2", "--policy", "fixed", "--budget", "2", "--threshold",
             "0.999999", "--presentations", "1", "--robot-shell", "--robot-cmd",
@@ -128,3 +128,9 @@ def test_robot_shell_command_and_duration_trigger(xu, tmp_path):
     for t in trials:  # cut at 1.5 s from the trial's start: 150 frames at 100 Hz
         s = t.streams["biotac/F0"]
         assert len(s) <= 151 and (s.device_t_ns[-1] - s.device_t_ns[0]) <= 1.5e9
+    # the live view: every PDC value as recorded, and the presentation's posterior
+    pdc = np.concatenate([t.streams["biotac/F0"]["pdc"] for t in trials])
+    np.testing.assert_array_equal(
+        res["/raw/biotac/F0/pdc"].array("Scalars:scalars", "time")[:, 0], pdc
+    )
+    assert [p for p in res.paths("/identify/") if p.endswith("/posterior")]

@@ -70,7 +70,7 @@ def _finish(proc):
     return json.loads(out[out.index("{") :])
 
 
-def test_raw_spi_wrapping_clock_and_sequence_with_junk_and_prompts(tmp_path):
+def test_raw_spi_wrapping_clock_and_sequence_with_junk_prompts_and_rrd(viz, tmp_path):
     src = tmp_path / "src.mcap"
     sent = biotac_trials(n=2, frames=120, seed=4)
     write_session(src, sent)
@@ -81,7 +81,7 @@ def test_raw_spi_wrapping_clock_and_sequence_with_junk_and_prompts(tmp_path):
     )  # fmt: skip
     out = tmp_path / "a.mcap"
     try:
-        res = invoke(
+        res = viz.run(
             "acquire", "serial", port, "--baud", "115200", "--sensor", "biotac", "-o", out,
             "--session", "lab", "--object", "copper", "--movement", "static", "--morphology",
             "none", "--label", "material=metal", "--trials", "2", "--trigger", "event",
@@ -111,6 +111,11 @@ def test_raw_spi_wrapping_clock_and_sequence_with_junk_and_prompts(tmp_path):
             np.testing.assert_array_equal(np.diff(s.device_t_ns), np.diff(want.t_ns) // 1000 * 1000)
         disp = trial.streams["robot/displacement"]["disp_mm"]
         np.testing.assert_allclose(disp, src_trial.streams["robot/displacement"]["disp_mm"])
+    # the live view in the .rrd (and both viewers): every PDC value as recorded
+    pdc = np.concatenate([t.streams["biotac/F0"]["pdc"] for t in got])
+    np.testing.assert_array_equal(
+        res["/raw/biotac/F0/pdc"].array("Scalars:scalars", "time")[:, 0], pdc
+    )
 
 
 def test_csv_lines_contact_trigger_and_idle_timeout(tmp_path):
