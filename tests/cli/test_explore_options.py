@@ -134,3 +134,51 @@ def test_robot_shell_command_duration_trigger_and_rrd(xu, viz, tmp_path):
         res["/raw/biotac/F0/pdc"].array("Scalars:scalars", "time")[:, 0], pdc
     )
     assert [p for p in res.paths("/identify/") if p.endswith("/posterior")]
+
+
+def test_explore_coopt_live_view_to_rrd_connect_and_spawn(
+    cyskin_dir, cyskin_beliefs, viz, tmp_path
+):
+    """The robot-command path of ``explore coopt`` on the small CySkin session (objects and
+    pairs of ``cyskin_beliefs``); the live view reaches the file and both viewers."""
+    from tacticli.store import read_trials
+
+    trials = read_trials(cyskin_dir / "day2.mcap")
+    objects = tmp_path / "objects.yaml"
+    objects.write_text(
+        "".join(
+            f"- {{name: {n}, geometry: {'round' if n[0] == 'r' else 'edged'}, "
+            f"texture: {'rough' if n[1] == 'r' else 'smooth'}, "
+            f"stiffness: {'hard' if n[2] == 'h' else 'soft'}}}\n"
+            for n in sorted({t.object for t in trials})
+        )
+    )
+    fifo = tmp_path / "robot.fifo"
+    import os
+
+    os.mkfifo(fifo)
+    robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
+    stop = threading.Event()
+    pty = em.PtyPort()
+    bridge = em.Bridge(pty, em.Pools(trials, np.random.default_rng(0)), commands=False,
+                       lines=fifo_lines(fifo, stop))  # fmt: skip
+    th = threading.Thread(target=bridge.run, daemon=True)
+    th.start()
+    try:
+        c = viz.run(
+            "explore", "coopt", pty.path, "--sensor", "cyskin", "--objects", objects,
+            "--beliefs", cyskin_beliefs, "-o", tmp_path / "co.mcap", "--iterations", "2",
+            "--robot-cmd", robot, "--mount", "rig", "--json",
+        )  # fmt: skip
+    finally:
+        stop.set()
+        with open(fifo, "w"):
+            pass  # wake the reader so it sees stop
+        th.join(10)
+        pty.close()
+    doc = json.loads(c.stdout)
+    _, rep = _records(tmp_path / "co.mcap")
+    decisions = [d for _, _, d in rep.records]
+    bars = c["/live/accuracy/bars"].values("value", "time")
+    assert bars == [list(d["accuracy_after"].values()) for d in decisions]
+    assert bars[-1] == list(doc["final_accuracy"].values())
