@@ -30,14 +30,19 @@ def _frequency(t_s: np.ndarray, travel: np.ndarray) -> float:
 
 def test_sim_cyskin_wy_wz_session_heatmap_and_rrd(viz, tmp_path):
     out = tmp_path / "c.mcap"
+    objects = tmp_path / "objects.yaml"
+    objects.write_text(
+        "- {name: rrh, geometry: round, texture: rough, stiffness: hard}\n"
+        "- {name: ssh, geometry: edged, texture: smooth, stiffness: hard}\n"
+    )
     c = viz.run(
-        "acquire", "sim", "cyskin", "-o", out, "--objects", "scimeca2020", "--repeats", "1",
+        "acquire", "sim", "cyskin", "-o", out, "--objects", objects, "--repeats", "2",
         "--morphologies", "0mm", "--Ax", "0", "--Ay", "2.5", "--Az", "1", "--wy", "2",
         "--wz", "0.5", "--session", "lab7", "--displacement", "--heatmap", "every", "--json",
     )  # fmt: skip
     (row,) = json.loads(c.stdout)
     trials = read_trials(out)
-    assert row["trials"] == len(trials) == 8
+    assert row["trials"] == len(trials) == 4
     for t in trials:
         assert t.session == "lab7"
         assert (t.movement.params["wy"], t.movement.params["wz"]) == (2.0, 0.5)
