@@ -1,9 +1,10 @@
 """Options of ``explore identify`` and ``replay session`` checked for their effect (issue 19
-part 4), over a real pty against an in-process bridge:
+part 4), over a real pty against ``emulate --commands`` or an in-process bridge:
 
 - ``--supervised --learn wrong --half-life``: the memory decays by 0.5**(1/half-life) and learns
   the trials of the wrong claims only; ``--policy random --seed --run --phase``: the choices
-  ``replay session`` re-derives from those streams; ``replay session --json --atol``: a
+  ``replay session`` re-derives from those streams; ``emulate --seed --run --phase``: the
+  trials streamed are those ``replay identify`` draws there; ``replay session --json --atol``: a
   posterior nudged by 1e-6 differs at the default tolerance and passes at 1e-3.
 - ``--robot-cmd --robot-shell``: the movement is made by a shell command (its ``>>`` works only
   through a shell); ``--trigger duration --duration``: each trial is cut at that length.
@@ -12,7 +13,10 @@ part 4), over a real pty against an in-process bridge:
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -22,7 +26,7 @@ from tacticli.beliefs import read_beliefs
 from tacticli.live.identify import DECISION_TOPIC
 from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, SessionWriter, iter_file
-from tests.live.helpers import BridgeThread, xu_session
+from tests.live.helpers import xu_session
 from tests.live.test_movers import fifo_lines
 
 from .conftest import invoke
@@ -43,22 +47,46 @@ def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
     recorded, _, original = xu
     beliefs = tmp_path / "memory.npz"
     shutil.copy(original, beliefs)
-    pools = em.replay_draws(recorded, seed=5, per_object=2, session="day2")
+    draws = dict(seed=5, run=1, phase="correct", per_object=2, session="day2")
+    pools = em.replay_draws(recorded, **draws)
     answers = "".join(f"{o}\n" for o in pools.schedule)  # the operator names the truth
     out = tmp_path / "sup.mcap"
-    with BridgeThread(pools) as b:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "tacticli", "emulate", "--from", str(original.parent / "xu.mcap"),
+         "--commands", "--session", "day2", "--per-object", "2", "--seed", "5", "--run", "1",
+         "--phase", "correct", "--speed", "max", "--json"],
+        stdout=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        port = emu.stdout.readline().split()[-1]
         res = invoke(
-            "explore", "identify", b.path, "--sensor", "biotac", "--beliefs", beliefs, "-o", out,
+            "explore", "identify", port, "--sensor", "biotac", "--beliefs", beliefs, "-o", out,
             "--session", "day2", "--policy", "random", "--seed", "5", "--run", "1", "--phase",
             "correct", "--budget", "2", "--supervised", "--learn", "wrong", "--half-life", "2",
             "--baud", "115200", "--json", input=answers,
         )  # fmt: skip
+        emu.communicate(timeout=60)
+    finally:
+        emu.kill()
     doc = json.loads(res.stdout)
     rows = doc["rows"]
     assert [r["truth"] for r in rows] == list(pools.schedule)
     trials, rep = _records(out)
     decisions = [d for topic, _, d in rep.records if topic == DECISION_TOPIC]
     assert {(d["seed"], d["run"], d["phase"]) for d in decisions} == {(5, 1, "correct")}
+    # emulate --seed 5 --run 1 --phase correct streamed what replay identify draws there
+    done = [d for d in decisions if d["outcome"] == "done"]
+    other = em.replay_draws(recorded, **{**draws, "phase": "test"})
+    want = [pools.draw(d["presentation"], d["pair"]) for d in done]
+    alt = [other.draw(d["presentation"], d["pair"]) for d in done]
+    got = [np.asarray(t.streams["biotac/F0"]["pdc"]) for t in trials]
+    assert all(
+        np.array_equal(g, w.streams["biotac/F0"]["pdc"]) for g, w in zip(got, want, strict=True)
+    )
+    assert not all(
+        np.array_equal(g, a.streams["biotac/F0"]["pdc"]) for g, a in zip(got, alt, strict=True)
+    )
     # --half-life 2: the memory's weights times 0.5**(1/2) first; --learn wrong: only the
     # trials of wrong claims joined the memory
     journal = (tmp_path / "memory.npz.journal").read_text().splitlines()
@@ -95,8 +123,6 @@ def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
 def test_robot_shell_command_duration_trigger_and_rrd(xu, viz, tmp_path):
     recorded, _, beliefs = xu
     fifo = tmp_path / "robot.fifo"
-    import os
-
     os.mkfifo(fifo)
     day2 = [t for t in recorded if t.session == "day2"]
     pools = em.Pools(day2, np.random.default_rng(0), object="wood")
@@ -154,8 +180,6 @@ def test_explore_coopt_live_view_to_rrd_connect_and_spawn(
         )
     )
     fifo = tmp_path / "robot.fifo"
-    import os
-
     os.mkfifo(fifo)
     robot = f"sh -c 'echo \"$0 0 $1\" > {fifo}' {{movement}}@{{morphology}} {{object}}"
     stop = threading.Event()
