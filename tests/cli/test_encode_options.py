@@ -69,12 +69,15 @@ def test_encode_lda_components_using_and_rrd(cyskin_dir, viz, tmp_path):
     fitted = tmp_path / "lda.parquet"
     c = viz.run(
         "encode", "lda", cyskin_dir, "-o", fitted, "--task", "object", "--components", "2",
-        "--session", "day1", "--baseline", "none", "--length", "40", *where, "--json",
+        "--session", "day1", "--baseline", "none", "--length", "40", *where, "--object", "rrh",
+        "--object", "rrs", "--object", "rsh", "--json",
     )  # fmt: skip
     doc = json.loads(c.stdout)
-    assert [p["dims"] for p in doc["pairs"]] == [2]  # default would be K-1 = 3 (4 objects)
+    assert [p["dims"] for p in doc["pairs"]] == [2]
+    assert doc["trials"] == 3 * 3  # the three objects kept, 3 trials each
     assert r"/encode/a0\@3mm/points" in c
-    train = [t for t in _trials(cyskin_dir, session={"day1"}) if t.pair == "a0@3mm"]
+    train = [t for t in _trials(cyskin_dir, session={"day1"}, object={"rrh", "rrs", "rsh"})]
+    train = [t for t in train if t.pair == "a0@3mm"]
     lda = LinearDiscriminantAnalysis(n_components=2).fit(
         _frames(train, 40, "none"), [t.object for t in train]
     )

@@ -126,8 +126,13 @@ def test_identify_learn_half_life_seed_jobs_budget_and_rrd(tables, viz, tmp_path
     assert threads.read_text() == base_rows.read_text()
     _, other = run("other", "--seed", "4")
     assert _posteriors(other, "corrected") != _posteriors(base_rows, "corrected")
-    tight, tight_rows = run("tight", "--seed", "3", "--budget", "1", "--no-uncorrected")
+    tight, tight_rows = run("tight", "--seed", "3", "--budget", "1", "--no-uncorrected",
+                            "--covariance", "diag", "--density", "student")  # fmt: skip
     assert {r["arm"] for r in tight["summary"]} == {"corrected"}
+    assert (tight["covariance"], tight["density"]) == ("diag", "student")
+    _, plain_rows = run("plain", "--seed", "3", "--budget", "1", "--no-uncorrected")
+    # the model changes every posterior; the draws (the same seed) are the same
+    assert _posteriors(plain_rows, "corrected") != _posteriors(tight_rows, "corrected")
     with open(tight_rows, newline="") as fh:
         n = [int(r["n_movements"]) for r in csv.DictReader(fh)]
     assert n and set(n) == {1}
