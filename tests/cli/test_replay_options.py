@@ -127,11 +127,12 @@ def test_identify_learn_half_life_seed_jobs_budget_and_rrd(tables, viz, tmp_path
     _, other = run("other", "--seed", "4")
     assert _posteriors(other, "corrected") != _posteriors(base_rows, "corrected")
     tight, tight_rows = run("tight", "--seed", "3", "--budget", "1", "--no-uncorrected",
-                            "--covariance", "diag", "--density", "student")  # fmt: skip
+                            "--covariance", "full", "--density", "student")  # fmt: skip
     assert {r["arm"] for r in tight["summary"]} == {"corrected"}
-    assert (tight["covariance"], tight["density"]) == ("diag", "student")
-    _, plain_rows = run("plain", "--seed", "3", "--budget", "1", "--no-uncorrected")
-    # the model changes every posterior; the draws (the same seed) are the same
+    assert (tight["covariance"], tight["density"]) == ("full", "student")
+    _, plain_rows = run("plain", "--seed", "3", "--budget", "1", "--no-uncorrected",
+                        "--covariance", "full")  # fmt: skip
+    # a Student-t predictive instead of the plug-in Gaussian: other posteriors, same draws
     assert _posteriors(plain_rows, "corrected") != _posteriors(tight_rows, "corrected")
     with open(tight_rows, newline="") as fh:
         n = [int(r["n_movements"]) for r in csv.DictReader(fh)]
