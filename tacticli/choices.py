@@ -8,5 +8,7 @@ their names from here.
 from __future__ import annotations
 
 COVARIANCES = ("auto", "full", "diag", "pooled", "shrunk")  # tacticli.beliefs.covariance
+# the covariance every command, recipe step and best_pair_accuracy use unless told
+DEFAULT_COVARIANCE = "auto"
 DENSITIES = ("gaussian", "student")  # tacticli.beliefs.densities
 CALIBRATIONS = ("temperature", "none")  # tacticli.beliefs.selection
