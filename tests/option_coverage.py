@@ -9,7 +9,9 @@ with click's resilient parsing, which goes through the same wrapped method.
 
 tests/conftest.py gathers the records of every xdist worker on the controller and, after a complete
 run, fails the session with one line per option that no test passed (see
-tests/cli/unexercised_options.txt for the few that cannot run in CI).
+tests/cli/unexercised_options.txt for the few that cannot run in CI; it is empty). The tests
+that pass the options and check their effect are tests/cli/test_*_options.py and the tests of
+each feature.
 """
 
 from __future__ import annotations
@@ -26,10 +28,10 @@ from click.core import ParameterSource
 
 ALLOW_LIST = Path(__file__).parent / "cli" / "unexercised_options.txt"
 
-# Whether a complete run fails when an option is never passed (else it only lists them).
-# False until the allow-list has been filled from a complete run (see the issue 19 note);
-# ``pytest --option-coverage`` always fails.
-FAIL_SESSION = False
+# Whether a complete run fails when an option is never passed (else it only lists them);
+# ``pytest --option-coverage`` always fails. A partial run never does (see _complete_run in
+# tests/conftest.py).
+FAIL_SESSION = True
 
 # click's own option; test_help covers it for every command
 IGNORED = {"--help"}

@@ -83,8 +83,9 @@ def test_the_allow_list_is_short_and_names_real_options_with_reasons():
     for (path, opt), reason in allowed.items():
         assert (path, opt) in every or (path == "*" and opt in names), (path, opt)
         assert len(reason) > 10, (path, opt)
-    permanent = [k for k, r in allowed.items() if not r.startswith("not yet covered")]
-    assert len(permanent) <= 10, permanent
+    # every option has a test now: an entry is a permanent exception with its reason
+    assert not [k for k, r in allowed.items() if r.startswith("not yet covered")]
+    assert len(allowed) <= 5, allowed
 
 
 def test_the_recording_leaves_values_alone():
