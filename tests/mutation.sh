@@ -7,7 +7,8 @@
 #   MUTATION_SURVIVORS=1 bash tests/mutation.sh tacticli/explore.py  # after adding tests
 # Each module runs in its own scratch copy of the tracked files (MUTATION_DIR, default
 # /tmp/tacticli-mutation/<module>), so a run never touches the checkout and can be resumed:
-# mutmut remembers finished mutants (MUTATION_FRESH=1 starts over). `cd <scratch> && mutmut
+# mutmut remembers finished mutants (MUTATION_FRESH=1 starts over: do that after the module changes,
+# mutmut 3.10 can leave stale mutant files behind otherwise). `cd <scratch> && mutmut
 # results` / `mutmut show <name>` list and explain the survivors. Runs are niced (MUTATION_NICE,
 # default 15) with MUTATION_CHILDREN parallel mutants (default 2). A survivor that no test can
 # kill goes into tests/mutation_equivalent.txt with the reason; it is left out of the rate.
