@@ -33,3 +33,20 @@ def test_removing_trials_of_an_unknown_pair_names_it():
         InputError, match=r"^pair: cannot remove trials of unknown pair\(s\) \[.*'x@none'.*\]"
     ):
         b.remove(X[:1], ["a"], "x@none")
+
+
+@pytest.mark.parametrize("covariance", ["auto", "full", "diag", "pooled", "shrunk"])
+def test_features_zero_in_most_trials_fit_and_give_finite_posteriors(covariance):
+    # 25 of 27 features are 0 except in two trials (electrode deltas of a BioTac that barely
+    # touched): cross-validation's downdates left 9e-18 of them, which set the feature's units
+    # and made a covariance not positive definite (a LinAlgError traceback in replay identify)
+    rng = np.random.default_rng(0)
+    y = np.repeat(["box", "cup", "mug"], 5)
+    X = np.zeros((15, 27))
+    X[:, 0] = rng.normal(0.0, 1.0, 15) + np.repeat([0.0, 3.0, 6.0], 5)
+    X[:, 1] = rng.normal(60.0, 3.0, 15)
+    X[[4, 9], 2:] = rng.uniform(2.0, 11.0, (2, 25))
+    b = PairBeliefs(covariance=covariance).fit(X, y, ["p@none"] * 15)
+    p = b.predict_proba(X, "p@none")
+    assert np.isfinite(p).all()
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-12)

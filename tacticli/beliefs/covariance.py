@@ -70,7 +70,10 @@ def estimate_many(
     )
     total = 0.5 * (total + np.swapaxes(total, -1, -2))
     base = np.where(pooled_ok[:, None, None], pooled, total)  # (R, d, d)
-    var = feature_variances(base, total)  # (R, d) the pair's units
+    # magnitude of the data behind the statistics: the shifts are class means of the first rows
+    # added, so a downdate (cross-validation removes its test rows) cannot hide it
+    size = np.maximum(np.square(mean_t), np.square(shift).max(axis=1))
+    var = feature_variances(base, total, size)  # (R, d) the pair's units
     empty = ~has
     mean = np.where(empty[..., None], mean_t[:, None, :], mean)
 
@@ -128,14 +131,24 @@ def _density(
     return mean, fac, fac, dof
 
 
-def feature_variances(base: np.ndarray, total: np.ndarray) -> np.ndarray:
+def feature_variances(
+    base: np.ndarray, total: np.ndarray, size: np.ndarray | None = None
+) -> np.ndarray:
     """(R, d) the variance that sets each feature's units: the diagonal of ``base`` (the pooled
     within-class covariance, else the total), else of ``total`` (a feature constant within every
-    class), else 1 for a feature constant in the whole pair (it separates nothing)."""
+    class), else 1 for a feature constant in the whole pair (it separates nothing).
+
+    "Constant" is relative to the feature's magnitude (``size`` (R, d), its squared scale): a
+    variance below 1e-10 of ``size + total variance`` is rounding left by adding and removing
+    rows (cross-validation left 9e-18 of a feature that is 0 in most trials), and dividing by
+    its root turned the same rounding in its covariances into a matrix that is not positive
+    definite."""
     v = np.diagonal(base, axis1=-2, axis2=-1)
     vt = np.diagonal(total, axis1=-2, axis2=-1)
-    v = np.where(np.isfinite(v) & (v > 0), v, vt)
-    return np.where(np.isfinite(v) & (v > 0), v, 1.0)
+    scale = np.abs(vt) if size is None else np.abs(vt) + size
+    tiny = 1e-10 * scale
+    v = np.where(np.isfinite(v) & (v > tiny), v, vt)
+    return np.where(np.isfinite(v) & (v > tiny), v, 1.0)
 
 
 def shrinkage(fixed: float | None, W, W2, delta, S2, S1, Q3, Q4, M2, valid, inv_sd) -> np.ndarray:
