@@ -36,7 +36,9 @@ def explore() -> None:
 @click.option(
     "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
 )
-@click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), required=True, help="Sensor.")
+@click.option(
+    "--sensor", type=click.Choice(["biotac", "biotac-sp", "cyskin"]), required=True, help="Sensor."
+)
 @click.option("--session", help="Session label (default: today's date).")
 @click.option(
     "--policy",

@@ -178,20 +178,20 @@ def trial_from_frames(
         by.setdefault(acq.stream_name(f.type, f.sensor), []).append(f)
     streams = {}
     for name, fs in by.items():
-        t = np.array([clock.to_host(f.device_us) for f in fs], np.int64)
-        v = np.array([f.value for f in fs])
         if name.startswith("biotac"):
-            fields = {
-                "electrodes": v[:, :19],
-                "pdc": v[:, 19],
-                "tac": v[:, 20],
-                "tdc": v[:, 21],
-                "pac": v[:, 22:44],
-            }
-        elif name.startswith("cyskin"):
-            fields = {"taxels": v}
-        else:
-            fields = {disp_key: v.astype(float)}
+            # as Acquisition stores them: a BioTac SP frame (type 0x04) carries only the
+            # channels present, and a frame of another layout than the stream's first is dropped
+            rows = [f.value if f.type == tsf.BIOTAC_SP else tsf.biotac_fields(f.value) for f in fs]
+            layout = [(c, np.size(v)) for c, v in rows[0].items()]
+            keep = [
+                i for i, r in enumerate(rows) if [(c, np.size(v)) for c, v in r.items()] == layout
+            ]
+            fs = [fs[i] for i in keep]
+            fields = {c: np.array([rows[i][c] for i in keep]) for c, _ in layout}
+        t = np.array([clock.to_host(f.device_us) for f in fs], np.int64)
+        if not name.startswith("biotac"):
+            v = np.array([f.value for f in fs])
+            fields = {"taxels": v} if name.startswith("cyskin") else {disp_key: v.astype(float)}
         streams[name] = Stream(t, fields, device_t_ns=t)
     return replace(header, streams=streams)
 
