@@ -142,7 +142,7 @@ def _unchanged(folder: Path, seen: dict[str, int]) -> bool:
 
 def _run(argv: list[str]) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "tacticli.cli.main", *argv],
+        [sys.executable, "-m", "tacticli", *argv],  # the entry point users run
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -167,7 +167,7 @@ def test_a_kill_at_any_moment_leaves_the_previous_output_or_the_new_one(
     previous = [f.read_bytes() for f in files]
     rng = random.Random(f"{name}-kills")
     kills = [(signal.SIGINT, "cpu"), (signal.SIGKILL, "cpu")] * 2
-    kills += [(signal.SIGKILL, "file")]
+    kills += [(signal.SIGKILL, "file"), (signal.SIGINT, "file")]
     for attempt, (sig, when) in enumerate(kills):
         share = rng.uniform(0.2, 1.0)
         seen = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
