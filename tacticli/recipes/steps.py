@@ -204,6 +204,13 @@ class Replays:
             tables[f"{self.protocol}: {name}"] = [_round_row(x) for x in d.get("summary", [])]
             if d.get("ratios"):
                 tables[f"{self.protocol}: {name}, ratios"] = [_round_row(x) for x in d["ratios"]]
+            if self.protocol == "identify":
+                from tacticli.replay.identify import identify_calibration
+
+                for policy, arm, cal in identify_calibration(r):
+                    tables[f"{self.protocol}: {name}, reliability of {policy} ({arm})"] = (
+                        _reliability_rows(cal)
+                    )
             out["results"].append(d)
         out["tables"] = tables
         return out

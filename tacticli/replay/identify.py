@@ -705,3 +705,34 @@ def replay_identify(
         seed=seed,
         summary=tuple(summary),
     )
+
+
+def identify_calibration(result: IdentifyResult) -> list[tuple[str, str, dict[str, Any]]]:
+    """(policy, arm, calibration) per summary row: the reliability bins of the validation
+    presentations of every run (final max posterior against whether the claim was right) and
+    the row's wrong-claim rate at the threshold (a claim is a stop there), ECE and Brier."""
+    from tacticli.beliefs.calibration import reliability
+
+    threshold = float(result.options.get("threshold", 0.98))
+    out = []
+    for s in result.summary:
+        ps = [
+            p
+            for r in result.runs
+            if r.policy == s["policy"]
+            for p in r.presentations
+            if p.arm == s["arm"] and p.phase == "test"
+        ]
+        cal = {
+            "threshold": threshold,
+            "claims": s["confident"],
+            "wrong_claims": s["wrong_confident"],
+            "wrong_claim_rate": s["wrong_confident_rate"],
+            "wrong_claim_lo": s["wrong_confident_lo"],
+            "wrong_claim_hi": s["wrong_confident_hi"],
+            "ece": s["ece"],
+            "brier": s["brier"],
+            "reliability": reliability([p.max_posterior for p in ps], [p.correct for p in ps]),
+        }
+        out.append((s["policy"], s["arm"], cal))
+    return out

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import rerun as rr
 
+from tacticli.replay.identify import identify_calibration
 from tacticli.viz import Sink
 from tacticli.viz.beliefs import PALETTE, class_color, log_beliefs
 from tacticli.viz.blueprints import beliefs_view, entity, identify_view, replay_view
@@ -307,37 +308,6 @@ def log_identify_summary(sink: Sink, result: IdentifyResult) -> list[dict[str, A
         static=True,
     )
     return rows
-
-
-def identify_calibration(result: IdentifyResult) -> list[tuple[str, str, dict[str, Any]]]:
-    """(policy, arm, calibration) per summary row: the reliability bins of the validation
-    presentations of every run (final max posterior against whether the claim was right) and
-    the row's wrong-claim rate at the threshold (a claim is a stop there), ECE and Brier."""
-    from tacticli.beliefs.calibration import reliability
-
-    threshold = float(result.options.get("threshold", 0.98))
-    out = []
-    for s in result.summary:
-        ps = [
-            p
-            for r in result.runs
-            if r.policy == s["policy"]
-            for p in r.presentations
-            if p.arm == s["arm"] and p.phase == "test"
-        ]
-        cal = {
-            "threshold": threshold,
-            "claims": s["confident"],
-            "wrong_claims": s["wrong_confident"],
-            "wrong_claim_rate": s["wrong_confident_rate"],
-            "wrong_claim_lo": s["wrong_confident_lo"],
-            "wrong_claim_hi": s["wrong_confident_hi"],
-            "ece": s["ece"],
-            "brier": s["brier"],
-            "reliability": reliability([p.max_posterior for p in ps], [p.correct for p in ps]),
-        }
-        out.append((s["policy"], s["arm"], cal))
-    return out
 
 
 def log_identify(

@@ -45,6 +45,17 @@ def test_replay_identify_by_folds_in_a_recipe(tmp_path: Path) -> None:
     (row,) = res["summary"]
     assert row["seeds"] == 10 and row["presentations"] == 10 * 8  # 8 objects, 1 test trial each
     assert {"wrong_confident_lo", "ece", "brier"} <= set(row)
+    # report.md/json carry the reliability bins beside the accuracy (issue 12 part 3): the bins
+    # hold every test presentation and their counts weigh back to the row's accuracy
+    report = json.loads((out / "report.json").read_text())
+    (step,) = [s for s in report["steps"] if s["id"] == "replay"]
+    bins = step["summary"]["tables"]["identify: object, reliability of bayes (trained)"]
+    n = sum(b["trials"] for b in bins)
+    assert n == row["presentations"]
+    assert sum(b["trials"] * b["accuracy"] for b in bins) / n == pytest.approx(
+        row["accuracy"], abs=1e-3
+    )
+    assert "reliability of bayes (trained)" in (out / "report.md").read_text()
 
 
 def test_a_recipe_without_sessions_or_folds_says_which_to_give(tmp_path: Path) -> None:
