@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from tacticli.beliefs import BELIEFS_FORMAT, PairBeliefs, read_beliefs, write_beliefs
 from tacticli.cli.main import cli
-from tacticli.errors import FormatError, InputError
+from tacticli.errors import FormatError, InputError, OutputError
 from tacticli.features import FeatureTable, write_table
 
 DIMS = (("a1@0mm", 2), ("t@none", 4), ("a2@3mm", 2), ("p@none", 1))
@@ -179,11 +179,11 @@ def test_interrupted_npz_write_leaves_no_half_archive(tmp_path, monkeypatch):
 @pytest.mark.parametrize("ext", ["json", "npz"])
 def test_write_errors(ext, tmp_path):
     b, _ = _fit({"covariance": "full"})
-    with pytest.raises(InputError, match="cannot write") as info:
+    with pytest.raises(OutputError, match="cannot write") as info:
         write_beliefs(tmp_path / "nowhere" / f"b.{ext}", b)
     assert info.value.path == str(tmp_path / "nowhere" / f"b.{ext}")
     (tmp_path / f"dir.{ext}").mkdir()
-    with pytest.raises(InputError, match="cannot write"):
+    with pytest.raises(OutputError, match="cannot write"):
         write_beliefs(tmp_path / f"dir.{ext}", b)
     assert sorted(os.listdir(tmp_path)) == [f"dir.{ext}"]
 

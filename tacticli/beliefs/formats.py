@@ -12,7 +12,7 @@ import numpy as np
 from tacticli.beliefs.model import VERSION, PairBeliefs
 from tacticli.beliefs.statistics import _STATS, _STATS_V1, _Group
 from tacticli.errors import FormatError, InputError
-from tacticli.fileio import write_atomic
+from tacticli.fileio import output_error, write_atomic
 
 BELIEFS_FORMAT = "tacticli.beliefs"
 
@@ -118,7 +118,7 @@ def _write_atomic(path: Any, write: Any, binary: bool) -> None:
     try:
         write_atomic(path, write, binary=binary)
     except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
+        raise output_error(exc, path) from None
 
 
 def _npz_members(beliefs: PairBeliefs, meta: dict[str, Any]) -> dict[str, np.ndarray]:

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.errors import InputError, StoreError
+from tacticli.errors import InputError
+from tacticli.fileio import output_error
 from tacticli.records import Trial, dumps
 from tacticli.store.writer import TRIAL_TOPIC, _index_of, topic_for
 
@@ -158,7 +159,7 @@ def export_ros2(
         os.rename(tmp, out)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise StoreError(f"cannot write the bag: {exc.strerror or exc}", path=out) from exc
+        raise output_error(exc, out, "cannot write the bag") from exc
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

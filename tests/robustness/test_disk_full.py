@@ -146,7 +146,9 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_the_previous_output(
     assert len(errors) == 1, err
     # the file that did not fit, by name, inside the full disk
     assert errors[0].startswith(f"error: {mnt}/"), errors
-    assert errors[0].lower().endswith(": no space left on device"), errors
+    # one wording for every command (fit and export ros2 had their own)
+    assert errors[0].endswith(": no space left on device"), errors
+    assert ": cannot write" in errors[0] and errors[0].count(":") == 3, errors
     left = {p.name: p.read_bytes() for p in mnt.iterdir() if p.is_file()}
     left.pop("filler")
     left.pop("filler2")
