@@ -41,6 +41,8 @@ work="${MUTATION_DIR:-/tmp/tacticli-mutation}"
 children="${MUTATION_CHILDREN:-2}"
 nice="${MUTATION_NICE:-15}"
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 TACTICLI_CACHE="$work/cache"
+# the scratch copies sit outside the checkout: the real datasets are found beside the checkout
+export TACTICLI_SHARED="${TACTICLI_SHARED:-$(cd "$(dirname "$0")/../.." && pwd)/shared}"
 # the mutated copy must be the one imported: no worktree on the path
 export PYTHONPATH=""
 python -c "import mutmut" 2>/dev/null || { echo "mutmut missing: pip install -e '.[dev]'" >&2; exit 2; }
@@ -48,6 +50,7 @@ python -c "import mutmut" 2>/dev/null || { echo "mutmut missing: pip install -e 
 modules=("$@")
 [ ${#modules[@]} -gt 0 ] || modules=("${ORDER[@]}")
 summary=()
+failed=0
 for module in "${modules[@]}"; do
   tests="${TESTS[$module]:-}"
   [ -n "$tests" ] || { echo "no tests configured for $module (known: ${ORDER[*]})" >&2; exit 2; }
@@ -118,7 +121,8 @@ PY
   if [ ${#run[@]} -gt 0 ] || [ "${MUTATION_SURVIVORS:-0}" != 1 ]; then
     (cd "$dir" && nice -n "$nice" python -m mutmut run --max-children "$children" "${run[@]}" \
        >"$dir/run.log" 2>&1) || {
-      echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2; continue; }
+      echo "mutmut failed on $module; see $dir/run.log" >&2; tail -20 "$dir/run.log" >&2
+      summary+=("$module  FAILED (see $dir/run.log)"); failed=1; continue; }
   fi
   (cd "$dir" && python -m mutmut results --all true >"$dir/results.txt" 2>/dev/null) || true
   if [ "${MUTATION_SURVIVORS:-0}" = 1 ] && [ -s "$dir/results.before.txt" ]; then
@@ -174,3 +178,4 @@ done
 echo
 echo "== kill rate per module"
 printf '%s\n' "${summary[@]}"
+exit "$failed"
