@@ -140,6 +140,16 @@ def test_explore_identify_rrd_is_the_session_as_it_went(xu, tmp_path):
     views = {name for _, name in blueprint_views(rrd)}
     assert {"posterior after the latest movement", "ranking of the next movement",
             "biotac/F0 pdc [counts] vs time", "decision log"} <= views  # fmt: skip
+    # the live view redrawn from the session file alone (a kill loses the .rrd, not the MCAP)
+    again = tmp_path / "again.rrd"
+    r = CliRunner().invoke(cli, ["info", str(out), "--rrd", str(again)])
+    assert r.exit_code == 0, r.output
+    c2 = read_rrd(again)
+    assert _time_order(c2["/live/posterior/bars"], "value") == _time_order(bars, "value")
+    assert _time_order(c2["/live/ranking/bars"], "name") == ranked
+    np.testing.assert_array_equal(
+        c2["/raw/biotac/F0/pdc"].array("Scalars:scalars", "trial", "sample_time")[:, 0], pdc
+    )
 
 
 def cyskin_touches(n: int = 2, seed: int = 1) -> list[Trial]:
