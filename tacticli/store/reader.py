@@ -9,6 +9,7 @@ described by a ``ReadReport``. Memory is bounded by the open trial, not the file
 from __future__ import annotations
 
 import bisect
+import contextlib
 import functools
 import json
 import mmap
@@ -963,12 +964,17 @@ def iter_file(
         rep.bytes_total = size
         if size < 8:
             raise FormatError("not an MCAP file (too short)", path=path)
-        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            buf = memoryview(mm)
-            try:
-                yield from _iter_buffer(buf, rep, keep, partial, decode)
-            finally:
-                buf.release()
+        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        buf = memoryview(mm)
+        try:
+            yield from _iter_buffer(buf, rep, keep, partial, decode)
+        finally:
+            buf.release()
+            # slices of the map may still be held by the frames of an exception on its way
+            # out (a Ctrl-C mid-chunk): a BufferError here would replace it with a traceback;
+            # the map is unmapped when those frames go
+            with contextlib.suppress(BufferError):
+                mm.close()
 
 
 def _iter_buffer(

@@ -231,3 +231,26 @@ def test_garbage_between_chunks_is_skipped(
         _expect_back(read_trials(bad), trials, set())
         if at == chunk.start:
             assert rep.bytes_unreadable == len(junk) and rep.spans_damaged == 1
+
+
+def test_a_ctrl_c_mid_chunk_reaches_the_caller_as_itself(session_file, monkeypatch):
+    # slices of the memory map were still held by the interrupted frames, so closing the map
+    # raised BufferError in place of the KeyboardInterrupt: recover printed a traceback
+    # (found by the kill tests) instead of "interrupted"
+    from tacticli.store import reader
+
+    parse = reader._parse_chunk
+    calls = []
+
+    def interrupted(content, *a, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            view = content[:16]  # a slice alive in this frame when the interrupt leaves it
+            assert len(view) == 16
+            raise KeyboardInterrupt
+        return parse(content, *a, **kw)
+
+    monkeypatch.setattr(reader, "_parse_chunk", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        list(reader.iter_file(session_file))
+    assert len(calls) == 2
