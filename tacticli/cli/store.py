@@ -35,8 +35,9 @@ def _report_line(r: ReadReport) -> str:
 @json_option
 @raw_viz_options
 def info(path: str, as_json: bool, viz: VizTarget) -> None:
-    """Summarise a session file or a folder of them (--rrd: its raw signals in Rerun; a live
-    session as its live view drew it).
+    """Summarise a session file or a folder of them (--rrd: its raw signals in Rerun).
+
+    With --rrd, a live session (explore, acquire serial) is drawn as its live view drew it.
 
     \b
     tacticli info scimeca-exp1.mcap
