@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import click
@@ -17,6 +18,24 @@ from tacticli.cli._common import (
 )
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
+
+
+def _trigger_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--trigger`` and ``--duration``, as explore identify and explore coopt share them."""
+    f = click.option(
+        "--duration",
+        type=click.FloatRange(min=0, min_open=True),
+        default=2.0,
+        show_default=True,
+        help="Trial length in s for --trigger contact|duration.",
+    )(f)
+    return click.option(
+        "--trigger",
+        type=click.Choice(["event", "contact", "duration"]),
+        default="event",
+        show_default=True,
+        help="How trials are cut (without the command channel the rig may send no events).",
+    )(f)
 
 
 @click.group("explore")
@@ -108,20 +127,7 @@ def explore() -> None:
     is_flag=True,
     help="Ask the operator to make each movement (Enter when done, r redo, q stop).",
 )
-@click.option(
-    "--trigger",
-    type=click.Choice(["event", "contact", "duration"]),
-    default="event",
-    show_default=True,
-    help="How trials are cut (without the command channel the rig may send no events).",
-)
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=0, min_open=True),
-    default=2.0,
-    show_default=True,
-    help="Trial length in s for --trigger contact|duration.",
-)
+@_trigger_options
 @click.option(
     "--supervised",
     is_flag=True,
@@ -335,20 +341,7 @@ def identify(
     is_flag=True,
     help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
 )
-@click.option(
-    "--trigger",
-    type=click.Choice(["event", "contact", "duration"]),
-    default="event",
-    show_default=True,
-    help="How trials are cut (without the command channel the rig may send no events).",
-)
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=0, min_open=True),
-    default=2.0,
-    show_default=True,
-    help="Trial length in s for --trigger contact|duration.",
-)
+@_trigger_options
 @click.option("--session", help="Session label (default: today's date).")
 @click.option(
     "--resume",
