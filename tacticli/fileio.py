@@ -95,27 +95,37 @@ def write_atomic(
     Any error, Ctrl-C included, removes the temporary file and leaves ``path`` as it was;
     an ``OSError`` reaches the caller, which knows what to call the file in its message.
     """
-    tmp, fh = _create(path, binary, newline)
+    made: list[tuple[TempFile, IO[Any] | None]] = []
     try:
+        tmp, fh = _create(path, binary, newline, made)
         write(fh)
         tmp.commit(fh)
     except BaseException:
-        tmp.discard(fh)
+        _discard(made)
         raise
 
 
 def _create(
-    path: str | os.PathLike[str], binary: bool, newline: str | None
+    path: str | os.PathLike[str],
+    binary: bool,
+    newline: str | None,
+    made: list[tuple[TempFile, IO[Any] | None]],
 ) -> tuple[TempFile, IO[Any]]:
-    """A temporary file beside ``path`` and its handle, made with Ctrl-C held back: a Ctrl-C
-    just after the file appeared would otherwise leave it behind with nobody to remove it."""
-    with _interrupts_held(raise_after=False) as held:
+    """A temporary file beside ``path`` and its handle, made with Ctrl-C held back and noted in
+    ``made`` (the caller's ``try`` removes what it holds) before any Ctrl-C can land: one just
+    after the file appeared, even between this return and the caller's next line, would
+    otherwise leave it behind with nobody to remove it."""
+    with _interrupts_held():
         tmp = TempFile(path)
+        made.append((tmp, None))
         fh = _open(tmp, binary, newline)
-    if held:
-        tmp.discard(fh)
-        raise KeyboardInterrupt
+        made[-1] = (tmp, fh)
     return tmp, fh
+
+
+def _discard(made: list[tuple[TempFile, IO[Any] | None]]) -> None:
+    for tmp, fh in made:
+        tmp.discard(fh)
 
 
 @contextlib.contextmanager
@@ -129,18 +139,16 @@ def atomic_output(
     """``with atomic_output(p) as fh:`` writes ``p`` atomically (see ``write_atomic``); an
     ``OSError`` (disk full, no permission, no such folder) becomes a one-line
     :class:`OutputError` naming ``p``."""
+    made: list[tuple[TempFile, IO[Any] | None]] = []
     try:
-        tmp, fh = _create(path, binary, newline)
-    except OSError as exc:
-        raise output_error(exc, path, what) from None
-    try:
+        tmp, fh = _create(path, binary, newline, made)
         yield fh
         tmp.commit(fh)
     except OSError as exc:
-        tmp.discard(fh)
+        _discard(made)
         raise output_error(exc, path, what) from None
     except BaseException:
-        tmp.discard(fh)
+        _discard(made)
         raise
 
 
