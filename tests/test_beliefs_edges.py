@@ -8,6 +8,8 @@ import pytest
 from scipy.special import softmax
 
 from tacticli.beliefs import PairBeliefs
+from tacticli.beliefs.calibration import format_rate
+from tacticli.beliefs.selection import fold_ids
 from tacticli.errors import InputError
 
 
@@ -50,3 +52,122 @@ def test_features_zero_in_most_trials_fit_and_give_finite_posteriors(covariance)
     p = b.predict_proba(X, "p@none")
     assert np.isfinite(p).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-12)
+
+
+def test_a_nan_in_a_used_column_of_a_fitted_pair_is_refused_on_every_path():
+    b, X = _beliefs()
+    before = b.predict_proba(X, "m@none")
+    bad = X[:2].copy()
+    bad[1, 0] = np.nan
+    for call, row in (
+        (lambda: b.partial_fit(bad, ["a", "b"], "m@none"), 1),  # one pair: the replay's fast path
+        (lambda: b.partial_fit(bad, ["a", "b"], ["m@none", "m@none"]), 1),
+        (lambda: b.update(bad[1], "b", "m@none"), 0),
+    ):
+        with pytest.raises(
+            InputError, match=rf"^X: pair 'm@none': row {row} has NaN in a used column \(columns"
+        ):
+            call()
+    # nothing was added: the statistics and the posteriors are as before
+    assert b.counts("m@none").tolist() == [10, 10]
+    np.testing.assert_array_equal(b.predict_proba(X, "m@none"), before)
+
+
+def test_decay_takes_factors_in_0_1_only():
+    b, X = _beliefs()
+    for factor in (0.0, -0.5, 1.5, 2.0):
+        with pytest.raises(
+            InputError, match=rf"^factor: expected a factor in \(0, 1\], got {factor}"
+        ):
+            b.decay(factor)
+    before = b.predict_proba(X, "m@none")
+    b.decay(1.0)  # the upper end: nothing forgotten
+    np.testing.assert_array_equal(b.weights_, [[10.0, 10.0]])
+    np.testing.assert_allclose(b.predict_proba(X, "m@none"), before, rtol=1e-12)
+
+
+def test_a_singular_covariance_and_overflowing_moments_name_their_field():
+    rng = np.random.default_rng(1)
+    X = np.c_[rng.normal(size=20), np.full(20, 3.0)]  # a constant feature
+    y = ["a"] * 10 + ["b"] * 10
+    with pytest.raises(
+        InputError,
+        match=r"^reg: pair 'c@none': a class covariance is not positive definite \(a constant "
+        r"feature with reg=0, or a damaged file\); fit with reg > 0$",
+    ):
+        PairBeliefs(reg=0.0, calibration="none").fit(X, y, "c@none")
+    big = rng.normal(size=(20, 2)) * 1e200
+    with pytest.raises(
+        InputError,
+        match=r"^X: pair 'o@none': its features are too large: their moments overflow float64; "
+        r"rescale them$",
+    ):
+        PairBeliefs(calibration="none").fit(big, y, "o@none")
+
+
+def test_rows_of_the_wrong_width_name_the_table_and_the_pair_widths():
+    rng = np.random.default_rng(2)
+    X = np.full((20, 3), np.nan)
+    X[:10, :2] = rng.normal(size=(10, 2))  # pair p uses columns 0 and 1 of a 3-column table
+    X[10:, :3] = rng.normal(size=(10, 3))
+    b = PairBeliefs().fit(X, ["a", "b"] * 10, ["p@none"] * 10 + ["q@none"] * 10)
+    with pytest.raises(
+        InputError, match=r"^X: pair 'p@none': expected 3 \(table\) or 2 \(pair\) columns, got 5$"
+    ):
+        b.log_likelihood(np.zeros((4, 5)), ["p@none", "q@none", "p@none", "q@none"])
+
+
+def test_the_student_prior_needs_more_than_d_plus_1_degrees_of_freedom():
+    _, X = _beliefs()
+    y = ["a"] * 10 + ["b"] * 10
+    with pytest.raises(InputError, match=r"^prior_dof: expected prior_dof > d \+ 1 = 3, got 3\.0$"):
+        PairBeliefs(density="student", prior_dof=3.0).fit(X, y, "m@none")
+    ok = PairBeliefs(density="student", prior_dof=3.5, calibration="none").fit(X, y, "m@none")
+    assert np.isfinite(ok.log_likelihood(X, "m@none")).all()
+
+
+def test_fold_ids_without_features_rank_trials_by_position():
+    rng = np.random.default_rng(3)
+    r, k = rng.integers(0, 3, 200), rng.integers(0, 4, 200)
+    seen: dict[tuple[int, int], int] = {}
+    want = []
+    for key in zip(r.tolist(), k.tolist(), strict=True):  # a trial's rank among its (r, k)
+        want.append(seen.get(key, 0) % 5)
+        seen[key] = seen.get(key, 0) + 1
+    assert fold_ids(r, k, 5).tolist() == want
+
+
+def test_a_summary_without_its_threshold_reads_as_the_default_one():
+    assert format_rate({"claims": 0}) == "no claim >= 0.98"
+    assert format_rate({"claims": 0, "threshold": 0.9}) == "no claim >= 0.9"
+
+
+def test_bad_weights_and_widths_say_what_was_expected():
+    b, X = _beliefs()
+    y = ["a"] * 10 + ["b"] * 10
+    for w, message in (
+        (np.ones(3), r"^sample_weight: expected shape \(20,\), got \(3,\)$"),
+        (np.r_[-1.0, np.ones(19)], r"^sample_weight: weights must be finite and >= 0$"),
+        (np.r_[np.nan, np.ones(19)], r"^sample_weight: weights must be finite and >= 0$"),
+    ):
+        with pytest.raises(InputError, match=message):
+            PairBeliefs().fit(X, y, "m@none", sample_weight=w)
+    with pytest.raises(InputError, match=r"^X: expected 2 columns as in fit, got 3$"):
+        b.partial_fit(np.zeros((1, 3)), ["a"], "m@none")
+
+
+def test_removing_every_trial_of_heavily_weighted_classes_leaves_them_empty():
+    # sums of weights of very different sizes do not cancel exactly: removing the trials one at
+    # a time leaves -2.5e-12 where 0 was meant; the other class's 6e6 sets the tolerance
+    rng = np.random.default_rng(4)
+    w_a = np.array([63.69616873214543, 269.7867137638703, 40973.52393619469])
+    w_a = np.r_[w_a, 165.27635528529095, 813.2702392002724, 91.27555772777217]
+    w = np.r_[w_a, np.full(6, 1e6)]
+    X, y = rng.normal(size=(12, 2)), ["a"] * 6 + ["b"] * 6
+    b = PairBeliefs(calibration="none").fit(X, y, "p@none", sample_weight=w)
+    for i in range(5, -1, -1):
+        b.remove(X[i : i + 1], y[i : i + 1], "p@none", sample_weight=w[i : i + 1])
+    assert b.counts("p@none").tolist() == [0, 6]
+    assert b.weights_.tolist() == [[0.0, 6e6]]  # exactly empty
+    with pytest.raises(InputError, match=r"^y: pair 'p@none': cannot remove trials of a class"):
+        b.remove(X[:1], y[:1], "p@none")

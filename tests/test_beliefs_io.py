@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import zipfile
 
 import numpy as np
@@ -374,3 +375,75 @@ def test_damaged_archives_never_escape_as_other_errors(good_npz, tmp_path):
             assert exc.path == str(bad) and "\n" not in str(exc)
             outcomes.add(type(exc).__name__)
     assert "FormatError" in outcomes
+
+
+def test_an_npz_header_without_a_version_is_read_as_version_1(good_npz, tmp_path):
+    # version 1 archives had no fourth moments: without "version" the reader must not ask for them
+    path, members = good_npz
+    header = json.loads(members["header"].tobytes())
+    del header["beliefs"]["version"]
+    old = {k: v for k, v in members.items() if not k.startswith(("Q3_", "Q4_"))}
+    old["header"] = _hdr(json.dumps(header))
+    v1 = _rewrite(path, old)
+    got, meta = read_beliefs(v1)
+    want, _ = read_beliefs(path)
+    X, _, pairs = _table(3, ("hard", "soft", "spongy"))
+    np.testing.assert_allclose(got.log_likelihood(X, pairs), want.log_likelihood(X, pairs))
+    assert meta == {"task": "stiffness"}
+
+
+def test_a_features_table_or_a_missing_file_where_beliefs_were_expected(tmp_path):
+    table = tmp_path / "t.features.csv"
+    table.write_text("trial_id,object\n")
+    for path in (table, tmp_path / "T.CSV", tmp_path / "t.parquet"):
+        path.write_bytes(table.read_bytes())
+        with pytest.raises(InputError, match="is a features table, not beliefs") as info:
+            read_beliefs(path)
+        assert info.value.path == str(path)
+    missing = tmp_path / "none.beliefs.json"
+    with pytest.raises(InputError, match=r"cannot read: No such file or directory$") as info:
+        read_beliefs(missing)
+    assert info.value.path == str(missing) and str(missing) in str(info.value)
+
+
+def test_read_prior_takes_every_documented_form_and_names_the_bad_field(tmp_path):
+    from tacticli.beliefs import read_prior
+
+    classes = ["hard", "soft"]
+    for doc, want in (
+        ({"hard": 9, "soft": 1}, {"hard": 9.0, "soft": 1.0}),
+        ({"soft": 0.5}, {"soft": 0.5}),
+        ([0.9, 0.1], {"hard": 0.9, "soft": 0.1}),  # in class order
+        ({"classes": ["soft", "hard"], "posterior": [0.1, 0.9]}, {"soft": 0.1, "hard": 0.9}),
+        ({"classes": ["soft", "hard"], "prior": [0.2, 0.8]}, {"soft": 0.2, "hard": 0.8}),
+        (
+            {"classes": ["hard", "soft"], "rows": [{"posterior": [0.3, 0.7]}]},
+            {"hard": 0.3, "soft": 0.7},
+        ),
+    ):
+        f = tmp_path / "p.json"
+        f.write_text(json.dumps(doc))
+        assert read_prior(f, classes) == want, doc
+    for doc, field, match in (  # the message starts "<file>: <field>: "
+        ({"classes": ["soft", "hard"], "prior": [0.2]}, "prior", "expected equally long"),
+        (
+            {"classes": ["soft", "hard"], "posterior": [0.2]},
+            "posterior",
+            "expected equally long lists",
+        ),
+        (
+            {"classes": ["soft"], "prior": [-1]},
+            "prior",
+            r"expected a probability >= 0 for 'soft', got -1",
+        ),
+        ({"classes": ["soft"], "posterior": [True]}, "posterior", "expected a probability >= 0"),
+        ([0.5], "prior", r"expected 2 probabilities, one per class \(hard, soft\), got 1"),
+        ({"hard": 0, "soft": 0}, "prior", "every probability is 0"),
+        ({"rows": [{}, {}]}, "rows", "holds 2 rows; expected one"),
+        ("hard", "prior", "expected a mapping class -> probability"),
+        ({"metal": 1}, "prior", r"unknown classes \['metal'\]; the beliefs have hard, soft"),
+    ):
+        f = tmp_path / "bad.json"
+        f.write_text(json.dumps(doc))
+        with pytest.raises(FormatError, match=rf"^{re.escape(str(f))}: {field}: {match}"):
+            read_prior(f, classes)

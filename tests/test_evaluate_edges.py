@@ -1,29 +1,35 @@
 """Edges of tacticli.evaluate that mutation testing found unpinned (issue 19 part 6;
 ``bash tests/mutation.sh tacticli/evaluate.py``): k-fold with a non-Gaussian density against a
 loop, k-fold on trials for a labelled task, what the encoding line says, capped combination
-counts, and the field names of the JSON scores."""
+counts, the field names of the JSON scores, a user's encoder with scikit-learn's contract only,
+unlabelled trials, a pair with no training trial, the notes on a table's encoder and the field
+every input error names."""
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from tacticli.beliefs import PairBeliefs
 from tacticli.encode import PairPCA
+from tacticli.encode.base import trial_frames
 from tacticli.errors import InputError
 from tacticli.evaluate import (
     PairScore,
     assign_kfold,
     best_pair_accuracy,
     class_objects,
+    held_out_combinations,
     kfold_accuracy,
     n_combinations,
 )
+from tacticli.features import FeatureTable
 from tests.encode.conftest import cyskin_trials
-from tests.test_evaluate import synthetic_table
+from tests.test_evaluate import brute_force, synthetic_table
 
 
 def test_kfold_with_student_beliefs_equals_a_loop_over_folds():
@@ -121,3 +127,204 @@ def test_held_out_scores_carry_their_spread_and_the_table_encoder():
         assert s.std == float(np.std(s.per_combination)) and len(s.per_combination) == 9
     with pytest.raises(InputError, match=r"^encoder: a features table is already encoded"):
         best_pair_accuracy(tab, "stiffness", encoder=PairPCA(n_components=2))
+
+
+class TaxelMeans:
+    """A user's encoder with scikit-learn's contract only (no ``kind``, no ``prepare``): taxels
+    0 and 1 averaged over the touch."""
+
+    def get_params(self, deep: bool = True) -> dict:
+        return {}
+
+    def set_params(self, **params) -> TaxelMeans:
+        return self
+
+    def fit(self, trials) -> TaxelMeans:
+        self.n_fit_ = len(trials)
+        return self
+
+    def transform(self, trials) -> SimpleNamespace:
+        assert hasattr(self, "n_fit_"), "transform before fit"
+        return SimpleNamespace(X=np.array([trial_frames(t)[:, :2].mean(0) for t in trials]))
+
+
+def test_an_encoder_without_kind_or_prepare_gets_lists_of_trials_per_split():
+    trials = cyskin_trials(
+        np.random.default_rng(5), n=16, frames=20, pairs=(("a0", "0mm"), ("a1", "3mm"))
+    )
+    ev = best_pair_accuracy(trials, "texture", encoder=TaxelMeans(), covariance="full")
+    assert ev.encoding == "TaxelMeans fit inside each split on its training trials"
+    assert ev.encoding_saw_test is False
+    table = FeatureTable(
+        trial_id=[t.trial_id for t in trials],
+        object=[t.object for t in trials],
+        movement=[t.movement.id for t in trials],
+        morphology=[t.morphology.id for t in trials],
+        X=np.array([trial_frames(t)[:, :2].mean(0) for t in trials]),
+        labels={"texture": [t.labels["texture"] for t in trials]},
+    )
+    by = {s.pair: s for s in ev.scores}
+    assert sorted(by) == ["a0@0mm", "a1@3mm"]
+    for pair, s in by.items():
+        np.testing.assert_allclose(s.per_combination, brute_force(table, "texture", pair))
+    kf = kfold_accuracy(trials, "texture", folds=4, encoder=TaxelMeans())
+    assert kf.encoding == "TaxelMeans fit inside each fold on its training trials"
+
+
+def _unlabelled(trials, task):
+    return [
+        dataclasses.replace(
+            t, trial_id=f"{t.trial_id}-u", labels={k: v for k, v in t.labels.items() if k != task}
+        )
+        for t in trials
+    ]
+
+
+def test_trials_without_the_task_label_take_no_part():
+    trials = cyskin_trials(np.random.default_rng(6), n=16, frames=20)
+    more = trials + _unlabelled(trials[:6], "texture")  # of objects that have labelled trials
+    for run in (
+        lambda d: best_pair_accuracy(d, "texture", encoder=PairPCA(n_components=2)),
+        lambda d: kfold_accuracy(d, "texture", folds=4, encoder=PairPCA(n_components=2)),
+    ):
+        want, got = run(trials), run(more)
+        assert got.classes == want.classes == ("rough", "smooth")
+        assert got.objects == want.objects
+        for a, b in zip(got.scores, want.scores, strict=True):
+            assert (a.pair, a.per_combination, a.n_test, a.n_train) == (
+                b.pair,
+                b.per_combination,
+                b.n_test,
+                b.n_train,
+            )
+
+
+def _with_rows(tab: FeatureTable, pair: str, objects: dict[str, str], n: int) -> FeatureTable:
+    """``tab`` plus ``n`` rows of movement ``pair`` for each object (object -> class)."""
+    rng = np.random.default_rng(0)
+    extra = [(o, c) for o, c in objects.items() for _ in range(n)]
+    return FeatureTable(
+        trial_id=[*tab.trial_id, *(f"x{i}" for i in range(len(extra)))],
+        object=[*tab.object, *(o for o, _ in extra)],
+        movement=[*tab.movement, *([pair] * len(extra))],
+        morphology=[*tab.morphology, *(["none"] * len(extra))],
+        X=np.vstack([tab.X, rng.normal(size=(len(extra), 2))]),
+        labels={"stiffness": [*tab.y_for("stiffness"), *(c for _, c in extra)]},
+    )
+
+
+def test_a_pair_unseen_in_training_gets_uniform_posteriors_and_no_claim():
+    # 'rare' was only touched on s0: held out, it has no training trial, so its held-out trials
+    # get the uniform posterior (1/2, 1/2) and no class
+    tab = _with_rows(
+        synthetic_table(np.random.default_rng(7), per_object=4), "rare", {"s0": "soft"}, 5
+    )
+    ev = best_pair_accuracy(tab, "stiffness")
+    (rare,) = [s for s in ev.scores if s.pair == "rare@none"]
+    assert rare.per_combination == (0.0, 0.0, 0.0)  # the 3 combinations holding s0 out
+    assert rare.n_test == 5 and rare.n_train == 0
+    cal = rare.calibration
+    assert cal["n"] == 15 and cal["accuracy"] == 0.0 and cal["claims"] == 0
+    # by hand: Brier (1/2)^2 + (1/2)^2 = 1/2; ECE |0 - 1/2| = 1/2
+    assert cal["brier"] == pytest.approx(0.5) and cal["ece"] == pytest.approx(0.5)
+
+
+def test_the_notes_say_what_the_tables_encoder_saw():
+    tab = synthetic_table(np.random.default_rng(8), per_object=4)
+    ids = tab.trial_id.tolist()
+    leak = (
+        "the table's lda encoding was fit on all trials, held-out ones included (re-encode "
+        "inside each split: give trials and an encoder)"
+    )
+    supervised = "the lda encoding was supervised by 'stiffness': test labels leaked"
+    unknown = "the table carries no encoder: whether its encoding saw the test trials is unknown"
+    cases = [
+        (
+            {"kind": "lda", "params": {"task": "stiffness"}, "fit_trial_ids": ids},
+            True,
+            [leak, supervised],
+        ),
+        ({"kind": "lda", "params": {"task": "texture"}, "fit_trial_ids": ids}, True, [leak]),
+        (
+            {"kind": "lda", "params": {"task": "stiffness"}, "fit_trial_ids": ids[:1]},
+            True,
+            [leak, supervised],
+        ),
+        ({"kind": "lda", "params": {"task": "stiffness"}, "fit_trial_ids": ["other"]}, False, []),
+        ({"kind": "lda", "params": {"task": "stiffness"}}, False, []),
+        ({"kind": "biotac", "fit_trial_ids": ids}, False, []),
+        (None, None, [unknown]),
+    ]
+    known = (
+        "k-fold over trials: every object is in training and test folds alike (this measures "
+        "new trials of known objects, not new objects)"
+    )
+    for encoder, saw, notes in cases:
+        t = dataclasses.replace(tab, encoder=encoder)
+        ev = best_pair_accuracy(t, "stiffness", max_combinations=1, rng=np.random.default_rng(0))
+        assert (ev.encoding_saw_test, list(ev.notes)) == (saw, notes), encoder
+        kf = kfold_accuracy(t, "stiffness", folds=2)
+        assert (kf.encoding_saw_test, list(kf.notes)) == (saw, [*notes, known]), encoder
+
+
+def test_the_evaluation_keeps_the_task_and_the_model_it_used():
+    tab = synthetic_table(np.random.default_rng(9), per_object=4)
+    for ev in (
+        best_pair_accuracy(tab, "stiffness", covariance="diag", density="student"),
+        kfold_accuracy(tab, "stiffness", folds=2, covariance="diag", density="student"),
+    ):
+        assert (ev.task, ev.covariance, ev.density) == ("stiffness", "diag", "student")
+        assert ev.as_dict()["task"] == "stiffness"
+
+
+def test_input_errors_name_their_field():
+    trials = cyskin_trials(np.random.default_rng(0), n=8, frames=20)
+    tab = synthetic_table(np.random.default_rng(1), per_object=2)
+    cases = [
+        (lambda: best_pair_accuracy(trials, "texture"), r"^encoder: trials need an encoder"),
+        (lambda: kfold_accuracy(trials, "texture"), r"^encoder: trials need an encoder"),
+        (
+            lambda: kfold_accuracy(tab, "stiffness", encoder=PairPCA()),
+            r"^encoder: a features table is already encoded: give trials to re-encode per fold$",
+        ),
+        (
+            lambda: best_pair_accuracy([], "texture", encoder=PairPCA()),
+            r"^no trials to evaluate$",
+        ),
+        (
+            lambda: kfold_accuracy([], "texture", encoder=PairPCA()),
+            r"^no trials to evaluate$",
+        ),
+        (
+            lambda: best_pair_accuracy(trials, "colour", encoder=PairPCA()),
+            r"^colour: no trial has a label for task 'colour'$",
+        ),
+        (
+            lambda: kfold_accuracy(trials, "colour", encoder=PairPCA()),
+            r"^colour: no trial has a label for task 'colour'$",
+        ),
+        (
+            lambda: kfold_accuracy(tab, "stiffness", folds=7),
+            r"^folds: class 'hard' of task 'stiffness' has 6 trial\(s\) of pair good@none; 7 "
+            r"folds need at least 7 \(use fewer folds\)$",
+        ),
+        (
+            lambda: held_out_combinations({"a": ["a1", "a2"], "b": ["b1", "b2"]}, 2),
+            r"^max_combinations: drawing a subset of combinations needs a numpy Generator",
+        ),
+        (
+            lambda: n_combinations(tab.subset(tab.y_for("stiffness") == "soft"), "stiffness"),
+            r"^stiffness: task 'stiffness' needs at least 2 classes, found \['soft'\]$",
+        ),
+        (
+            lambda: n_combinations(_unlabelled(trials, "texture"), "texture"),
+            r"^texture: task 'texture' needs at least 2 classes, found \[\]$",
+        ),
+    ]
+    for call, message in cases:
+        with pytest.raises(InputError, match=message):
+            call()
+    assert n_combinations(trials, "texture") == 4  # o0, o1 rough; o2, o3 smooth
+    assert n_combinations(trials, "texture", 3) == 3
+    with pytest.raises(ValueError, match="zip"):  # objects and labels of different lengths
+        class_objects(["a", "b", "c"], ["soft", "hard"], "stiffness")
