@@ -1,12 +1,19 @@
 """Decode once: every file's trials cached as one checked binary entry (DESIGN §9).
 
 An entry is keyed by the file's absolute path (so a rewritten file replaces its old entry
-instead of piling up) and records the size, mtime and BLAKE2 hash of the whole file it was
+instead of piling up) and records the size, mtime and XXH3-128 hash of the whole file it was
 decoded from; it is served only when all three still match, so a file rewritten in place with
-the same size and a restored mtime is decoded again. The entry itself is a magic string, a
-BLAKE2 hash of everything after it, a JSON header and the raw bytes of a few concatenated
-arrays; it is served only when that hash matches, its dtypes are plain numbers and its shapes
-add up. Nothing in it is executed (no pickle): a damaged or planted entry is decoded again.
+the same size and a restored mtime is decoded again. A file is read once for decoding and its
+hash is taken of exactly those bytes, so an entry never holds arrays of content other than
+the content its hash names. The entry itself is a magic string, an XXH3-128 hash of
+everything after it, a JSON header and the raw bytes of a few concatenated arrays; it is
+served only when that hash matches, its dtypes are plain numbers and its shapes add up.
+Nothing in it is executed (no pickle): a damaged or planted entry is decoded again.
+
+XXH3 rather than a cryptographic hash: both are there to detect change and damage, which a
+128-bit XXH3 does as surely at about 25 GB/s against BLAKE2b's 0.9 (on PHAC's 14 MB of
+arrays that was most of a cache hit). Neither keeps out a planted entry: anyone who can
+write the private folder can compute either; the folder's ownership and mode do that.
 
 Entries live in ``<cache_dir>/trials``, a folder tacticli creates with mode 0700 and refuses to
 use when another user owns it or others may write to it (then it decodes without caching).
@@ -27,28 +34,42 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import xxhash
 
-from tacticli.errors import StoreError
+from tacticli.errors import InputError, StoreError
 from tacticli.fileio import write_atomic
 from tacticli.paths import cache_dir, private_dir
 from tacticli.records import Morphology, Movement, Stream, Trial
 from tacticli.store.reader import ReadReport, dataset_files, iter_file
 
-_MAGIC = b"tacticli-trials\x00\x02"  # the last byte is the format version
-_DIGEST = 32
+_MAGIC = b"tacticli-trials\x00\x03"  # the last byte is the format version
+_DIGEST = 16  # XXH3-128
 _LEN = struct.Struct("<Q")
+_PIECE = 1 << 10  # bytes per piece on average from which a column is written piece by piece
 _DTYPES = frozenset("biuf")  # plain numbers only: no objects, no structured or void types
 
 
 def file_hash(path: str | os.PathLike[str]) -> str:
-    """BLAKE2b of a file's whole content (about 300 MB/s: far cheaper than decoding it)."""
+    """XXH3-128 of a file's whole content, read in blocks (far cheaper than decoding it)."""
     with open(path, "rb") as f:
-        return hashlib.file_digest(f, "blake2b").hexdigest()
+        return hashlib.file_digest(f, xxhash.xxh3_128).hexdigest()  # type: ignore[arg-type]
 
 
 def _source(path: Path) -> dict[str, Any]:
     st = os.stat(path)
     return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "hash": file_hash(path)}
+
+
+def _snapshot(path: Path) -> tuple[bytes, dict[str, Any]]:
+    """The file's bytes, read once to be decoded, and the source record of exactly them."""
+    try:
+        with open(path, "rb") as f:
+            st = os.fstat(f.fileno())
+            data = f.read()
+    except OSError as exc:
+        raise InputError(f"cannot open: {exc.strerror}", path=path) from exc
+    digest = xxhash.xxh3_128_hexdigest(data)
+    return data, {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "hash": digest}
 
 
 def _root(cache_root: Path | None) -> Path | None:
@@ -65,47 +86,87 @@ def _entry_path(root: Path, path: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------ packing
-def _pack(trials: list[Trial]) -> tuple[dict[str, Any], list[tuple[str, np.ndarray]]]:
-    """(JSON-able description, named arrays): labels, movements and stream layouts are shared
-    by many trials, so each is stored once and referenced by index."""
-    kinds = ("movements", "morphologies", "labels", "metas", "layouts")
-    tables: dict[str, dict[str, int]] = {k: {} for k in kinds}
+def _movement_key(m: Movement) -> tuple[Any, ...]:
+    """A key as exact as the movement's JSON: -0.0 and 0.0 compare equal, so a zero adds the
+    text of the values (rare enough that the plain tuple stays the common, fast key)."""
+    items = tuple(m.params.items())
+    key = (m.id, m.kind, items, m.duration_s)
+    if m.duration_s == 0 or 0 in m.params.values():
+        key += (repr(items), repr(m.duration_s))
+    return key
+
+
+class _Table:
+    """Distinct values by a hashable key, each stored once and referenced by index."""
+
+    def __init__(self) -> None:
+        self.index: dict[Any, int] = {}
+        self.values: list[Any] = []
+
+    def ref(self, key: Any, value: Callable[[], Any]) -> int:
+        i = self.index.get(key)
+        if i is None:
+            i = self.index[key] = len(self.values)
+            self.values.append(value())
+        return i
+
+
+def _pack(trials: list[Trial]) -> tuple[dict[str, Any], list[tuple[str, list[np.ndarray]]]]:
+    """(JSON-able description, named arrays as the pieces they concatenate): labels, movements
+    and stream layouts are shared by many trials, so each is stored once and referenced by
+    index. Keys are tuples of the exact values, not JSON text: encoding four small documents
+    per trial was most of packing the 2,160 trials of a Scimeca experiment."""
+    movements, morphologies, labels, metas, layouts = (_Table() for _ in range(5))
     columns: dict[str, list[np.ndarray]] = {}
-
-    def ref(kind: str, value: Any) -> int:
-        key = json.dumps(value, sort_keys=True)
-        return tables[kind].setdefault(key, len(tables[kind]))
-
     rows = []
     for t in trials:
-        layout = [[name, list(s.fields)] for name, s in t.streams.items()]
+        m, mo, streams = t.movement, t.morphology, t.streams
+        lay = tuple((name, tuple(s.fields)) for name, s in streams.items())
         rows.append(
             [
                 t.trial_id,
                 t.sensor,
                 t.object,
-                ref("movements", t.movement.to_dict()),
-                ref("morphologies", t.morphology.to_dict()),
+                movements.ref(_movement_key(m), m.to_dict),
+                morphologies.ref((mo.id, mo.description), mo.to_dict),
                 t.session,
-                ref("labels", dict(t.labels)),
+                labels.ref(tuple(t.labels.items()), lambda t=t: dict(t.labels)),
                 int(t.start_ns),
                 t.source,
                 bool(t.complete),
-                ref("metas", dict(t.meta)),
-                ref("layouts", layout),
-                [len(s) for s in t.streams.values()],
+                metas.ref(tuple(t.meta.items()), lambda t=t: dict(t.meta)),
+                layouts.ref(lay, lambda lay=lay: [[n, list(f)] for n, f in lay]),
+                [len(s) for s in streams.values()],
             ]
         )
-        for name, s in t.streams.items():
+        for name, s in streams.items():
             dev = s.device_t_ns if s.device_t_ns is not None else s.t_ns
             columns.setdefault(f"{name}|t_ns", []).append(np.asarray(s.t_ns, np.int64))
             columns.setdefault(f"{name}|device_t_ns", []).append(np.asarray(dev, np.int64))
             for f, v in s.fields.items():
                 columns.setdefault(f"{name}|{f}", []).append(np.asarray(v))
-    desc: dict[str, Any] = {k: [json.loads(key) for key in v] for k, v in tables.items()}
-    desc["rows"] = rows
-    arrays = [(k, np.ascontiguousarray(np.concatenate(v))) for k, v in columns.items()]
-    return desc, arrays
+    desc: dict[str, Any] = {
+        "movements": movements.values,
+        "morphologies": morphologies.values,
+        "labels": labels.values,
+        "metas": metas.values,
+        "layouts": layouts.values,
+        "rows": rows,
+    }
+    return desc, [(k, _pieces(v)) for k, v in columns.items()]
+
+
+def _pieces(parts: list[np.ndarray]) -> list[np.ndarray]:
+    """A column's pieces, C-contiguous, whose raw bytes one after another are those of their
+    concatenation. Pieces of a KiB or more are written as they are (concatenating PHAC's
+    14 MB cost 11 ms, 7 % of its first read); smaller ones, or ones whose dtypes or trailing
+    shapes differ, are concatenated (a write per 4-frame trial costs more than the copy)."""
+    a = parts[0]
+    if sum(p.nbytes for p in parts) >= _PIECE * len(parts) and all(
+        p.dtype == a.dtype and p.shape[1:] == a.shape[1:] and p.ndim for p in parts
+    ):
+        return [np.ascontiguousarray(p) for p in parts]
+    return [np.ascontiguousarray(np.concatenate(parts))]
 
 
 def _str_dict(d: dict[str, Any]) -> dict[str, str]:
@@ -167,10 +228,13 @@ def _unpack(desc: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[Trial]:
 # ------------------------------------------------------------------------------ entry files
 def _save(cp: Path, source: dict[str, Any], report: ReadReport, trials: list[Trial]) -> None:
     desc, arrays = _pack(trials)
-    specs, offset = [], 0
-    for name, a in arrays:
-        specs.append({"name": name, "dtype": a.dtype.str, "shape": a.shape, "offset": offset})
-        offset += a.nbytes
+    specs, offset, blobs = [], 0, []
+    for name, pieces in arrays:
+        first = pieces[0]
+        shape = (sum(len(p) for p in pieces), *first.shape[1:])
+        specs.append({"name": name, "dtype": first.dtype.str, "shape": shape, "offset": offset})
+        offset += sum(p.nbytes for p in pieces)
+        blobs += (memoryview(p).cast("B") for p in pieces if p.nbytes)
     header = json.dumps(
         {
             "source": source,
@@ -179,8 +243,8 @@ def _save(cp: Path, source: dict[str, Any], report: ReadReport, trials: list[Tri
             "trials": desc,
         }
     ).encode()
-    h = hashlib.blake2b(digest_size=_DIGEST)
-    parts = [_LEN.pack(len(header)), header, *(memoryview(a).cast("B") for _, a in arrays)]
+    h = xxhash.xxh3_128()
+    parts = [_LEN.pack(len(header)), header, *blobs]
     for p in parts:
         h.update(p)
 
@@ -207,7 +271,7 @@ def _load(cp: Path, source: dict[str, Any]) -> tuple[ReadReport, list[Trial]]:
     if size < head + _LEN.size or bytes(buf[: len(_MAGIC)]) != _MAGIC:
         raise ValueError("not a trials cache entry of this version")
     view = memoryview(buf)
-    if hashlib.blake2b(view[head:], digest_size=_DIGEST).digest() != bytes(buf[len(_MAGIC) : head]):
+    if xxhash.xxh3_128_digest(view[head:]) != bytes(buf[len(_MAGIC) : head]):
         raise ValueError("content hash mismatch")
     (n,) = _LEN.unpack_from(buf, head)
     start = head + _LEN.size
@@ -238,11 +302,16 @@ def _load(cp: Path, source: dict[str, Any]) -> tuple[ReadReport, list[Trial]]:
 
 
 def _read_file(f: Path, root: Path | None, reports: list[ReadReport] | None) -> list[Trial]:
-    cp = None if root is None else _entry_path(root, f)
-    source = _source(f) if cp is not None else {}
-    if cp is not None and cp.is_file():
+    rep = ReadReport()
+    if root is None:
+        trials = list(iter_file(f, report=rep))
+        if reports is not None:
+            reports.append(rep)
+        return trials
+    cp = _entry_path(root, f)
+    if cp.is_file():
         try:
-            report, trials = _load(cp, source)
+            report, trials = _load(cp, _source(f))
         except (OSError, ValueError, KeyError, TypeError, IndexError, struct.error):
             pass  # stale, damaged or planted: decoded again below and replaced
         else:
@@ -250,12 +319,23 @@ def _read_file(f: Path, root: Path | None, reports: list[ReadReport] | None) -> 
             if reports is not None:
                 reports.append(report)
             return trials
-    rep = ReadReport()
-    trials = list(iter_file(f, report=rep))
+    data, source = _snapshot(f)
+    trials = list(iter_file(f, report=rep, content=data))
     if reports is not None:
         reports.append(rep)
-    # re-checked after decoding: a file that changed while it was read is not cached
-    if cp is not None and rep.intact and trials and _source(f) == source:
+    # a file that changed while it was read is not cached (its entry would be served for
+    # no version of it: the hash is of the bytes decoded, but a torn read may mix two)
+    read, data = len(data), b""
+    try:
+        st = os.stat(f)
+    except OSError:
+        return trials
+    if (
+        rep.intact
+        and trials
+        and read == st.st_size == source["size"]
+        and st.st_mtime_ns == source["mtime_ns"]
+    ):
         _save(cp, source, rep, trials)
     return trials
 

@@ -947,14 +947,23 @@ def iter_file(
     report: ReadReport | None = None,
     partial: bool = False,
     decode: bool = True,
+    content: bytes | None = None,
 ) -> Iterator[Trial]:
     """Trials of one MCAP file in recorded order; fills ``report`` as it goes.
 
     ``partial`` also yields trials whose end was lost (``complete=False``); ``decode=False``
     skips decoding frames (streams then hold timestamps only), for fast summaries.
+    ``content``: the file's bytes, already read (the cache decodes exactly the bytes it
+    fingerprinted); ``path`` then only names the file.
     """
     rep = report if report is not None else ReadReport()
     rep.path = str(path)
+    if content is not None:
+        rep.bytes_total = len(content)
+        if len(content) < 8:
+            raise FormatError("not an MCAP file (too short)", path=path)
+        yield from _iter_buffer(memoryview(content), rep, keep, partial, decode)
+        return
     try:
         fh = open(path, "rb")  # noqa: SIM115
     except OSError as exc:

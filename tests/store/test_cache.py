@@ -267,3 +267,106 @@ def test_trial_fields_survive(tmp_path: Path, root: Path) -> None:
     again = cache.read_cached(path, cache_root=root)
     assert [t.header() for t in got] == [t.header() for t in again]
     assert again[0].meta == {"index": "7"} and again[1].meta == {}
+
+
+def _forge_checked(entry: Path, edit: object) -> None:
+    """``_forge`` with the entry's own checksum, so only the content checks stand in the way."""
+    raw = entry.read_bytes()
+    head = len(cache._MAGIC) + cache._DIGEST
+    (n,) = struct.unpack_from("<Q", raw, head)
+    meta = json.loads(raw[head + 8 : head + 8 + n])
+    edit(meta)  # type: ignore[operator]
+    header = json.dumps(meta).encode()
+    body = struct.pack("<Q", len(header)) + header + raw[head + 8 + n :]
+    import xxhash
+
+    entry.write_bytes(cache._MAGIC + xxhash.xxh3_128_digest(body) + body)
+
+
+@pytest.mark.parametrize("edit", [_object_dtype, _too_long, _fewer_rows])
+def test_a_planted_entry_with_a_valid_checksum_is_refused(
+    session_file: Path, trials: list[Trial], root: Path, edit: object
+) -> None:
+    cache.read_cached(session_file, cache_root=root)
+    (entry,) = _entries(root)
+    _forge_checked(entry, lambda meta: None)
+    cache._load(entry, cache._source(session_file))  # the forger's checksum is the real one
+    _forge_checked(entry, edit)
+    with pytest.raises((ValueError, TypeError)) as refused:
+        cache._load(entry, cache._source(session_file))
+    assert "hash" not in str(refused.value)
+    back = cache.read_cached(session_file, cache_root=root)
+    for a, b in zip(trials, back, strict=True):
+        assert_same_trial(a, b)
+
+
+def test_the_entry_names_exactly_the_bytes_decoded(
+    tmp_path: Path, root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One read of the file: decoded from the bytes its fingerprint was taken of."""
+    import xxhash
+
+    path = tmp_path / "s.mcap"
+    _cyskin_file(path, 7)
+    seen: list[bytes] = []
+    real = cache.iter_file
+
+    def spy(f: Path, **kw: object):  # type: ignore[no-untyped-def]
+        seen.append(kw["content"])  # type: ignore[arg-type]
+        return real(f, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(cache, "iter_file", spy)
+    cache.read_cached(path, cache_root=root)
+    (entry,) = _entries(root)
+    raw = entry.read_bytes()
+    head = len(cache._MAGIC) + cache._DIGEST
+    (n,) = struct.unpack_from("<Q", raw, head)
+    source = json.loads(raw[head + 8 : head + 8 + n])["source"]
+    assert seen == [path.read_bytes()]
+    assert source["hash"] == xxhash.xxh3_128_hexdigest(seen[0]) == cache.file_hash(path)
+    assert source["size"] == len(seen[0])
+
+
+def test_a_file_changed_while_decoded_is_not_cached(
+    tmp_path: Path, root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "s.mcap"
+    _cyskin_file(path, 7)
+    real = cache.iter_file
+
+    def rewrite_midway(f: Path, **kw: object):  # type: ignore[no-untyped-def]
+        out = list(real(f, **kw))  # type: ignore[arg-type]
+        _cyskin_file(path, 8)
+        os.utime(path, ns=(1, 2))
+        return out
+
+    monkeypatch.setattr(cache, "iter_file", rewrite_midway)
+    (t,) = cache.read_cached(path, cache_root=root)
+    assert t.streams["cyskin/0"]["taxels"][17, 3] == 7  # what was read, not what is there now
+    assert _entries(root) == []
+    monkeypatch.setattr(cache, "iter_file", real)
+    (t,) = cache.read_cached(path, cache_root=root)
+    assert t.streams["cyskin/0"]["taxels"][17, 3] == 8
+
+
+def test_movements_equal_but_for_the_sign_of_a_zero_stay_apart(tmp_path: Path, root: Path) -> None:
+    base = Trial(
+        "x",
+        "cyskin",
+        "o",
+        Movement("m", "slide", {"speed_mm_s": 0.0}, 0.0),
+        streams={"cyskin/0": Stream(np.arange(3), {"taxels": np.ones((3, 7), np.int32)})},
+    )
+    signed = replace(
+        base, trial_id="y", movement=Movement("m", "slide", {"speed_mm_s": -0.0}, -0.0)
+    )
+    path = tmp_path / "m.mcap"
+    write_session(path, [base, signed, replace(base, trial_id="z")])
+    cache.read_cached(path, cache_root=root)
+    got = cache.read_cached(path, cache_root=root)
+    want = read_trials(path)
+    assert [t.header() for t in got] == [t.header() for t in want]
+    signs = [
+        np.copysign(1.0, [t.movement.params["speed_mm_s"], t.movement.duration_s]) for t in got
+    ]
+    np.testing.assert_array_equal(signs, [[1, 1], [-1, -1], [1, 1]])
