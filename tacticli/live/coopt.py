@@ -34,7 +34,6 @@ re-runs it.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,7 +44,14 @@ import numpy as np
 
 from tacticli.errors import InputError
 from tacticli.live.identify import DECISION_TOPIC
-from tacticli.live.rig import CommandChannel, Quit, RigLink, movements_of, trial_from_frames
+from tacticli.live.rig import (
+    CommandChannel,
+    Quit,
+    RigLink,
+    movements_of,
+    session_running,
+    trial_from_frames,
+)
 from tacticli.records import Morphology, Trial, split_pair
 from tacticli.rig import serial as acq
 from tacticli.rig.observe import Observer, SessionInfo
@@ -441,8 +447,7 @@ def explore_coopt(
         "seed": opt.seed,
         "run": opt.run,
     }
-    reader.start()
-    try:
+    with session_running(reader, writer, ser, result, close_port=isinstance(port, str)):
         if prior is not None:  # a restarted session: what it had done is copied over
             old_trials, old, co_prior, _ = prior
             for tr in old_trials:
@@ -593,19 +598,6 @@ def explore_coopt(
             result.rows.append(row)
             if on_iteration is not None:
                 on_iteration(row)
-    except acq._End as end:
-        result.stopped = end.reason
-    except Quit:
-        result.stopped = "quit"
-    except KeyboardInterrupt:
-        result.stopped = "interrupted"
-    finally:
-        reader.stop()
-        reader.join(timeout=2.0)
-        writer.close()
-        if isinstance(port, str):
-            with contextlib.suppress(Exception):
-                ser.close()
     if observer is not None:
         observer.on_end(result.summary())
     return result

@@ -19,7 +19,6 @@ ends the session, as does one in which every movement timed out; its decisions s
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from tacticli.live.rig import (  # noqa: F401  (re-exported: their home before t
     _json,
     drain,
     movements_of,
+    session_running,
     trial_from_frames,
 )
 from tacticli.records import NO_MORPHOLOGY, Morphology, Trial, split_pair
@@ -273,10 +273,9 @@ def explore_identify(
                         pairs=tuple(ident.movements), threshold=opt.threshold,
                         extra={"policy": opt.policy, "budget": opt.budget})
         )  # fmt: skip
-    reader.start()
     n_trial = 0
     cls = ident.classes
-    try:
+    with session_running(reader, writer, ser, result, close_port=isinstance(port, str)):
         presentation = 0
         t_last = None  # when the last trial's frames were in (the loop's overhead starts)
         while opt.presentations is None or presentation < opt.presentations:
@@ -398,19 +397,6 @@ def explore_identify(
             if on_presentation is not None:
                 on_presentation(row)
             presentation += 1
-    except acq._End as end:
-        result.stopped = end.reason
-    except Quit:
-        result.stopped = "quit"
-    except KeyboardInterrupt:
-        result.stopped = "interrupted"
-    finally:
-        reader.stop()
-        reader.join(timeout=2.0)
-        writer.close()
-        if isinstance(port, str):
-            with contextlib.suppress(Exception):
-                ser.close()
     if observer is not None:
         observer.on_end(result.summary())
     return result

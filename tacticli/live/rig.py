@@ -12,7 +12,7 @@ import queue
 import shlex
 import subprocess
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -283,6 +283,33 @@ class RigLink:
         frames, rec.collect = rec.collect or [], None
         state.update(rid=None, deadline=None, wait_done=False)
         return outcome, reason, rig, frames
+
+
+@contextlib.contextmanager
+def session_running(
+    reader: acq.PortReader, writer: Any, ser: Any, result: Any, *, close_port: bool
+) -> Iterator[None]:
+    """Run a live session's loop with ``reader`` started: the session ending by the end of the
+    stream, the operator's ``q`` or Ctrl-C is not an error but ``result.stopped`` (the end's
+    reason, ``"quit"``, ``"interrupted"``); whatever ends it, the reader is stopped, the
+    session file closed (what was recorded is kept) and the port closed when the session
+    opened it (``close_port``)."""
+    reader.start()
+    try:
+        yield
+    except acq._End as end:
+        result.stopped = end.reason
+    except Quit:
+        result.stopped = "quit"
+    except KeyboardInterrupt:
+        result.stopped = "interrupted"
+    finally:
+        reader.stop()
+        reader.join(timeout=2.0)
+        writer.close()
+        if close_port:
+            with contextlib.suppress(Exception):
+                ser.close()
 
 
 def _json(text: str) -> dict[str, Any] | None:
