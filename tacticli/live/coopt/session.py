@@ -1,52 +1,26 @@
-"""Live co-optimisation (Scimeca 2020 online) over a serial port.
-
-The protocol is ``replay coopt``'s (:mod:`tacticli.replay.coopt`), driven by the same pure
-:class:`~tacticli.replay.coopt.Cooptimiser`: the initial belief is one trial per object under
-every pair of the grid; then each iteration the policy picks a pair and each object is presented
-in turn (objects sorted by name, as the paper's robot visited them) for one more trial under it;
-the pair's beliefs and held-out beliefs are updated incrementally. The held-out accuracy of a
-pair is estimated on the trials gathered so far (``held_out="gathered"``: a live session has no
-others), so the same trials give ``coopt_run(..., held_out="gathered")``'s numbers exactly.
-
-Morphologies (filters) are changed by hand: the operator is asked to mount one only when the
-next pair needs another than the one on (:class:`OperatorMount`, ``--mount operator``: a
-prompt on stdin, Enter when mounted, ``q`` stops), and every mount is counted (the first one
-included). PROTOCOL.md has no "mount" command: with :class:`RigMount` (``--mount rig``) nothing
-is asked and the rig is trusted to mount what the "perform movement" command's ``morphology``
-field names (a bridge that cannot refuses; the emulator serves that pair's trials). The initial
-round visits the morphologies in turn (one mount each). ``per_second`` weighs the bayes choice
-by robot time: an iteration costs ``objects × the movement's duration`` plus ``change_s`` when
-it needs a mount.
-
-Movements are made as ``explore identify`` makes them (:class:`~tacticli.live.identify.RigLink`:
-the command channel, a robot command or the operator; the "perform movement" JSON also names the
-``object`` the host asked for); trials are recorded by the same
-:class:`~tacticli.rig.serial.Acquisition` as ``acquire serial`` (crash-safe), labelled with the
-presented object. A pair the rig refuses (the emulator has no unused trial left) is exhausted
-and no longer offered; a movement that fails or times out is retried twice, then the session
-stops. The best pair reported (each iteration, and at the end) is the pair the policy chose
-whose held-out accuracy, with every trial gathered so far, is highest
-(:meth:`~tacticli.replay.coopt.Cooptimiser.final`); the running maximum of the chosen pairs'
-accuracies (``best_so_far``, Fig. 7's curve) is reported beside it. Every iteration is one
-JSON record on ``/tacticli/decision`` (:data:`COOPT_DECISION_SCHEMA`), so ``replay session``
-re-runs it.
-"""
+"""The live co-optimisation loop (:func:`explore_coopt`; the protocol is
+:mod:`tacticli.live.coopt`'s) and its restart from a session file."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tacticli.errors import InputError
+from tacticli.live.coopt.mounts import RigMount
+from tacticli.live.coopt.records import (
+    COOPT_DECISION_SCHEMA,
+    ROW_KEYS,
+    CooptOptions,
+    CooptResult,
+)
 from tacticli.live.identify import DECISION_TOPIC
 from tacticli.live.rig import (
     CommandChannel,
-    Quit,
     RigLink,
     movements_of,
     session_running,
@@ -55,154 +29,6 @@ from tacticli.live.rig import (
 from tacticli.records import Morphology, Trial, split_pair
 from tacticli.rig import serial as acq
 from tacticli.rig.observe import Observer, SessionInfo
-
-COOPT_DECISION_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "tacticli.CooptDecision",
-    "description": "One iteration of a live co-optimisation (0: the initial belief): the pair "
-    "the policy chose and why, the mount it needed, each object's trial and the pair's "
-    "held-out accuracy after the update.",
-    "type": "object",
-    "required": [
-        "kind",
-        "session",
-        "iteration",
-        "policy",
-        "seed",
-        "run",
-        "pair",
-        "trials",
-        "outcome",
-        "accuracy",
-        "mounted",
-        "changed",
-    ],
-    "properties": {
-        "kind": {"const": "coopt"},
-        "session": {"type": "string"},
-        "iteration": {"type": "integer", "minimum": 0},
-        "policy": {"enum": ["bayes", "systematic", "random", "infogain"]},
-        "seed": {"type": "integer"},
-        "run": {"type": "integer", "minimum": 0},
-        "options": {"type": "object"},
-        "task": {"type": "string"},
-        "pairs": {"type": "array", "items": {"type": "string"}},
-        "objects": {"type": "object", "additionalProperties": {"type": "string"}},
-        "pair": {"type": ["string", "null"]},
-        "ranking": {"type": "array"},
-        "mounted": {"type": ["string", "null"]},
-        "changed": {"type": "boolean"},
-        "mounts": {"type": "integer", "minimum": 0},
-        "trials": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "required": ["pair", "object", "outcome", "trial_id"],
-                "properties": {
-                    "pair": {"type": "string"},
-                    "object": {"type": "string"},
-                    "outcome": {"enum": ["done", "failed", "refused", "timeout"]},
-                    "reason": {"type": "string"},
-                    "trial_id": {"type": ["string", "null"]},
-                    "reused": {"type": "boolean"},
-                },
-            },
-        },
-        "outcome": {"enum": ["done", "refused", "failed", "timeout"]},
-        "accuracy": {"type": ["number", "null"]},
-        "initial_accuracy": {"type": "object", "additionalProperties": {"type": "number"}},
-        "best_so_far": {"type": ["number", "null"]},
-        "best_pair": {"type": ["string", "null"]},
-        "best_accuracy": {"type": ["number", "null"]},
-        "n_sampled": {"type": "integer"},
-        "iteration_s": {"type": ["number", "null"]},
-        "accuracy_after": {"type": "object", "additionalProperties": {"type": "number"}},
-        "message": {"type": "string"},
-    },
-}
-
-
-ROW_KEYS = ("iteration", "pair", "accuracy", "best_so_far", "best_pair", "best_accuracy",
-            "changed", "mounts")  # fmt: skip
-
-
-@dataclass(frozen=True)
-class CooptOptions:
-    """How a live co-optimisation runs (``replay coopt``'s names and defaults)."""
-
-    policy: str = "bayes"
-    iterations: int = 40
-    seed: int = 0
-    run: int = 0
-    sweep: str = "shuffled"
-    n_info_samples: int = 64
-    covariance: str = "full"
-    density: str = "gaussian"
-    per_second: bool = False
-    change_s: float = 60.0
-    timeout_s: float = 10.0
-    retries: int = 2
-
-
-@dataclass
-class CooptResult:
-    """What a live co-optimisation did: one row per iteration, the best pair, why it stopped."""
-
-    path: str
-    task: str
-    rows: list[dict[str, Any]] = field(default_factory=list)
-    initial_accuracy: dict[str, float] = field(default_factory=dict)
-    final_accuracy: dict[str, float] = field(default_factory=dict)
-    best_pair: str | None = None
-    best_accuracy: float | None = None
-    mounts: int = 0
-    trials: int = 0
-    robot_s: float = 0.0
-    stopped: str = "done"
-    reason: str = ""
-
-    def summary(self) -> dict[str, Any]:
-        return {
-            "path": self.path,
-            "task": self.task,
-            "iterations": len(self.rows),
-            "best_pair": self.best_pair,
-            "best_accuracy": self.best_accuracy,
-            "trials": self.trials,
-            "mounts": self.mounts,
-            "morphology_changes": max(self.mounts - 1, 0),
-            "robot_s": self.robot_s,
-            "stopped": self.stopped,
-            "reason": self.reason,
-        }
-
-
-class OperatorMount:
-    """Asks the operator to mount a morphology: Enter when mounted, ``q`` stops the session
-    (end of input too)."""
-
-    def __init__(self, stdin: Any, out: Callable[[str], Any]) -> None:
-        self.stdin, self.out = stdin, out
-
-    def mount(self, morphology: str, was: str | None) -> None:
-        now = "" if was is None else f" (replacing {was})"
-        while True:
-            self.out(f"mount morphology {morphology}{now} — Enter when mounted, q: stop > ")
-            line = self.stdin.readline()
-            answer = line.strip().lower() if line else "q"
-            if answer in ("", "d", "done"):
-                return
-            if answer in ("q", "quit", "stop"):
-                raise Quit
-            self.out(f"unknown answer {answer!r}\n")
-
-
-class RigMount:
-    """The rig mounts what each "perform movement" command's ``morphology`` names: nothing is
-    asked (PROTOCOL.md has no mount command)."""
-
-    def mount(self, morphology: str, was: str | None) -> None:
-        return None
 
 
 def grid_pairs(
