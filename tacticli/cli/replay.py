@@ -68,10 +68,19 @@ def _parallel_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _runs_option(default: int) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``--runs N`` (replays per policy, each on its own seed spawned from ``--seed``); the old
-    ``--seeds`` still works but is hidden: beside ``--seed`` it read as a seed, not a count."""
+    """``--runs N`` (replays per policy, each on its own seed spawned from ``--seed``) and
+    ``--seed``, the root seed; the old ``--seeds`` still works but is hidden: beside ``--seed``
+    it read as a seed, not a count."""
 
     def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option(
+            "--seed",
+            type=click.IntRange(min=0),
+            default=0,
+            show_default=True,
+            help="Root seed: each run's seed is spawned from it (numpy SeedSequence).",
+        )(f)
+
         @functools.wraps(f)
         def wrapper(*args: Any, runs: int, seeds_alias: int | None, **kw: Any) -> Any:
             return f(*args, seeds=runs if seeds_alias is None else seeds_alias, **kw)
@@ -88,6 +97,16 @@ def _runs_option(default: int) -> Callable[[Callable[..., Any]], Callable[..., A
         )(wrapper)
 
     return decorate
+
+
+def _info_samples_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option(
+        "--info-samples",
+        type=click.IntRange(1, MAX_INFO_SAMPLES),
+        default=64,
+        show_default=True,
+        help="Monte Carlo draws per class for the infogain policy.",
+    )(f)
 
 
 def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -198,13 +217,6 @@ def replay() -> None:
 )
 @_runs_option(50)
 @click.option(
-    "--seed",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Root seed: each run's seed is spawned from it (numpy SeedSequence).",
-)
-@click.option(
     "--iterations",
     type=click.IntRange(1),
     default=None,
@@ -217,13 +229,7 @@ def replay() -> None:
     show_default=True,
     help="Systematic sweep order: drawn once per seed, or pair-id order.",
 )
-@click.option(
-    "--info-samples",
-    type=click.IntRange(1, MAX_INFO_SAMPLES),
-    default=64,
-    show_default=True,
-    help="Monte Carlo draws per class for the infogain policy.",
-)
+@_info_samples_option
 @click.option(
     "--max-combinations",
     type=click.IntRange(1),
@@ -454,21 +460,8 @@ def coopt(
 @click.option(
     "--no-uncorrected", is_flag=True, help="Skip the validation on the memory before correction."
 )
-@click.option(
-    "--info-samples",
-    type=click.IntRange(1, MAX_INFO_SAMPLES),
-    default=64,
-    show_default=True,
-    help="Monte Carlo draws per class for the infogain policy.",
-)
+@_info_samples_option
 @_runs_option(10)
-@click.option(
-    "--seed",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Root seed: each run's seed is spawned from it (numpy SeedSequence).",
-)
 @_model_options
 @_parallel_options
 @_output_options

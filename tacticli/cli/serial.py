@@ -8,7 +8,7 @@ import math
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import click
@@ -27,6 +27,18 @@ def _labels(items: tuple[str, ...]) -> dict[str, str]:
             raise InputError(f"expected TASK=CLASS, got {item!r}", field="--label")
         out[task] = cls
     return out
+
+
+def _format_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--format tsf|csv``, the wire format, as ``acquire serial`` and ``emulate`` share it."""
+    return click.option(
+        "--format",
+        "fmt",
+        type=click.Choice(["tsf", "csv"]),
+        default="tsf",
+        show_default=True,
+        help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
+    )(f)
 
 
 @contextlib.contextmanager
@@ -113,14 +125,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 @click.option(
     "--trigger-sensor", type=int, help="Finger/module whose signal triggers (default: first seen)."
 )
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["tsf", "csv"]),
-    default="tsf",
-    show_default=True,
-    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
-)
+@_format_option
 @click.option(
     "--prompt/--no-prompt", default=None, help="Ask before each trial (default: with --plan)."
 )
@@ -273,14 +278,7 @@ def serial(
 @click.option(
     "--seed", type=int, default=0, show_default=True, help="Seed of the simulation and the faults."
 )
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["tsf", "csv"]),
-    default="tsf",
-    show_default=True,
-    help="Wire format: TSF binary frames (PROTOCOL.md) or one CSV line per frame.",
-)
+@_format_option
 @click.option("--raw-spi", is_flag=True, help="Send BioTac frames as raw SPI words (type 0x02).")
 @click.option(
     "--events/--no-events", default=True, show_default=True, help="Trial start/end event frames."
