@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import click
@@ -55,6 +56,42 @@ class OutputFile(click.Path):
                 ctx,
             )
         return value
+
+
+DENSITY_HELP = (
+    "Class density: gaussian (plug-in) or student (posterior predictive, for few trials). "
+    "Under --covariance auto, auto chooses each pair's density (Student-t included): student "
+    "keeps it to Student-t candidates, and gaussian is refused (give a fixed --covariance)."
+)
+
+
+def density_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--density gaussian|student`` beside ``--covariance``: an explicit ``--density gaussian``
+    with ``--covariance auto`` is a one-line error (:func:`tacticli.choices.density_conflict`),
+    not silently overruled by auto's choice."""
+    from tacticli.choices import DENSITIES
+
+    @functools.wraps(f)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from click.core import ParameterSource
+
+        from tacticli.choices import density_conflict
+        from tacticli.errors import InputError
+
+        source = click.get_current_context().get_parameter_source("density")
+        if source not in (ParameterSource.DEFAULT, None) and (
+            why := density_conflict(kwargs["covariance"], kwargs["density"])
+        ):
+            raise InputError(why, field="--density")
+        return f(*args, **kwargs)
+
+    return click.option(
+        "--density",
+        type=click.Choice(DENSITIES),
+        default="gaussian",
+        show_default=True,
+        help=DENSITY_HELP,
+    )(wrapper)
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")

@@ -6,11 +6,12 @@ from typing import Any
 
 import click
 
-from tacticli.choices import CALIBRATIONS, COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
+from tacticli.choices import CALIBRATIONS, COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
     OutputFile,
+    density_option,
     echo_json,
     echo_table,
     json_option,
@@ -68,14 +69,7 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
     "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",
 )
-@click.option(
-    "--density",
-    type=click.Choice(DENSITIES),
-    default="gaussian",
-    show_default=True,
-    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials; "
-    "with --covariance auto: Student-t candidates only).",
-)
+@density_option
 @click.option(
     "--calibration",
     type=click.Choice(CALIBRATIONS),

@@ -8,7 +8,14 @@ import click
 import numpy as np
 
 from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
-from tacticli.cli._common import FiniteFloatRange, echo_json, echo_table, json_option, progress
+from tacticli.cli._common import (
+    FiniteFloatRange,
+    density_option,
+    echo_json,
+    echo_table,
+    json_option,
+    progress,
+)
 from tacticli.cli.encode import filter_options, is_table, load_input
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
@@ -64,13 +71,7 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
     help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
     "auto (per pair by cross-validation on each fold's training trials).",
 )
-@click.option(
-    "--density",
-    type=click.Choice(["gaussian", "student"]),
-    default="gaussian",
-    show_default=True,
-    help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
-)
+@density_option
 @click.option(
     "--max-combinations",
     type=click.IntRange(1),

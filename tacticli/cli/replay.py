@@ -11,11 +11,12 @@ from typing import Any
 
 import click
 
-from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE, DENSITIES
+from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
     OutputFile,
+    density_option,
     echo_json,
     echo_table,
     json_option,
@@ -110,13 +111,7 @@ def _info_samples_option(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    f = click.option(
-        "--density",
-        type=click.Choice(DENSITIES),
-        default="gaussian",
-        show_default=True,
-        help="Class density: gaussian (plug-in) or student (posterior predictive, for few trials).",
-    )(f)
+    f = density_option(f)
     f = click.option(
         "--covariance",
         type=click.Choice(COVARIANCES),

@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from tacticli.choices import density_conflict
 from tacticli.errors import InputError, RecipeError
 from tacticli.recipes import steps as _steps  # noqa: F401 - registers the step kinds
 from tacticli.recipes.spec import (
@@ -281,6 +282,10 @@ def load_recipe(
         for name, o in opts.items():
             if o.required and s.params.get(name) is None:
                 errors.add(s.mark, f"{where}.{name}", "missing required option")
+        if "density" in opts and "covariance" in opts and s.params.get("density") is not None:
+            cov = s.params.get("covariance", opts["covariance"].default)
+            if why := density_conflict(str(cov), str(s.params["density"])):
+                errors.add(s.marks.get("density", s.mark), f"{where}.density", why)
         earlier.add(s.id)
 
     def top_value(key: str) -> Any:

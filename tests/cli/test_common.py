@@ -6,8 +6,11 @@ import json
 
 import numpy as np
 
+from tacticli.beliefs import read_beliefs
 from tacticli.cli import _common
 from tacticli.cli._common import to_json
+
+from .conftest import invoke
 
 
 def test_json_is_indented_unless_large(monkeypatch):
@@ -17,3 +20,36 @@ def test_json_is_indented_unless_large(monkeypatch):
     monkeypatch.setattr(_common, "PRETTY_JSON_LIMIT", 20)
     large = to_json(doc)
     assert "\n" not in large and json.loads(large) == json.loads(small)
+
+
+def test_density_gaussian_beside_covariance_auto_is_a_one_line_error(cyskin_table, tmp_path):
+    """auto chooses each pair's density (Student-t included): an explicit --density gaussian
+    would be silently overruled, so every command with both options refuses it in one line."""
+    out = tmp_path / "b.json"
+    runs = {
+        "fit": ["fit", cyskin_table, "--task", "texture", "-o", out],
+        "evaluate": ["evaluate", cyskin_table, "--task", "texture"],
+        "replay coopt": ["replay", "coopt", cyskin_table, "--task", "texture", "--runs", "1"],
+        "replay identify": ["replay", "identify", cyskin_table, "--folds", "2", "--runs", "1"],
+    }
+    for name, args in runs.items():
+        res = invoke(*args, "--density", "gaussian", ok=False)
+        assert res.exit_code == 2, (name, res.output)
+        [line] = res.output.strip().splitlines()
+        assert line.startswith("error: --density: covariance auto chooses"), (name, line)
+        assert "Traceback" not in res.output
+    assert not out.exists()
+    # with a fixed covariance it is honoured; auto with student keeps to Student-t candidates;
+    # auto without --density (the default) may choose Student-t for some pair
+    choices = {}
+    for label, extra in (
+        ("full", ["--covariance", "full", "--density", "gaussian"]),
+        ("student", ["--density", "student"]),
+        ("default", []),
+    ):
+        invoke(*runs["fit"], *extra)
+        beliefs, _ = read_beliefs(out)
+        choices[label] = set(beliefs.choice_.values())
+    assert choices["full"] == {"full"}
+    assert choices["student"] <= {"student", "student-diag"}
+    assert choices["default"] - {"student", "student-diag"}  # auto's Gaussian candidates too

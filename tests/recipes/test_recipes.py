@@ -242,3 +242,16 @@ def test_classify_step_refuses_a_table_encoded_on_its_own(tmp_path: Path) -> Non
     )
     with pytest.raises(RecipeError, match=r"encoded with pca\(.*--using"):
         run_recipe(load_recipe(write(tmp_path, text.format(out=tmp_path / "out"))), echo=print)
+
+
+def test_density_gaussian_beside_covariance_auto_is_refused_at_load(tmp_path: Path) -> None:
+    # as on the command line: auto chooses each pair's density, gaussian would not be honoured
+    text = (
+        "steps:\n  - acquire: {rig: cyskin}\n"
+        "  - fit: {input: acquire, task: t, density: gaussian}\n"
+    )
+    [head, line] = problems(tmp_path, text).splitlines()
+    assert head == "1 problem in recipe:"
+    assert line.startswith("  R:3:45: steps[1].fit.density: covariance auto chooses each pair's")
+    fixed = text.replace("density: gaussian", "density: gaussian, covariance: full")
+    assert load_recipe(write(tmp_path, fixed)).steps[1].params["density"] == "gaussian"
