@@ -171,3 +171,50 @@ def test_removing_every_trial_of_heavily_weighted_classes_leaves_them_empty():
     assert b.weights_.tolist() == [[0.0, 6e6]]  # exactly empty
     with pytest.raises(InputError, match=r"^y: pair 'p@none': cannot remove trials of a class"):
         b.remove(X[:1], y[:1], "p@none")
+
+
+def test_removing_more_than_was_added_is_refused():
+    X = np.random.default_rng(5).normal(size=(4, 2))
+    y = ["a", "a", "b", "b"]
+    b = PairBeliefs(calibration="none").fit(X, y, "p@none")
+    for rows, w in (([0, 1, 0], None), ([0], [5.0])):  # three trials of two; weight 5 of 1
+        with pytest.raises(
+            InputError, match=r"^X: pair 'p@none': removed more trials than were added$"
+        ):
+            PairBeliefs(calibration="none").fit(X, y, "p@none").remove(
+                X[rows], [y[i] for i in rows], "p@none", sample_weight=w
+            )
+    assert b.counts("p@none").tolist() == [2, 2]
+
+
+def test_temperatures_maximise_the_log_probability_within_their_bounds():
+    from scipy.optimize import minimize_scalar
+    from scipy.special import log_softmax
+
+    from tacticli.beliefs.selection import BETA_MIN, fit_temperature
+
+    rng = np.random.default_rng(6)
+    # row 0: always sure of the wrong class (best at the bound); 1: overconfident, sometimes
+    # wrong (inside); 2: always right (beta = 1)
+    L0 = np.tile([0.0, 8.0, 2.0], (6, 1))
+    L1 = rng.normal(0, 30, (40, 3))
+    L2 = np.tile([9.0, 0.0, 1.0], (5, 1))
+    L = np.vstack([L0, L1, L2])
+    k = np.r_[
+        np.zeros(6, int), np.argmax(L1 + rng.normal(0, 25, (40, 3)), axis=1), np.zeros(5, int)
+    ]
+    r = np.repeat([0, 1, 2], [6, 40, 5])
+    w = rng.uniform(0.5, 1.5, len(r))
+    beta, score = fit_temperature(L, r, k, w, 3, True)
+
+    def objective(b, m):
+        return float(np.sum(w[m] * log_softmax(b * L[m], axis=1)[np.arange(m.sum()), k[m]]))
+
+    assert beta[0] == BETA_MIN and beta[2] == 1.0
+    m1 = r == 1
+    best = minimize_scalar(lambda b: -objective(b, m1), bounds=(BETA_MIN, 1.0), method="bounded",
+                           options={"xatol": 1e-12})  # fmt: skip
+    assert BETA_MIN < beta[1] < 1.0 and beta[1] == pytest.approx(best.x, rel=1e-6)
+    for j in range(3):
+        m = r == j
+        assert score[j] == pytest.approx(objective(beta[j], m) / w[m].sum(), rel=1e-12)
