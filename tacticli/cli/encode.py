@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -78,13 +79,51 @@ def filter_options(f: Callable) -> Callable:
     return f
 
 
+# the options of every encode command that say what to read and write, not how to encode
+_NOT_ENCODER = {"source", "output", "using", "as_json", "rrd", "spawn", "connect"} | {
+    "sessions",
+    "morphologies",
+    "movements",
+    "objects",
+}
+
+
+def _refuse_encoder_options_with_using(f: Callable) -> Callable:
+    """``--using`` applies a saved encoder as it was fitted: an encoder option given beside it
+    would be ignored, so it is a one-line error naming them (the defaults are not given)."""
+
+    @functools.wraps(f)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if kwargs.get("using") is not None:
+            from click.core import ParameterSource
+
+            ctx = click.get_current_context()
+            given = [
+                max(p.opts, key=len)
+                for p in ctx.command.params
+                if p.name not in _NOT_ENCODER
+                and ctx.get_parameter_source(p.name or "") not in (ParameterSource.DEFAULT, None)
+            ]
+            if given:
+                raise InputError(
+                    f"the saved encoder is applied as it was fitted, so {', '.join(given)} "
+                    "would be ignored; drop them, or fit a new encoder without --using",
+                    path=kwargs["using"],
+                    field="--using",
+                )
+        return f(*args, **kwargs)
+
+    return wrapper
+
+
 def common_options(f: Callable) -> Callable:
     f = viz_options(f)
     f = json_option(f)
     f = click.option(
         "--using",
         type=click.Path(exists=True, dir_okay=False),
-        help="Apply the encoder saved with this features table instead of fitting a new one.",
+        help="Apply the encoder saved with this features table instead of fitting a new one "
+        "(as it was fitted: no encoder option goes with it).",
     )(f)
     f = click.option(
         "-o",
@@ -94,6 +133,7 @@ def common_options(f: Callable) -> Callable:
         help="Features table to write (.parquet or .csv).",
     )(f)
     f = filter_options(f)
+    f = _refuse_encoder_options_with_using(f)
     return click.argument("source", type=click.Path(exists=True))(f)
 
 

@@ -199,6 +199,30 @@ def test_encode_biotac_compliance_s_fingers_filters_using_and_rrd(ramps, viz, tm
     )  # fmt: skip
     assert json.loads(c.stdout)["trials"] == 1 and list(read_table(fitted).trial_id) == ["r0"]
     assert any(p.startswith("/encode/") and p.endswith("/points") for p in c.paths())
-    applied, _ = _pdc(ramps, tmp_path / "g.csv", "--using", fitted, "--compliance-s", "2")
+    invoke("encode", "biotac", ramps, "-o", tmp_path / "g.csv", "--using", fitted)
+    t = read_table(tmp_path / "g.csv")
+    applied = dict(zip(t.trial_id, t.X.tolist(), strict=True))
     assert applied == later
     assert applied["r2"][0] - base["r2"][0] == pytest.approx(200.0, abs=1e-6)  # (1 + 3) / 2
+
+
+def test_encode_using_refuses_encoder_options_beside_it(cyskin_dir, ramps, tmp_path):
+    """--using applies the saved encoder as it was fitted: encoder options beside it would be
+    ignored, so they are a one-line error naming them, and nothing is written."""
+    fitted = tmp_path / "fit.parquet"
+    invoke("encode", "pca", cyskin_dir, "-o", fitted, "--session", "day1")
+    out = tmp_path / "new.parquet"
+    res = invoke("encode", "pca", cyskin_dir, "-o", out, "--using", fitted, "--components", "3",
+                 "--baseline", "none", ok=False)  # fmt: skip
+    assert res.exit_code == 2 and not out.exists()
+    assert res.output.strip().splitlines() == [
+        f"error: {fitted}: --using: the saved encoder is applied as it was fitted, so "
+        "--components, --baseline would be ignored; drop them, or fit a new encoder without "
+        "--using"
+    ]
+    res = invoke("encode", "biotac", ramps, "-o", out, "--using", fitted, "--compliance-s", "2",
+                 ok=False)  # fmt: skip
+    assert res.exit_code == 2 and "so --compliance-s would be ignored" in res.output
+    # the filters and the outputs are not encoder options: they still go with --using
+    invoke("encode", "pca", cyskin_dir, "-o", out, "--using", fitted, "--session", "day2")
+    assert set(read_table(out).session) == {"day2"}
