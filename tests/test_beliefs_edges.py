@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.special import softmax
@@ -11,6 +13,7 @@ from tacticli.beliefs import PairBeliefs
 from tacticli.beliefs.calibration import format_rate
 from tacticli.beliefs.selection import fold_ids
 from tacticli.errors import InputError
+from tacticli.features import FeatureTable
 
 
 def _beliefs() -> tuple[PairBeliefs, np.ndarray]:
@@ -218,3 +221,136 @@ def test_temperatures_maximise_the_log_probability_within_their_bounds():
     for j in range(3):
         m = r == j
         assert score[j] == pytest.approx(objective(beta[j], m) / w[m].sum(), rel=1e-12)
+
+
+def _labelled_table(source: str = "") -> FeatureTable:
+    """Pair a@none uses 2 columns, b@none 1 (NaN in the other); objects h0, h1 hard, s0, s1 soft,
+    5 trials of each per pair; the last trial of s1 per pair has no label."""
+    rng = np.random.default_rng(8)
+    rows = []
+    for o, c, shift in (
+        ("h0", "hard", 0.0),
+        ("h1", "hard", 0.3),
+        ("s0", "soft", 2.0),
+        ("s1", "soft", 2.4),
+    ):
+        for pair, d in (("a", 2), ("b", 1)):
+            for i in range(5):
+                x = np.full(2, np.nan)
+                x[:d] = rng.normal(shift, 1.0, d)
+                rows.append((o, "" if (o == "s1" and i == 4) else c, pair, x))
+    return FeatureTable(
+        trial_id=[f"t{i}" for i in range(len(rows))],
+        object=[r[0] for r in rows],
+        movement=[r[2] for r in rows],
+        morphology=["none"] * len(rows),
+        X=np.array([r[3] for r in rows]),
+        labels={"stiffness": [r[1] for r in rows]},
+        source=source,
+    )
+
+
+def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object():
+    from scipy.special import softmax
+    from scipy.stats import multivariate_normal
+
+    from tacticli.beliefs import classify_table, fit_table
+
+    tab = _labelled_table()
+    b = fit_table(tab, "stiffness", covariance="full", reg=0.0, calibration="none")
+    y, pair = tab.y_for("stiffness"), tab.pair
+    ll = np.zeros((len(y), 2))  # by hand: the sample mean and covariance of the labelled rows
+    for p, cols in (("a@none", [0, 1]), ("b@none", [0])):
+        m = pair == p
+        for k, c in enumerate(("hard", "soft")):
+            Z = tab.X[m & (y == c)][:, cols]
+            cov = np.atleast_2d(np.cov(Z.T))
+            ll[m, k] = multivariate_normal(Z.mean(0), cov).logpdf(tab.X[m][:, cols])
+    out = classify_table(b, tab, "stiffness")
+    assert out["classes"] == ["hard", "soft"]
+    post = np.array([r["posterior"] for r in out["rows"]])
+    np.testing.assert_allclose(post, softmax(ll, axis=1), rtol=1e-9)
+    want_pred = np.array(["hard", "soft"])[ll.argmax(1)]
+    assert [r["predicted"] for r in out["rows"]] == want_pred.tolist()
+    assert [r["p"] for r in out["rows"]] == pytest.approx(post.max(1).tolist(), rel=1e-12)
+    assert [r["true"] for r in out["rows"]] == [v or None for v in y.tolist()]
+    assert [r["id"] for r in out["rows"]] == tab.trial_id.tolist()
+    assert [r["pairs"] for r in out["rows"]] == [[p] for p in pair.tolist()]
+    scored = y != ""
+    assert out["accuracy"] == pytest.approx(np.mean(want_pred[scored] == y[scored]))
+    cal = out["calibration"]
+    truth = (y[scored] == "soft").astype(int)
+    brier = np.mean(np.sum((post[scored] - np.eye(2)[truth]) ** 2, axis=1))
+    assert cal["n"] == scored.sum() == 38 and cal["brier"] == pytest.approx(brier, rel=1e-9)
+    # per object: the log-likelihoods of all its trials add up; an object of one label is true
+    obj = classify_table(b, tab, "stiffness", per_object=True)
+    assert [r["id"] for r in obj["rows"]] == ["h0", "h1", "s0", "s1"]
+    for r in obj["rows"]:
+        m = tab.object == r["id"]
+        np.testing.assert_allclose(r["posterior"], softmax(ll[m].sum(0)), rtol=1e-9)
+        assert r["true"] == ("hard" if r["id"].startswith("h") else "soft")
+        assert r["pairs"] == ["a@none", "b@none"]
+    # no task: nothing to score
+    bare = classify_table(b, tab)
+    assert bare["accuracy"] is None and bare["calibration"] is None
+    assert all(r["true"] is None for r in bare["rows"])
+    # a table one column narrower is padded with NaN: pair b only uses column 0
+    narrow = tab.subset(pair == "b@none")
+    narrow = dataclasses.replace(narrow, X=narrow.X[:, :1])
+    got = classify_table(b, narrow, "stiffness")["rows"]
+    np.testing.assert_allclose([r["posterior"] for r in got], post[pair == "b@none"], rtol=1e-12)
+
+
+def test_classify_and_fit_table_refuse_what_they_cannot_score():
+    from tacticli.beliefs import classify_table, fit_table
+
+    tab = _labelled_table(source="t.features.csv")
+    b = fit_table(tab, "stiffness", covariance="full", calibration="none")
+    other = dataclasses.replace(tab, movement=np.where(tab.movement == "a", "z", tab.movement))
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: pair: the beliefs know no pair\(s\) \['z@none'\] \(they have "
+        r"\['a@none', 'b@none'\]\)$",
+    ):
+        classify_table(b, other)
+    far = tab.X.copy()
+    far[3, 0] = 1e200  # t3: every density underflows
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: X: trial t3: its features are too far from every class of pair "
+        r"'a@none' for a posterior \(every density underflows; 1 such trial\(s\)\)$",
+    ):
+        classify_table(b, dataclasses.replace(tab, X=far))
+    one = dataclasses.replace(
+        tab, labels={"stiffness": np.where(tab.y_for("stiffness") == "", "", "hard")}
+    )
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: stiffness: task 'stiffness' needs at least 2 classes, found "
+        r"\['hard'\]$",
+    ):
+        fit_table(one, "stiffness")
+    none = dataclasses.replace(tab, labels={"stiffness": np.full(len(tab.X), "")})
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: stiffness: no trial has a label for task 'stiffness'$",
+    ):
+        fit_table(none, "stiffness")
+    nan = tab.X.copy()
+    nan[0, 1] = np.nan  # pair a's column 1 in one of its rows
+    with pytest.raises(InputError, match=r"^t\.features\.csv: X: pair 'a@none': row 0 has NaN"):
+        fit_table(dataclasses.replace(tab, X=nan), "stiffness")
+
+
+def test_fit_table_weights_sessions_by_their_half_life():
+    from tacticli.beliefs import fit_table
+
+    tab = _labelled_table()
+    sessions = np.where(np.arange(len(tab.X)) % 2 == 0, "1", "2")
+    tab = dataclasses.replace(tab, session=sessions)
+    b = fit_table(tab, "stiffness", half_life=1.0, covariance="full", calibration="none")
+    y = tab.y_for("stiffness")
+    for p, row in (("a@none", 0), ("b@none", 1)):
+        m = (tab.pair == p) & (y != "")
+        want = [np.sum(np.where(sessions[m & (y == c)] == "2", 1.0, 0.5)) for c in ("hard", "soft")]
+        np.testing.assert_allclose(b.weights_[row], want)
