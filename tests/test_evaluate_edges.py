@@ -328,3 +328,56 @@ def test_input_errors_name_their_field():
     assert n_combinations(trials, "texture", 3) == 3
     with pytest.raises(ValueError, match="zip"):  # objects and labels of different lengths
         class_objects(["a", "b", "c"], ["soft", "hard"], "stiffness")
+
+
+def _diagonal_gaussian_accuracy(X, y, train, test) -> float:
+    """Uniform prior, one diagonal Gaussian per class (ddof=1 variances), by scipy."""
+    from scipy.stats import norm
+
+    classes = sorted(set(y[train]))
+    ll = [
+        norm(X[train & (y == c)].mean(0), X[train & (y == c)].std(0, ddof=1)).logpdf(X[test]).sum(1)
+        for c in classes
+    ]
+    return float(np.mean(np.array(classes)[np.argmax(ll, axis=0)] == y[test]))
+
+
+def test_the_covariance_asked_for_is_the_one_fitted():
+    tab = synthetic_table(np.random.default_rng(10), per_object=5)
+    y = np.asarray(tab.y_for("stiffness"), object)
+    ev = best_pair_accuracy(tab, "stiffness", covariance="diag")
+    full = best_pair_accuracy(tab, "stiffness", covariance="full")
+    kf = kfold_accuracy(tab, "stiffness", folds=5, seed=3, covariance="diag")
+    kfull = kfold_accuracy(tab, "stiffness", folds=5, seed=3, covariance="full")
+    fold = assign_kfold(tab.pair, y, 5, 3, "stiffness")
+    differs = 0
+    for p in ("good@none", "poor@none"):
+        m = tab.pair == p
+        X, yy, obj, fo = tab.X[m], y[m], tab.object[m], fold[m]
+        want = [
+            _diagonal_gaussian_accuracy(X, yy, ~np.isin(obj, c), np.isin(obj, c))
+            for c in ev.combinations
+        ]
+        got = {s.pair: s for s in ev.scores}[p].per_combination
+        np.testing.assert_allclose(got, want)
+        want = [_diagonal_gaussian_accuracy(X, yy, fo != f, fo == f) for f in range(5)]
+        np.testing.assert_allclose({s.pair: s for s in kf.scores}[p].per_combination, want)
+        differs += {s.pair: s for s in full.scores}[p].per_combination != tuple(got)
+        differs += {s.pair: s.per_combination for s in kfull.scores}[p] != tuple(want)
+    assert differs  # full covariances would not pass
+
+
+def test_every_combination_is_used_up_to_the_cap():
+    tab = synthetic_table(np.random.default_rng(11), per_object=2)
+    combos, total = held_out_combinations({"a": ["a1", "a2"], "b": ["b1", "b2"]}, 4)  # no rng
+    assert total == 4 and combos == [("a1", "b1"), ("a1", "b2"), ("a2", "b1"), ("a2", "b2")]
+    ev = best_pair_accuracy(tab, "stiffness", max_combinations=4, rng=np.random.default_rng(1))
+    assert len(ev.combinations) == 4 == len(ev.best.per_combination)
+    assert ev.n_combinations_total == 9 and len(set(ev.combinations)) == 4
+    assert ev.encoding == "table" and ev.encoding_saw_test is None
+
+
+def test_the_object_task_by_folds_adds_no_known_objects_note():
+    tab = synthetic_table(np.random.default_rng(12), per_object=3)
+    unknown = "the table carries no encoder: whether its encoding saw the test trials is unknown"
+    assert kfold_accuracy(tab, "object", folds=3).notes == (unknown,)
