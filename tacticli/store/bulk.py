@@ -159,15 +159,24 @@ def _doubles(v: Any, n: int) -> np.ndarray | None:
 
 
 def frames(
-    schema: str, trial_id: str, index: int, dev_ns: np.ndarray, fields: Mapping[str, Any]
+    schema: str,
+    trial_id: str,
+    index: int,
+    dev_ns: np.ndarray,
+    fields: Mapping[str, Any],
+    ids: _Block | None = None,
 ) -> _Message | None:
-    """The blocks of one stream's frames, or None (slow path)."""
+    """The blocks of one stream's frames, or None (slow path). ``ids``: each row's trial id
+    field (``store.batch``, frames of many trials), in place of ``trial_id``'s."""
     n = len(dev_ns)
     m = _Message(n)
     dev_us = dev_ns // 1000
     if n and dev_us.min() < 0:
         return None
-    m.string(0x0A, trial_id)
+    if ids is None:
+        m.string(0x0A, trial_id)
+    else:
+        m.blocks.append(ids)
     m.scalar(0x10, dev_us)
     if schema in ("tacticli.BioTacFrame", "tacticli.CySkinFrame"):
         m.scalar(0x18, np.full(n, index, np.int64))  # finger / module
@@ -229,6 +238,11 @@ def trial_payloads(
         if m is None:
             return None
         msgs.append(m)
+    return stack(msgs)
+
+
+def stack(msgs: Sequence[_Message]) -> Payloads:
+    """Messages' blocks as one ``Payloads``, message after message."""
     total = sum(m.n for m in msgs)
     width = HEAD + max((m.width for m in msgs), default=0)
     data = np.empty((total, width), np.uint8)

@@ -11,6 +11,7 @@ import contextlib
 import functools
 import json
 import os
+import struct
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -23,7 +24,7 @@ from tacticli import __version__
 from tacticli.errors import InputError, OutputError, StoreError
 from tacticli.fileio import TempFile, _interrupts_held, check_output, output_error
 from tacticli.records import BIOTAC_CHANNELS, Stream, Trial, dumps
-from tacticli.store import bulk, schemas
+from tacticli.store import batch, bulk, schemas
 
 CHUNK_SIZE = 256 * 1024
 TRIAL_TOPIC = "/tacticli/trial"
@@ -33,6 +34,10 @@ PROFILE = "tacticli"
 # below this many frames a trial is written message by message: numpy's fixed cost per call
 # outweighs the Python work it saves (Scimeca's trials have 4 frames, PHAC's 3,000)
 _BULK_MIN_FRAMES = 48
+# ``write_trials`` serialises runs of trials below this many frames together (store.batch),
+# up to about _BATCH_FRAMES frames a run
+_BATCH_MAX_FRAMES = 1024
+_BATCH_FRAMES = 1 << 16
 
 
 def topic_for(stream: str) -> tuple[str, str]:
@@ -302,6 +307,72 @@ class SessionWriter:
         self._counts = {name: len(s) for name, s in trial.streams.items()}
         self.end_trial(end)
 
+    def write_trials(self, trials: Iterable[Trial]) -> None:
+        """``write_trial`` for each trial in turn, the same bytes; runs of short trials with
+        the same streams (Scimeca's 2,160 trials of 4 frames) are serialised together
+        (``store.batch``) instead of message by message. A trial the iterable has handed
+        over is written before an error it raises reaches the caller."""
+        run: list[Trial] = []
+        frames, sig = 0, None
+        it = iter(trials)
+        while True:
+            try:
+                trial = next(it)
+            except StopIteration:
+                break
+            except BaseException:
+                self._write_run(run)
+                raise
+            n = sum(len(s) for s in trial.streams.values())
+            s = None
+            # a stream without its channel yet registers it trial by trial, in place
+            if (
+                self._bulk_ok
+                and self._open is None
+                and n < _BATCH_MAX_FRAMES
+                and all(topic_for(name)[0] in self._channels for name in trial.streams)
+            ):
+                s = batch.signature(trial)
+            if s is None or s != sig or frames + n > _BATCH_FRAMES:
+                self._write_run(run)
+                run, frames, sig = [], 0, s
+            if s is None:
+                self.write_trial(trial)
+                continue
+            run.append(trial)
+            frames += n
+        self._write_run(run)
+
+    def _write_run(self, run: list[Trial]) -> None:
+        """Trials of one ``batch.signature`` written at once, or one by one when the fast
+        path does not take them."""
+        got = None
+        if len(run) > 1:
+            names = list(run[0].streams)
+            try:
+                got = batch.serialise(
+                    run,
+                    [topic_for(n)[1] for n in names],
+                    [_index_of(n) for n in names],
+                    [self._channels[topic_for(n)[0]] for n in names],
+                    self._trial_channel,
+                    self._seq,
+                )
+            except (TypeError, ValueError, OverflowError, struct.error):
+                got = None  # written one by one below, which raises what it raises there
+        if got is not None:
+            data, sizes, channel, log = got
+            if bulk.add_records(self._mcap, data, sizes, channel, log):
+                self._seq += len(sizes)
+                self.n_trials += len(run)
+                last = run[-1]
+                self._counts = {name: len(s) for name, s in last.streams.items()}
+                self._partial = {}
+                return
+            self._bulk_ok = False
+        for trial in run:
+            self.write_trial(trial)
+
     def _write_bulk(
         self,
         trial: Trial,
@@ -486,6 +557,5 @@ def write_session(
 ) -> int:
     """Write trials into one MCAP file; returns the number of trials written."""
     with SessionWriter(path, metadata=metadata, on_error="discard") as w:
-        for trial in trials:
-            w.write_trial(trial)
+        w.write_trials(trials)
         return w.n_trials
