@@ -20,11 +20,11 @@
 set -euo pipefail
 
 declare -A TESTS=(
-  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_tsf_reference.py"
+  [tacticli/rig/tsf.py]="tests/rig/test_tsf.py tests/rig/test_tsf_accounting.py tests/rig/test_tsf_reference.py tests/rig/test_tsf_sp.py"
   [tacticli/recipes/cache.py]="tests/recipes/test_cache_key.py tests/recipes/test_cache.py"
   [tacticli/explore.py]="tests/test_explore.py tests/test_explore_edges.py tests/test_infogain_mixed.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py tests/test_evaluate_edges.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
-  [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py"
+  [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py tests/store/test_fastdecode.py tests/store/test_reader_reference.py"
   [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_edges.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py

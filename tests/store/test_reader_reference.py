@@ -1,0 +1,253 @@
+"""The reader against an independent decode: the ``mcap`` library's own reader and protobuf
+classes built from the schemas stored in the file (mcap_protobuf), knowing nothing of
+tacticli's chunk walk, array paths or trial assembly. Sessions are chosen to reach every decode
+path: epoch-scale clocks, runs shorter and longer than the array thresholds, proto3-omitted
+zeros, effort columns, long trial ids, other units, foreign files without a unit."""
+
+from __future__ import annotations
+
+import json
+import struct
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory
+
+from tacticli.errors import InputError
+from tacticli.records import Movement, Stream, Trial
+from tacticli.store import SessionWriter, dataset_files, fastdecode, iter_file, schemas
+from tacticli.store.reader import ReadReport
+
+from .conftest import make_trials, record_map
+
+EPOCH = 1_765_800_000_123_456_789  # ns: past 2**53, a float64 would round it
+
+
+class _Json(McapDecoderFactory):
+    def decoder_for(self, message_encoding, schema):  # type: ignore[no-untyped-def]
+        return json.loads if message_encoding == "json" else None
+
+
+def reference(path: Path) -> list[tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]]:
+    """(start header, {stream: {"t_ns", "device_t_ns", field: array}}) of every trial that
+    ended, decoded message by message by the mcap library."""
+    out: list[tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]] = []
+    open_: dict[str, Any] | None = None
+    rows: dict[str, list[tuple[int, int, Any]]] = {}
+    with open(path, "rb") as fh:
+        for _schema, channel, message, proto in make_reader(
+            fh, decoder_factories=[DecoderFactory(), _Json()]
+        ).iter_decoded_messages(log_time_order=False):
+            if channel.topic == "/tacticli/trial":
+                ev = proto
+                if ev["event"] == "start":
+                    open_, rows = ev, {}
+                elif ev["event"] == "end":
+                    assert open_ is not None
+                    out.append((open_, _columns(rows, ev.get("channels", {}))))
+                    open_ = None
+                continue
+            parts = channel.topic.strip("/").split("/")
+            name = "/".join(parts[:2]) if parts[0] in ("biotac", "cyskin") else "/".join(parts)
+            rows.setdefault(name, []).append((message.log_time, message.publish_time, proto))
+    return out
+
+
+def _columns(rows, channels) -> dict[str, dict[str, np.ndarray]]:
+    streams = {}
+    for name, got in rows.items():
+        msgs = [m for _, _, m in got]
+        s = {
+            "t_ns": np.array([r[0] for r in got], np.int64),
+            "device_t_ns": np.array([r[1] for r in got], np.int64),
+        }
+        kind = type(msgs[0]).__name__
+        if kind == "BioTacFrame":
+            for f in channels.get(name, ["electrodes", "pdc", "tac", "tdc", "pac"]):
+                s[f] = np.array([getattr(m, f) for m in msgs], np.uint16)
+        elif kind == "CySkinFrame":
+            s["taxels"] = np.array([list(m.taxels) for m in msgs], np.int32)
+        else:
+            unit = msgs[0].unit or "mm"
+            s[f"disp_{unit}"] = np.array([list(m.values) for m in msgs], np.float64)
+            if any(len(m.effort) for m in msgs):
+                s["effort"] = np.array([list(m.effort) for m in msgs], np.float64)
+        streams[name] = s
+    return streams
+
+
+def assert_matches_reference(path: Path, got: list[Trial]) -> None:
+    ref = reference(path)
+    assert [t.trial_id for t in got] == [h["trial_id"] for h, _ in ref]
+    for t, (head, streams) in zip(got, ref, strict=True):
+        assert t.header()["object"] == head["object"] and t.start_ns == head["start_ns"]
+        assert set(t.streams) == set(streams)
+        for name, want in streams.items():
+            s = t.streams[name]
+            have = {"t_ns": s.t_ns, "device_t_ns": s.device_t_ns, **s.fields}
+            assert set(have) == set(want), name
+            for f, v in want.items():
+                assert have[f].dtype == v.dtype and have[f].shape == v.shape, (name, f)
+                np.testing.assert_array_equal(have[f], v, err_msg=f"{name} {f}")
+
+
+def _trial(trial_id: str, n: int, seed: int, *, t0: int, effort: int, unit: str = "mm",
+           zeros: float = 0.0) -> Trial:  # fmt: skip
+    """A BioTac + CySkin + displacement trial of ``n`` frames; ``zeros``: the share of BioTac
+    and taxel values that are 0 (proto3 leaves zero scalars out of a frame)."""
+    rng = np.random.default_rng(seed)
+    t = t0 + np.arange(n, dtype=np.int64) * 10_000_001
+    bio = {
+        "electrodes": rng.integers(0, 4096, (n, 19)),
+        "pdc": rng.integers(0, 4096, n),
+        "tac": rng.integers(0, 4096, n),
+        "tdc": rng.integers(0, 4096, n),
+        "pac": rng.integers(0, 4096, (n, 22)),
+    }
+    for v in bio.values():
+        v[rng.random(v.shape) < zeros] = 0
+    disp = {f"disp_{unit}": rng.normal(size=(n, 3))}
+    if effort:
+        disp["effort"] = rng.normal(size=(n, effort))
+    base = make_trials(1, 2)[0]
+    return Trial(
+        trial_id=trial_id,
+        sensor="biotac",
+        object=f"o{seed}",
+        movement=Movement("press", "press", {"force_n": 1.0}, 4.0),
+        start_ns=int(t[0]),
+        streams={
+            "biotac/F0": Stream(t, {k: v.astype(np.uint16) for k, v in bio.items()}, t + 7),
+            "cyskin/0": Stream(t, {"taxels": rng.integers(-300, 300, (n, 7)).astype(np.int32)}),
+            "robot/displacement": Stream(t, disp, t - 5),
+        },
+        morphology=base.morphology,
+    )
+
+
+@pytest.fixture(scope="module")
+def varied(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Trial]]:
+    """Trials of 3, 20 and 90 frames (below, between and above the reader's run and array
+    thresholds), at epoch-scale times, with zeros, effort of 1 or 2 columns, long trial ids."""
+    specs = [
+        ("short", 3, dict(effort=1, zeros=0.3)),
+        ("x" * 200, 20, dict(effort=2, zeros=0.3)),  # a two-byte length in every frame's tag
+        ("mid", 40, dict(effort=0, unit="um")),
+        ("long", 90, dict(effort=1, zeros=0.0)),
+        ("y" * 1100, 70, dict(effort=0, zeros=0.0)),  # a tag longer than the reader's padding
+        ("zeros", 90, dict(effort=2, zeros=0.4)),
+    ]
+    trials = [
+        _trial(tid, n, i, t0=EPOCH + i * 10**12, **kw) for i, (tid, n, kw) in enumerate(specs)
+    ]
+    path = tmp_path_factory.mktemp("ref") / "varied.mcap"
+    with SessionWriter(path, chunk_size=64 * 1024) as w:
+        for t in trials:
+            w.write_trial(t)
+    return path, trials
+
+
+def test_every_decode_path_gives_what_the_mcap_library_decodes(varied) -> None:
+    path, trials = varied
+    rep = ReadReport()
+    got = list(iter_file(path, report=rep))
+    assert rep.intact and rep.trials_ok == len(trials) and rep.frames_orphaned == 0
+    assert_matches_reference(path, got)
+    # and what was written: epoch-scale times exact, effort as (n, columns), the unit kept
+    for a, b in zip(got, trials, strict=True):
+        for name, s in b.streams.items():
+            np.testing.assert_array_equal(a.streams[name].t_ns, s.t_ns)
+            dev = s.t_ns if s.device_t_ns is None else s.device_t_ns  # none: the host's
+            np.testing.assert_array_equal(a.streams[name].device_t_ns, dev)
+    assert got[2].streams["robot/displacement"].fields.keys() == {"disp_um"}
+    assert got[0].streams["robot/displacement"]["effort"].shape == (3, 1)
+
+
+def test_the_protobuf_path_alone_gives_the_same(varied, monkeypatch) -> None:
+    path, _ = varied
+    monkeypatch.setattr(fastdecode, "decode", lambda *a: None)
+    assert_matches_reference(path, list(iter_file(path)))
+
+
+def _foreign_displacement(path: Path, n: int, unit: str | None) -> None:
+    """A file another tool wrote with the mcap library: Displacement frames whose unit is left
+    empty (proto3 then leaves the field out), one trial."""
+    fds = schemas.file_descriptor_set_bytes()
+    with open(path, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start()
+        trial_schema = w.register_schema("tacticli.Trial", "jsonschema", b"{}")
+        trial_ch = w.register_channel("/tacticli/trial", "json", trial_schema)
+        disp_schema = w.register_schema("tacticli.Displacement", "protobuf", fds)
+        disp_ch = w.register_channel("/robot/displacement", "protobuf", disp_schema)
+        head = {"event": "start", "trial_id": "t1", "sensor": "robot", "object": "cup",
+                "movement": {"id": "press", "kind": "press"}, "start_ns": 0}  # fmt: skip
+        w.add_message(trial_ch, 0, json.dumps(head).encode(), 0)
+        for i in range(n):
+            m = schemas.Displacement(trial_id="t1", values=[i * 0.5, -1.0], unit=unit or "")
+            w.add_message(disp_ch, i + 1, m.SerializeToString(), i + 1)
+        end = {"event": "end", "trial_id": "t1", "frames": {"robot/displacement": n}}
+        w.add_message(trial_ch, n + 1, json.dumps(end).encode(), n + 1)
+        w.finish()
+
+
+@pytest.mark.parametrize("n", [10, 100])  # the protobuf path and the array path
+@pytest.mark.parametrize("unit", [None, "cm"])
+def test_a_displacement_without_a_unit_is_in_millimetres(tmp_path, n, unit) -> None:
+    path = tmp_path / "foreign.mcap"
+    _foreign_displacement(path, n, unit)
+    (t,) = list(iter_file(path))
+    (name,) = t.streams["robot/displacement"].fields
+    assert name == f"disp_{unit or 'mm'}"
+    want = np.stack([np.arange(n) * 0.5, -np.ones(n)], axis=1)
+    np.testing.assert_array_equal(t.streams["robot/displacement"][name], want)
+
+
+def test_a_new_thread_reads_with_its_own_decompressor(session_file) -> None:
+    # the zstd decompressor is set up once per thread: a thread that never read before
+    out: list[Any] = []
+    th = threading.Thread(target=lambda: out.append(list(iter_file(session_file))))
+    th.start()
+    th.join()
+    assert len(out) == 1 and [t.trial_id for t in out[0]] == [
+        t.trial_id for t in iter_file(session_file)
+    ]
+
+
+def test_a_folder_without_recordings_names_what_it_lacks(tmp_path) -> None:
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(InputError, match=r"folder holds no \.mcap files") as err:
+        dataset_files(tmp_path)
+    assert str(tmp_path) in str(err.value)
+    with pytest.raises(InputError, match="no such file or folder"):
+        dataset_files(tmp_path / "missing")
+
+
+def _with_usize(data: bytes, chunk_start: int, usize: int) -> bytes:
+    """The file with one chunk's uncompressed-size field set to ``usize``."""
+    at = chunk_start + 9 + 16
+    return data[:at] + struct.pack("<Q", usize) + data[at + 8 :]
+
+
+def test_a_chunk_claiming_an_implausible_size_is_refused_before_decompressing(
+    session_file, tmp_path
+) -> None:
+    data = session_file.read_bytes()
+    chunks = [r for r in record_map(session_file) if r.op == 0x06]
+    c = chunks[2]
+    (clen,) = struct.unpack_from("<I", data, c.start + 9 + 28)
+    (n,) = struct.unpack_from("<Q", data, c.start + 9 + 32 + clen)
+    limit = 1024 * n + (1 << 20)  # more than any zstd frame of n bytes can hold
+    for usize, why in ((limit + 1, "implausible uncompressed size"), (limit, "size mismatch")):
+        bad = tmp_path / "size.mcap"
+        bad.write_bytes(_with_usize(data, c.start, usize))
+        rep = ReadReport()
+        got = {t.trial_id for t in iter_file(bad, report=rep)}
+        assert rep.chunks_damaged == 1 and any(why in p for p in rep.problems), rep.problems
+        assert got == {t for r in chunks if r is not c for t in r.trials} - c.trials
