@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from tacticli.errors import InputError
+from tacticli.errors import FormatError, InputError
 from tacticli.records import Movement, Stream, Trial
 from tacticli.store import SessionWriter, dataset_files, fastdecode, iter_file, schemas
 from tacticli.store.reader import ReadReport
@@ -251,3 +251,90 @@ def test_a_chunk_claiming_an_implausible_size_is_refused_before_decompressing(
         got = {t.trial_id for t in iter_file(bad, report=rep)}
         assert rep.chunks_damaged == 1 and any(why in p for p in rep.problems), rep.problems
         assert got == {t for r in chunks if r is not c for t in r.trials} - c.trials
+
+
+def test_a_lost_channel_record_is_rebuilt_from_its_metadata_with_its_encoding(
+    tmp_path, trials
+) -> None:
+    """The chunk holding a JSON record channel's Channel record is damaged: the channel comes
+    back from the tacticli.channel metadata written outside chunks, and the later records on
+    it are still records (not frames), every one outside the damaged chunk."""
+    path = tmp_path / "decisions.mcap"
+    with SessionWriter(path, chunk_size=16 * 1024) as w:
+        for i, t in enumerate(trials):
+            w.write_record("/tacticli/decision", "tacticli.Decision", {}, t.start_ns,
+                           {"trial_id": f"d{i}", "k": i})  # fmt: skip
+            w.write_trial(t)
+    chunks = [r for r in record_map(path) if r.op == 0x06]
+    first = next(c for c in chunks if "d0" in c.trials)
+    data = path.read_bytes()
+    mid = (first.start + first.end) // 2
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(data[:mid] + bytes([data[mid] ^ 0xFF]) + data[mid + 1 :])
+    rep = ReadReport()
+    got = [t.trial_id for t in iter_file(bad, report=rep)]
+    lost = first.trials
+    assert got == [t.trial_id for t in trials if t.trial_id not in lost]
+    want = [f"d{i}" for i in range(len(trials)) if f"d{i}" not in lost]
+    assert len(want) >= 3 and [d["trial_id"] for _, _, d in rep.records] == want
+    assert {topic for topic, _, _ in rep.records} == {"/tacticli/decision"}
+
+
+def _chunks(path: Path) -> list[tuple[bytes, list[bytes]]]:
+    """Each decompressed chunk and the message index records after it (the spec's layout)."""
+    from tacticli.store import reader
+
+    buf = memoryview(path.read_bytes())
+    out: list[tuple[bytes, list[bytes]]] = []
+    for op, payload in reader._FileScan(buf, ReadReport()).records():
+        if op == reader.OP_CHUNK:
+            out.append((payload, []))
+        elif op == reader.OP_MESSAGE_INDEX and out:
+            out[-1][1].append(payload)
+    return out
+
+
+def test_an_index_missing_entries_is_completed_by_walking_the_gaps(session_file) -> None:
+    """Message indexes with an entry left out (first, middle or last): the records the index
+    does not list are walked, so every record of the chunk is found, in order."""
+    from tacticli.store import reader
+
+    checked = 0
+    for chunk, hint in _chunks(session_file):
+        walk = [start - 9 for _, start, _ in reader._record_spans(memoryview(chunk))]
+        pad = np.zeros(len(chunk) + reader._PAD, np.uint8)
+        pad[: len(chunk)] = np.frombuffer(chunk, np.uint8)
+        heads = reader.windows(pad, reader._HEAD)
+        listed = sorted(
+            int.from_bytes(h[6 + 16 * e + 8 : 6 + 16 * e + 16], "little")
+            for h in hint
+            for e in range((len(h) - 6) // 16)
+        )
+        for drop in {listed[0], listed[len(listed) // 2], listed[-1]}:
+            damaged = []
+            for h in hint:
+                keep = [
+                    h[6 + 16 * e : 6 + 16 * e + 16]
+                    for e in range((len(h) - 6) // 16)
+                    if int.from_bytes(h[6 + 16 * e + 8 : 6 + 16 * e + 16], "little") != drop
+                ]
+                damaged.append(h[:2] + (16 * len(keep)).to_bytes(4, "little") + b"".join(keep))
+            got = reader._chain(chunk, heads, damaged)
+            assert got is not None and got[0].tolist() == walk
+            checked += walk[0] == 0  # the chunk starts with a listed message
+    assert checked >= 3
+
+
+def test_a_file_too_short_or_unfinished_says_so(tmp_path, trials) -> None:
+    short = tmp_path / "short.mcap"
+    short.write_bytes(b"\x89MCAP")
+    with pytest.raises(FormatError, match=r"not an MCAP file \(too short\)"):
+        list(iter_file(short))
+    path = tmp_path / "open.mcap"
+    w = SessionWriter(path, chunk_size=16 * 1024)
+    w.write_trial(trials[0])
+    w.flush()
+    w.abort()  # ends at a record boundary: not cut, only never finished
+    rep = ReadReport()
+    assert [t.trial_id for t in iter_file(path, report=rep)] == [trials[0].trial_id]
+    assert rep.problems == ["file was not finished (no footer)"] and not rep.finished
