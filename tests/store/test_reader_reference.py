@@ -338,3 +338,24 @@ def test_a_file_too_short_or_unfinished_says_so(tmp_path, trials) -> None:
     rep = ReadReport()
     assert [t.trial_id for t in iter_file(path, report=rep)] == [trials[0].trial_id]
     assert rep.problems == ["file was not finished (no footer)"] and not rep.finished
+
+
+def test_bytes_already_read_give_what_the_file_gives(session_file, tmp_path) -> None:
+    """``content=``: the bytes the cache fingerprinted are decoded, not the file again."""
+    data = session_file.read_bytes()
+    a, b = ReadReport(), ReadReport()
+    from_file = list(iter_file(session_file, report=a))
+    elsewhere = tmp_path / "gone.mcap"  # only names the file: it need not exist
+    from_bytes = list(iter_file(elsewhere, report=b, content=data))
+    assert b.as_dict() == {**a.as_dict(), "path": str(elsewhere)} and b.bytes_total == len(data)
+    assert [t.header() for t in from_bytes] == [t.header() for t in from_file]
+    for x, y in zip(from_bytes, from_file, strict=True):
+        for name, s in x.streams.items():
+            for f, v in s.fields.items():
+                np.testing.assert_array_equal(v, y.streams[name].fields[f])
+    cut = data[: len(data) // 2]
+    c = ReadReport()
+    assert len(list(iter_file(session_file, report=c, content=cut))) < len(from_file)
+    assert not c.finished and c.bytes_total == len(cut)
+    with pytest.raises(FormatError, match="too short"):
+        list(iter_file(session_file, content=data[:7]))
