@@ -24,11 +24,12 @@ declare -A TESTS=(
   [tacticli/recipes/cache.py]="tests/recipes/test_cache_key.py tests/recipes/test_cache.py"
   [tacticli/explore.py]="tests/test_explore.py tests/test_explore_edges.py tests/test_infogain_mixed.py"
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py tests/test_evaluate_edges.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
-  [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py tests/store/test_fastdecode.py tests/store/test_reader_reference.py"
+  [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py tests/store/test_fastdecode.py tests/store/test_reader_reference.py tests/store/test_fastdecode_layouts.py"
+  [tacticli/store/fastdecode.py]="tests/store/test_fastdecode.py tests/store/test_fastdecode_layouts.py tests/store/test_reader_reference.py tests/store/test_roundtrip.py tests/store/test_partial_channels.py"
   [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_edges.py tests/test_beliefs_batched.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
-       tacticli/store/reader.py tacticli/beliefs/)
+       tacticli/store/reader.py tacticli/store/fastdecode.py tacticli/beliefs/)
 # only these mutants of a module (fnmatch patterns on mutmut's names): of recipes/cache.py the key
 declare -A ONLY=(
   [tacticli/recipes/cache.py]="tacticli.recipes.cache.x_file_digest__* tacticli.recipes.cache.x_fingerprint__* tacticli.recipes.cache.x__inputs__* tacticli.recipes.cache.x_step_key__*"
