@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -133,6 +134,4 @@ def echo_table(rows: Sequence[Mapping[str, Any]], columns: Iterable[str] | None 
 
 def progress(iterable: Iterable[Any], *, length: int | None = None, label: str = ""):
     """click's progress bar, on stderr so tables and JSON on stdout stay clean."""
-    return click.progressbar(
-        iterable, length=length, label=label, file=click.get_text_stream("stderr")
-    )
+    return click.progressbar(iterable, length=length, label=label, file=sys.stderr)

@@ -206,7 +206,7 @@ def identify(
     if robot_cmd:
         mover = RobotCommand(robot_cmd, shell=robot_shell, timeout_s=timeout)
     elif operator:
-        mover = Operator(click.get_text_stream("stdin"), err)
+        mover = Operator(sys.stdin, err)
 
     opt = LiveOptions(
         policy=policy,
@@ -244,7 +244,7 @@ def identify(
             on_presentation=show,
             mover=mover,
             trigger=Trigger(trigger, duration_s=duration),
-            supervisor=Supervisor(click.get_text_stream("stdin"), err) if supervised else None,
+            supervisor=Supervisor(sys.stdin, err) if supervised else None,
             observer=observer,
         )
     d = result.summary()
@@ -399,7 +399,7 @@ def coopt(
         raise InputError("give --robot-cmd or --operator, not both", field="--operator")
     if per_second and policy != "bayes":
         raise InputError("--per-second weighs the bayes policy only", field="--per-second")
-    stdin = click.get_text_stream("stdin")
+    stdin = sys.stdin
     mover: Any = None
     if robot_cmd:
         mover = RobotCommand(robot_cmd)

@@ -7,7 +7,6 @@ import sys
 from typing import Any
 
 import click
-from click.utils import make_default_short_help
 
 from tacticli import __version__
 from tacticli._entry import command_body
@@ -118,7 +117,8 @@ class LazyGroup(click.Group):
         """The command list from :data:`COMMANDS`, importing none of them."""
         limit = formatter.width - 6 - max(len(name) for name in COMMANDS)
         rows = [
-            (name, make_default_short_help(COMMANDS[name][2], limit))
+            # a command's own shortening (click.utils.make_default_short_help is deprecated)
+            (name, click.Command(name, help=COMMANDS[name][2]).get_short_help_str(limit))
             for name in self.list_commands(ctx)
         ]
         with formatter.section("Commands"):

@@ -192,7 +192,7 @@ def serial(
         )
     session = session or datetime.date.today().isoformat()
     use_prompt = bool(plan) if prompt is None else prompt
-    err = click.get_text_stream("stderr")
+    err = sys.stderr
     show = err.isatty() if status is None else status
     with _sigterm_as_interrupt(), viz.live("acquire serial") as observer:
         result = acq.acquire_serial(
@@ -211,9 +211,7 @@ def serial(
                 pre_s=pre_s,
                 sensor=trigger_sensor,
             ),
-            prompter=acq.Prompter(
-                click.get_text_stream("stdin"), lambda s: click.echo(s, err=True, nl=False)
-            )
+            prompter=acq.Prompter(sys.stdin, lambda s: click.echo(s, err=True, nl=False))
             if use_prompt
             else None,
             status=(lambda s: click.echo("\r" + s, err=True, nl=False)) if show else None,
@@ -537,7 +535,7 @@ def _bridge(
         sys.stdout.flush()
         bridge = em.Bridge(out, pools, speed=rate, faults=faults, raw_spi=raw_spi, idle_s=idle_s,
                            gap_s=gap_s, commands=commands, taxel_offset=taxel_offset,
-                           lines=None if commands else click.get_text_stream("stdin"))  # fmt: skip
+                           lines=None if commands else sys.stdin)  # fmt: skip
         try:
             while True:
                 if not commands:

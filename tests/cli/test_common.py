@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from tacticli.beliefs import read_beliefs
 from tacticli.cli import _common
@@ -53,3 +54,24 @@ def test_density_gaussian_beside_covariance_auto_is_a_one_line_error(cyskin_tabl
     assert choices["full"] == {"full"}
     assert choices["student"] <= {"student", "student-diag"}
     assert choices["default"] - {"student", "student-diag"}  # auto's Gaussian candidates too
+
+
+@pytest.mark.filterwarnings("error::DeprecationWarning")
+def test_progress_goes_to_stderr_without_a_click_deprecation(cyskin_dir, tmp_path):
+    # the bar is on sys.stderr (click.get_text_stream is deprecated in click 8.5): the table and
+    # JSON on stdout stay clean
+    res = invoke("encode", "pca", cyskin_dir, "-o", tmp_path / "t.parquet", "--json")
+    assert "reading" in res.stderr and "reading" not in res.stdout
+    assert json.loads(res.stdout)["trials"] == 96  # 2 sessions x 4 objects x 4 pairs x 3
+
+
+def test_the_command_list_shows_without_a_deprecation_warning():
+    # a fresh interpreter, so that the imports are seen too: click 8.5 deprecates
+    # click.utils.make_default_short_help, which the lazy command list used
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-W", "error::DeprecationWarning", "-m", "tacticli",
+                          "--help"], capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "Commands:" in res.stdout and "replay" in res.stdout

@@ -43,6 +43,8 @@ def _records(path):
     return trials, rep
 
 
+# stdin and stderr are read without click.get_text_stream (deprecated in click 8.5)
+@pytest.mark.filterwarnings("error::DeprecationWarning")
 def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
     recorded, _, original = xu
     beliefs = tmp_path / "memory.npz"

@@ -70,6 +70,8 @@ def _finish(proc):
     return json.loads(out[out.index("{") :])
 
 
+# stdin and stderr are read without click.get_text_stream (deprecated in click 8.5)
+@pytest.mark.filterwarnings("error::DeprecationWarning")
 def test_raw_spi_wrapping_clock_and_sequence_with_junk_prompts_and_rrd(viz, tmp_path):
     src = tmp_path / "src.mcap"
     sent = biotac_trials(n=2, frames=120, seed=4)
