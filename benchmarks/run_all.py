@@ -398,11 +398,19 @@ def t_fit(data: Data, repeat: int) -> list[dict[str, Any]]:
     _fit_table(big, 2700)
     e = env()
     out = str(data.tmp / "b.json")
+    walls: dict[Path, list[float]] = {small: [], big: []}
 
     def run(table: Path) -> Callable[[], float]:
-        return lambda: cpu_of(tacticli("fit", str(table), "--task", "texture", "-o", out), env=e)
+        def once() -> float:
+            t = time.perf_counter()
+            cpu = cpu_of(tacticli("fit", str(table), "--task", "texture", "-o", out), env=e)
+            walls[table].append(time.perf_counter() - t)
+            return cpu
+
+        return once
 
     s, b = alternate([run(small), run(big)], repeat)
+    bw, sw = statistics.median(walls[big]), statistics.median(walls[small])
     return [
         row(
             "4 fit",
@@ -413,7 +421,17 @@ def t_fit(data: Data, repeat: int) -> list[dict[str, Any]]:
             "< 2 s",
             b < 2.0,
         ),
+        row(
+            "4 fit",
+            "the same, CLI wall (machine load inflates it)",
+            bw,
+            2.0,
+            "goal",
+            "< 2 s",
+            bw < 2.0,
+        ),
         row("4 fit", "27 -> 2,700 pairs, CLI CPU", b, s, "27 pairs", "<= 120x", b <= 120 * s),
+        row("4 fit", "27 -> 2,700 pairs, CLI wall", bw, sw, "27 pairs", "<= 120x", bw <= 120 * sw),
     ]
 
 

@@ -36,7 +36,31 @@ def estimate_many(
     pair's units) is computed once for the batch, each density's own step on its rows only, and
     one batched Cholesky factors them all. Every number is the one :func:`estimate` gives for
     that row alone (the steps never mix pair rows)."""
+    args = _shared(n, W, W2, shift, S1, S2, Q3, Q4)
     R, K, d = S1.shape
+    var = args[-1]
+    if which is None or len(specs) == 1:
+        means, fac, cov_out, dof = _density(specs[0], *args)
+    else:
+        # each density over every row (its steps are per row, so a row's numbers are those of
+        # a batch of its own), kept on its rows: cheaper than cutting every input per density
+        means, fac, cov_out = np.empty((R, K, d)), np.empty((R, K, d, d)), np.empty((R, K, d, d))
+        dof = np.empty((R, K))
+        for i, sp in enumerate(specs):
+            rows = np.flatnonzero(which == i)
+            if rows.size == 0:
+                continue
+            res = _density(sp, *args)
+            for out, val in zip((means, fac, cov_out, dof), res, strict=True):
+                out[rows] = val[rows]
+    linv, logdet = factors(fac, var[:, None, :])
+    return {"means": means, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
+
+
+def _shared(n, W, W2, shift, S1, S2, Q3, Q4) -> tuple:
+    """What every density of a batch of pairs shares (moments, pooled and total covariances,
+    the pair's units): the arguments of :func:`_density` after ``params``."""
+    d = S1.shape[-1]
     eye = np.eye(d)
     has = W > 0
     Wsafe = np.where(has, W, 1.0)
@@ -77,24 +101,32 @@ def estimate_many(
     empty = ~has
     mean = np.where(empty[..., None], mean_t[:, None, :], mean)
 
-    args = (W, W2, has, valid, empty, shift, delta, S1, S2, Q3, Q4, M2, cov, mean, mean_t, base,
+    return (W, W2, has, valid, empty, shift, delta, S1, S2, Q3, Q4, M2, cov, mean, mean_t, base,
             total, var)  # fmt: skip
-    if which is None or len(specs) == 1:
-        means, fac, cov_out, dof = _density(specs[0], *args)
-    else:
-        # each density over every row (its steps are per row, so a row's numbers are those of
-        # a batch of its own), kept on its rows: cheaper than cutting every input per density
-        means, fac, cov_out = np.empty((R, K, d)), np.empty((R, K, d, d)), np.empty((R, K, d, d))
-        dof = np.empty((R, K))
-        for i, sp in enumerate(specs):
-            rows = np.flatnonzero(which == i)
-            if rows.size == 0:
-                continue
-            res = _density(sp, *args)
-            for out, val in zip((means, fac, cov_out, dof), res, strict=True):
-                out[rows] = val[rows]
-    linv, logdet = factors(fac, var[:, None, :])
-    return {"means": means, "covs": cov_out, "linv": linv, "logdet": logdet, "dof": dof}
+
+
+def estimate_each(specs: Sequence[Any], n, W, W2, shift, S1, S2, Q3, Q4) -> list[dict]:
+    """:func:`estimate` of the same statistics under each of ``specs``, what they share computed
+    once and every density factored in one batched Cholesky (per matrix, so the numbers are
+    those of :func:`estimate`): cross-validation scores every candidate on each fold."""
+    args = _shared(n, W, W2, shift, S1, S2, Q3, Q4)
+    var = args[-1]
+    res = [_density(sp, *args) for sp in specs]
+    R = S1.shape[0]
+    linv, logdet = factors(
+        np.concatenate([fac for _, fac, _, _ in res]),
+        np.concatenate([var[:, None, :]] * len(res)),
+    )
+    return [
+        {
+            "means": means,
+            "covs": cov,
+            "linv": linv[i * R : (i + 1) * R],
+            "logdet": logdet[i * R : (i + 1) * R],
+            "dof": dof,
+        }
+        for i, (means, _, cov, dof) in enumerate(res)
+    ]
 
 
 def _density(

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -111,6 +111,38 @@ def rows_log_density(
     return out
 
 
+def rows_log_densities(
+    Z: np.ndarray,
+    rr: np.ndarray,
+    ders: Sequence[Mapping[str, np.ndarray]],
+    into: Sequence[np.ndarray],
+    at: np.ndarray,
+    chunk: int = 1 << 20,
+) -> None:
+    """``into[i][at] =`` :func:`rows_log_density` of the same rows under each of ``ders``
+    (candidate densities of the same pairs), the rows grouped and padded once for them all."""
+    N = len(Z)
+    rows, inv, cnt = np.unique(rr, return_inverse=True, return_counts=True)
+    if not (8 * len(rows) <= N and len(rows) * int(cnt.max()) <= 2 * N):
+        for der, out in zip(ders, into, strict=True):
+            out[at] = rows_log_density(Z, rr, der, chunk)
+        return
+    layout = _pad(Z, rows, inv, cnt)
+    for der, out in zip(ders, into, strict=True):
+        _stacked_log_density(Z, rows, inv, cnt, der, chunk, layout, into=(out, at))
+
+
+def _pad(Z: np.ndarray, rows: np.ndarray, inv: np.ndarray, cnt: np.ndarray):
+    """(order, pair of each sorted row, its slot, Zp (pairs, m, d)): rows padded per pair."""
+    N, d = Z.shape
+    order = np.argsort(inv, kind="stable")
+    slot = np.arange(N) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # place within its pair
+    which = inv[order]
+    Zp = np.zeros((len(rows), int(cnt.max()), d))
+    Zp[which, slot] = Z[order]
+    return order, which, slot, Zp
+
+
 def _stacked_log_density(
     Z: np.ndarray,
     rows: np.ndarray,
@@ -118,18 +150,17 @@ def _stacked_log_density(
     cnt: np.ndarray,
     der: Mapping[str, np.ndarray],
     chunk: int,
-) -> np.ndarray:
+    layout: tuple | None = None,
+    into: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray | None:
     """:func:`rows_log_density` for pair rows ``rows`` holding ``cnt`` rows each in similar
-    numbers: the rows padded to one (pairs, m, d) stack, every pair's classes in one batched
-    product, with no Python loop over pairs."""
+    numbers: the rows padded to one (pairs, m, d) stack (``layout``: :func:`_pad`'s, if made
+    already), every pair's classes in one batched product, with no Python loop over pairs.
+    ``into`` (out, at): written to ``out[at]`` instead of returned."""
     N, d = Z.shape
     K = der["logdet"].shape[1]
-    U, m = len(rows), int(cnt.max())
-    order = np.argsort(inv, kind="stable")
-    slot = np.arange(N) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # place within its pair
-    which = inv[order]
-    Zp = np.zeros((U, m, d))
-    Zp[which, slot] = Z[order]
+    order, which, slot, Zp = _pad(Z, rows, inv, cnt) if layout is None else layout
+    U, m = Zp.shape[:2]
     out_p = np.empty((U, m, K))
     step = max(1, chunk // (K * m * d))  # pairs per chunk of (K, m, d) differences
     for s0 in range(0, U, step):
@@ -139,6 +170,9 @@ def _stacked_log_density(
         maha = np.einsum("ukmi,ukmi->ukm", z, z)
         ll = log_density(maha, der["logdet"][rs][..., None], d, der["dof"][rs][..., None])
         out_p[s0 : s0 + step] = np.swapaxes(ll, 1, 2)
+    if into is not None:
+        into[0][into[1][order]] = out_p[which, slot]
+        return None
     out = np.empty((N, K))
     out[order] = out_p[which, slot]
     return out

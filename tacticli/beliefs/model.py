@@ -721,12 +721,16 @@ class PairBeliefs:
         """JSON-safe dict (lists of floats) of parameters and sufficient statistics."""
         self._check_fitted()
         pairs = []
+        # one tolist per statistic and width (the same floats as one per pair, ~10x faster)
+        lists = {
+            d: {name: getattr(g, name).tolist() for name in _STATS} for d, g in self._groups.items()
+        }
         for p in self._pairs:
             d, r = self._where[p]
-            grp = self._groups[d]
+            stats = lists[d]
             entry: dict[str, Any] = {"pair": p, "columns": self._columns[p].tolist()}
             for name in _STATS:
-                entry[name] = getattr(grp, name)[r].tolist()
+                entry[name] = stats[name][r]
             entry.update(self._learned(p))
             pairs.append(entry)
         return {

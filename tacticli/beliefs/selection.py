@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.beliefs.covariance import estimate
-from tacticli.beliefs.densities import rows_log_density
+from tacticli.beliefs.covariance import estimate_each
+from tacticli.beliefs.densities import rows_log_densities
 from tacticli.beliefs.statistics import _STATS, _Group, add_rows
 from tacticli.choices import CALIBRATIONS  # noqa: F401 (defined there, importable without numpy)
 
@@ -117,9 +117,8 @@ def cross_validate(
             getattr(tmp, name)[:] = stats[name]
         add_rows(tmp, r[te], Z[te], k[te], w[te], -1.0)
         args = [getattr(tmp, name) for name in _STATS]
-        for lab in labels:
-            est = estimate(spec(params, lab), *args)
-            out[lab][te] = rows_log_density(Z[te], r[te], est)
+        ests = estimate_each([spec(params, lab) for lab in labels], *args)
+        rows_log_densities(Z[te], r[te], ests, [out[lab] for lab in labels], te)
     return out
 
 
@@ -139,28 +138,38 @@ def fit_temperature(
     if N == 0:
         return np.ones(R), np.zeros(R)
     # softmax(βL) = softmax(β(L - max L)) for β > 0: shifted once, each pass needs no max
-    Lc = L - L.max(axis=1, keepdims=True)
+    Lc = L - _row_max(L)[:, None]
     Lc2 = Lc * Lc
     lk = Lc[np.arange(N), k]
     log_s = np.empty(N)  # log Σ_k exp(β Lc) of each row at its pair's last evaluated β
+    # buffers reused by every pass: a fresh (N, K) temporary per pass costs page faults
+    E, s, mean, var = np.empty_like(Lc), np.empty(N), np.empty(N), np.empty(N)
 
     def derivatives(beta: np.ndarray, sub: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """First and second derivative in β of each pair row's Σ w log softmax(βL)[k] (rows
-        ``sub`` only, all if None); d/dβ = L_k - E_p[L], d²/dβ² = -Var_p[L] <= 0."""
+        ``sub`` only, all if None); d/dβ = L_k - E_p[L], d²/dβ² = -Var_p[L] <= 0. Each row's
+        numbers depend on its own β only: a pair not in ``sub`` may be evaluated along (at the
+        β of its last evaluation, which gives its log_s again) where that is cheaper than
+        gathering the rows of the others."""
         if sub is None:
             rs, lc, lc2, lks, ws = r, Lc, Lc2, lk, w
+            e, sm, mn, vr = E, s, mean, var
         else:
             rs, lc, lc2, lks, ws = r[sub], Lc[sub], Lc2[sub], lk[sub], w[sub]
-        e = np.exp(beta[rs][:, None] * lc)
-        s = e.sum(axis=1)
-        mean = np.einsum("nk,nk->n", e, lc) / s
-        var = np.einsum("nk,nk->n", e, lc2) / s - mean * mean
+            e, sm, mn, vr = np.empty_like(lc), np.empty(len(sub)), np.empty(len(sub)), None
+        np.multiply(lc, beta[rs][:, None], out=e)
+        np.exp(e, out=e)
+        sm[:] = _row_sums(e)
+        np.divide(np.einsum("nk,nk->n", e, lc, out=mn), sm, out=mn)
+        vr = np.einsum("nk,nk->n", e, lc2, out=vr)
+        vr /= sm
+        vr -= mn * mn
         if sub is None:
-            log_s[:] = np.log(s)
+            np.log(sm, out=log_s)
         else:
-            log_s[sub] = np.log(s)
-        g = np.bincount(rs, weights=ws * (lks - mean), minlength=R)
-        h = -np.bincount(rs, weights=ws * np.maximum(var, 0.0), minlength=R)
+            log_s[sub] = np.log(sm)
+        g = np.bincount(rs, weights=ws * (lks - mn), minlength=R)
+        h = -np.bincount(rs, weights=ws * np.maximum(vr, 0.0), minlength=R)
         return g, h
 
     beta = np.ones(R)
@@ -197,8 +206,11 @@ def fit_temperature(
             active &= ~done
             if not active.any():
                 break
-            sub = None if active.all() else np.flatnonzero(active[r])
-            g_new, h_new = derivatives(nxt, sub)
+            moving = active[r]
+            n_moving = int(np.count_nonzero(moving))
+            # most rows still moving: every row, the others at their last β (no gathering)
+            sub = None if 2 * n_moving > N else np.flatnonzero(moving)
+            g_new, h_new = derivatives(np.where(active, nxt, at) if sub is None else nxt, sub)
             g, h = np.where(active, g_new, g), np.where(active, h_new, h)
             at = np.where(active, nxt, at)
             bound = active & (nxt == BETA_MIN) & ~lo_known
@@ -221,6 +233,44 @@ def fit_temperature(
     lp = at[r] * lk - log_s
     score = np.bincount(r, weights=w * lp, minlength=R) / np.where(Wr > 0, Wr, 1.0)
     return beta, score
+
+
+def _row_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=1)`` of ``a`` (N, K) by K column maxima (a reduction along a short last
+    axis runs its loop once per row); NaN propagates as there."""
+    m = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        np.maximum(m, a[:, j], out=m)
+    return m
+
+
+def _row_sums(a: np.ndarray) -> np.ndarray:
+    """``a.sum(axis=1)`` of ``a`` (N, K), the same numbers by column additions: numpy sums a
+    row pairwise (fewer than 8 terms in order; up to 128 in 8 interleaved partial sums added
+    as a tree; more halved at a multiple of 8), and a reduction along a short last axis runs
+    its loop once per row, several times slower than these K additions of columns."""
+    return _pairwise(a, 0, a.shape[1]) + 0.0  # the reduction starts from +0.0
+
+
+def _pairwise(a: np.ndarray, lo: int, n: int) -> np.ndarray:
+    if n < 8:
+        res = a[:, lo] + 0.0
+        for i in range(1, n):
+            res += a[:, lo + i]
+        return res
+    if n <= 128:
+        r = [a[:, lo + j] for j in range(8)]
+        i = 8
+        while i < n - n % 8:
+            r = [r[j] + a[:, lo + i + j] for j in range(8)]
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        for j in range(i, n):
+            res += a[:, lo + j]
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise(a, lo, n2) + _pairwise(a, lo + n2, n - n2)
 
 
 def select(
