@@ -8,7 +8,7 @@ import click
 
 from tacticli.cli._common import echo_json, echo_table, json_option, progress
 from tacticli.recipes import load_recipe, plan, run_recipe
-from tacticli.recipes.runner import folder_lock
+from tacticli.recipes.runner import output_folder
 
 
 @click.command()
@@ -47,8 +47,7 @@ def run(
     echo = (lambda _msg: None) if as_json else (lambda msg: click.echo(msg, err=True))
     with contextlib.ExitStack() as stack:
         sink = None
-        r.output.mkdir(parents=True, exist_ok=True)
-        stack.enter_context(folder_lock(r.output))  # before the recording is opened
+        stack.enter_context(output_folder(r.output))  # before the recording is opened
         if r.rrd:
             from tacticli.viz import Sink
 

@@ -84,8 +84,7 @@ def run_recipe(
     caller already holds :func:`folder_lock` (to open the recording under it).
     """
     out = recipe.output
-    out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out) if lock else contextlib.nullcontext():
+    with output_folder(out) if lock else contextlib.nullcontext():
         write_atomic(out / "recipe.yaml", lambda fh: fh.write(recipe.text), binary=False)
         ctx = RunContext(recipe=recipe, sink=sink, echo=echo, progress=progress or no_progress)
         cache_dir = out / CACHE_DIR
@@ -156,16 +155,54 @@ def _brief(summary: Any) -> str:
 
 
 @contextlib.contextmanager
-def folder_lock(folder: Path) -> Iterator[None]:
+def output_folder(folder: Path) -> Iterator[None]:
+    """Make ``folder`` (and its missing parents) and hold its lock for one run.
+
+    A run that fails having made the folder, and having put nothing in it but its own copy of
+    the recipe, its lock and an empty cache (a full disk at the first write, a bad input at the
+    first step, Ctrl-C), takes those and the folders it made away again: no debris is left,
+    and nothing recorded is lost, since nothing was recorded. Anything else in it (a step's
+    output, a cached result, a recording) keeps the whole folder as it is.
+    """
+    made = [p for p in (folder, *folder.parents) if not p.exists()]  # innermost first
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(exc, folder) from exc
+    with folder_lock(folder, made=made):
+        yield
+
+
+def _remove_if_bare(folder: Path, made: list[Path]) -> None:
+    """Remove the bookkeeping of a run that recorded nothing, then the folders it made."""
+    bare = {"recipe.yaml", LOCK_FILE, CACHE_DIR}
+    inside = list(folder.iterdir())
+    if any(p.name not in bare for p in inside) or any((folder / CACHE_DIR).glob("*")):
+        return
+    with contextlib.suppress(OSError):
+        for p in inside:
+            if p.is_dir():
+                p.rmdir()
+            else:
+                p.unlink()
+        for p in made:  # innermost first; a folder someone else filled meanwhile stays
+            p.rmdir()
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, *, made: list[Path] | None = None) -> Iterator[None]:
     """Hold ``<folder>/.lock`` for one run; a second run on the folder fails at once, clearly.
 
     The lock is the kernel's (``flock``): it goes with the process, so a killed run leaves
-    nothing stale behind.
+    nothing stale behind. ``made``: the folders this run made (:func:`output_folder`); a run
+    that fails recording nothing removes them, under the lock.
     """
     path = folder / LOCK_FILE
     try:
         fh = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held for the whole run
     except OSError as exc:
+        if made:
+            _remove_if_bare(folder, made)
         raise output_error(exc, path) from exc
     try:
         try:
@@ -185,6 +222,10 @@ def folder_lock(folder: Path) -> Iterator[None]:
         except OSError as exc:  # a full disk: one line naming the lock file
             raise output_error(exc, path) from exc
         yield
+    except BaseException:
+        if made:
+            _remove_if_bare(folder, made)
+        raise
     finally:
         with contextlib.suppress(OSError):  # the pid line that did not fit: nothing to keep
             fh.close()

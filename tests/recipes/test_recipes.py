@@ -255,3 +255,28 @@ def test_density_gaussian_beside_covariance_auto_is_refused_at_load(tmp_path: Pa
     assert line.startswith("  R:3:45: steps[1].fit.density: covariance auto chooses each pair's")
     fixed = text.replace("density: gaussian", "density: gaussian, covariance: full")
     assert load_recipe(write(tmp_path, fixed)).steps[1].params["density"] == "gaussian"
+
+
+def test_a_failed_run_leaves_no_debris_but_keeps_what_it_recorded(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from tacticli.cli.main import cli
+
+    def run(*args: object) -> int:
+        return CliRunner().invoke(cli, ["run", *map(str, args)]).exit_code
+
+    (tmp_path / "bad.csv").write_text("not,a,table\n")
+    bad = write(tmp_path, "name: x\nsteps:\n  - fit: {input: bad.csv, task: texture}\n")
+    # the run made the folder (and its parent) and recorded nothing: both are gone again
+    assert run(bad, "-o", tmp_path / "made" / "here") == 2
+    assert not (tmp_path / "made").exists()
+    # a folder that was there is the user's: it stays, with the run's recipe copy
+    (tmp_path / "mine").mkdir()
+    assert run(bad, "-o", tmp_path / "mine") == 2
+    assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == [".cache", ".lock",
+                                                                     "recipe.yaml"]  # fmt: skip
+    # a run that recorded something keeps all of it: acquire and encode done, then fit fails
+    kept = tmp_path / "kept"
+    assert run(write(tmp_path, SMALL.format(out=kept), "s.yaml"), "--set", "fit.task=nosuch") != 0
+    assert {"recipe.yaml", "sim.mcap", "sim.features.csv"} <= {p.name for p in kept.iterdir()}
+    assert any((kept / ".cache").iterdir())

@@ -154,12 +154,6 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_the_previous_output(
     left.pop("filler2")
     assert left == before  # the previous output as it was, nothing else
     folders = [p for p in mnt.iterdir() if p.is_dir()]
-    if name.startswith("run"):
-        # the output folder it made may stay (its recipe copy and lock, complete), but the
-        # file that did not fit is not there, whole or in part, and no temporary is left
-        failed = Path(errors[0].removeprefix("error: ").split(": ")[0])
-        assert not failed.exists() or failed.stat().st_size == 0, errors  # an empty lock file
-        files = [f.name for d in folders for f in d.rglob("*") if f.is_file()]
-        assert not [f for f in files if ".tmp" in f or f.endswith(".partial")], files
-    else:
-        assert folders == []  # no half bag
+    # no half bag; a run that made its output folder and recorded nothing in it (the lock, or
+    # the first recording, did not fit) takes the folder, its recipe copy and lock away again
+    assert folders == [], [str(f) for d in folders for f in d.rglob("*")]
