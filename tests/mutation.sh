@@ -26,7 +26,7 @@ declare -A TESTS=(
   [tacticli/evaluate.py]="tests/test_evaluate.py tests/test_evaluate_kfold.py tests/test_evaluate_edges.py --deselect tests/test_evaluate.py::test_real_scimeca_pca_inside_each_split"
   [tacticli/store/reader.py]="tests/store/test_report.py tests/store/test_recovery.py tests/store/test_roundtrip.py tests/store/test_bulk.py tests/store/test_chunk_frames.py tests/store/test_partial_channels.py tests/store/test_proto_files.py tests/store/test_cli_store.py tests/store/test_fastdecode.py tests/store/test_reader_reference.py tests/store/test_fastdecode_layouts.py"
   [tacticli/store/fastdecode.py]="tests/store/test_fastdecode.py tests/store/test_fastdecode_layouts.py tests/store/test_reader_reference.py tests/store/test_roundtrip.py tests/store/test_partial_channels.py"
-  [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_edges.py tests/test_beliefs_batched.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
+  [tacticli/beliefs/]="tests/test_beliefs.py tests/test_beliefs_edges.py tests/test_beliefs_batched.py tests/test_fit_speed.py tests/test_beliefs_calibration.py tests/test_beliefs_io.py tests/test_beliefs_selection.py tests/test_beliefs_units.py"
 )
 ORDER=(tacticli/rig/tsf.py tacticli/recipes/cache.py tacticli/explore.py tacticli/evaluate.py
        tacticli/store/reader.py tacticli/store/fastdecode.py tacticli/beliefs/)
