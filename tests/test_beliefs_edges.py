@@ -354,3 +354,106 @@ def test_fit_table_weights_sessions_by_their_half_life():
         m = (tab.pair == p) & (y != "")
         want = [np.sum(np.where(sessions[m & (y == c)] == "2", 1.0, 0.5)) for c in ("hard", "soft")]
         np.testing.assert_allclose(b.weights_[row], want)
+
+
+def test_bad_parameters_name_their_field_and_what_was_expected():
+    _, X = _beliefs()
+    y = ["a"] * 10 + ["b"] * 10
+    cases = [
+        (
+            {"covariance": "spherical"},
+            r"^covariance: expected one of \('auto', 'full', 'diag', 'pooled', 'shrunk'\), got "
+            r"'spherical'$",
+        ),
+        (
+            {"density": "cauchy"},
+            r"^density: expected one of \('gaussian', 'student'\), got 'cauchy'$",
+        ),
+        (
+            {"density": "student", "covariance": "pooled"},
+            r"^covariance: density='student' works with covariance 'full' or 'diag' \(its NIW "
+            r"prior already shrinks towards the pooled covariance\), got 'pooled'$",
+        ),
+        ({"shrinkage": 1.5}, r"^shrinkage: expected None or a float in \[0, 1\], got 1\.5$"),
+        ({"shrinkage": -0.1}, r"^shrinkage: expected None or a float in \[0, 1\], got -0\.1$"),
+        ({"reg": -1e-3}, r"^reg: expected a finite value >= 0, got -0\.001$"),
+        ({"reg": np.inf}, r"^reg: expected a finite value >= 0, got inf$"),
+        ({"prior_kappa": 0.0}, r"^prior_kappa: expected > 0, got 0\.0$"),
+        (
+            {"calibration": "platt"},
+            r"^calibration: expected one of \('temperature', 'none'\), got 'platt'$",
+        ),
+        ({"cv_folds": 1}, r"^cv_folds: expected an integer >= 2, got 1$"),
+        ({"cv_folds": 2.0}, r"^cv_folds: expected an integer >= 2, got 2\.0$"),
+    ]
+    for params, message in cases:
+        with pytest.raises(InputError, match=message):
+            PairBeliefs(**params).fit(X, y, "m@none")
+    for params in ({"shrinkage": 0.0}, {"shrinkage": 1.0}, {"reg": 0.0}, {"cv_folds": np.int64(2)}):
+        assert PairBeliefs(**params).fit(X, y, "m@none").classes_.tolist() == ["a", "b"]
+
+
+def test_features_of_object_dtype_are_read_as_floats():
+    # e.g. a pandas frame's .values: an update takes them as the floats they hold
+    b, X = _beliefs()
+    ref, _ = _beliefs()
+    b.partial_fit(np.array(X[:3], dtype=object), ["a", "b", "a"], "m@none")
+    ref.partial_fit(X[:3], ["a", "b", "a"], "m@none")
+    np.testing.assert_array_equal(b.log_likelihood(X, "m@none"), ref.log_likelihood(X, "m@none"))
+    np.testing.assert_array_equal(
+        b.log_likelihood(np.array(X, dtype=object), "m@none"), ref.log_likelihood(X, "m@none")
+    )
+
+
+@pytest.mark.parametrize("covariance", ["full", "auto"])
+@pytest.mark.parametrize("calibration", ["none", "temperature"])
+def test_a_singular_pair_is_named_on_every_path(covariance, calibration):
+    # the temperature's cross-validation meets the singular covariance first; a fine pair of the
+    # same width estimated beside it does not hide which pair it is
+    rng = np.random.default_rng(2)
+    good = rng.normal(size=(20, 2))
+    bad = np.c_[rng.normal(size=20), np.full(20, 3.0)]
+    X, y = np.vstack([good, bad]), ["a", "b"] * 20
+    pairs = ["a@none"] * 20 + ["c@none"] * 20
+    with pytest.raises(InputError, match=r"^reg: pair 'c@none': a class covariance is not posi"):
+        PairBeliefs(covariance=covariance, reg=0.0, calibration=calibration).fit(X, y, pairs)
+
+
+def test_every_covariance_is_exactly_symmetric_the_broad_prior_included():
+    rng = np.random.default_rng(23)  # a case where the total covariance's sums differ by 1 ulp
+    X = rng.normal(size=(27, 4)) @ rng.normal(size=(4, 4)) * 10.0 ** rng.integers(-3, 4, 4) + 3.0
+    y = np.repeat(["a", "b", "c"], 9)
+    for covariance in ("full", "diag", "pooled", "shrunk"):
+        b = PairBeliefs(covariance=covariance, classes=["a", "b", "c", "empty"])
+        C = b.fit(X, y, "p@none").covariance_of("p@none")
+        assert np.array_equal(C, np.swapaxes(C, -1, -2)), covariance
+
+
+def test_a_claim_count_without_a_rate_reads_as_no_claim():
+    assert format_rate({"claims": 3, "wrong_claim_rate": None}) == "no claim >= 0.98"
+    assert format_rate({"claims": 3, "wrong_claim_rate": float("nan"), "threshold": 0.9}) == (
+        "no claim >= 0.9"
+    )
+
+
+@pytest.mark.parametrize("density", ["gaussian", "student"])
+def test_rows_of_pairs_in_very_uneven_numbers_match_scipy(density):
+    from scipy import stats
+
+    rng = np.random.default_rng(9)
+    pairs = np.repeat(["p@none", "q@none", "r@none"], [100, 6, 6])
+    X = rng.normal(size=(112, 2)) + np.where(pairs == "q@none", 2.0, 0.0)[:, None]
+    y = np.array(["a", "b"] * 56)
+    b = PairBeliefs(covariance="full", density=density).fit(X, y, pairs)
+    ll = b.log_likelihood(X, pairs)  # one width, 100 rows of one pair, 6 of the others
+    dof = {g.pairs[i]: g.dof[i] for g in b.groups() for i in range(len(g.pairs))}
+    for i in range(0, 112, 5):
+        p = pairs[i]
+        ref = []
+        for k in range(2):
+            mu, cov, nu = b.mean(p)[k], b.covariance_of(p)[k], dof[p][k]
+            if np.isfinite(nu):  # Student-t: covariance = shape nu / (nu - 2)
+                ref.append(stats.multivariate_t(mu, cov * (nu - 2) / nu, df=nu).logpdf(X[i]))
+            else:
+                ref.append(stats.multivariate_normal(mu, cov).logpdf(X[i]))
+        np.testing.assert_allclose(ll[i], ref, rtol=1e-10)

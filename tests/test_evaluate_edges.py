@@ -381,3 +381,30 @@ def test_the_object_task_by_folds_adds_no_known_objects_note():
     tab = synthetic_table(np.random.default_rng(12), per_object=3)
     unknown = "the table carries no encoder: whether its encoding saw the test trials is unknown"
     assert kfold_accuracy(tab, "object", folds=3).notes == (unknown,)
+
+
+def test_best_pair_with_student_beliefs_equals_a_loop_over_combinations():
+    # the Student-t density itself is checked against the NIW predictive in test_beliefs.py
+    tab = synthetic_table(np.random.default_rng(13), per_object=4)
+    y = np.asarray(tab.y_for("stiffness"), object)
+    ev = best_pair_accuracy(tab, "stiffness", density="student", covariance="full")
+    gauss = best_pair_accuracy(tab, "stiffness", covariance="full")
+    for s in ev.scores:
+        m = tab.pair == s.pair
+        X, yy, obj = tab.X[m], y[m], tab.object[m]
+        accs = []
+        for combo in ev.combinations:
+            test = np.isin(obj, combo)
+            b = PairBeliefs(density="student", classes=["hard", "soft"])
+            b.fit(X[~test], yy[~test], s.pair)
+            pred = np.asarray(b.classes_)[b.predict_proba(X[test], s.pair).argmax(1)]
+            accs.append(float(np.mean(pred == yy[test])))
+        np.testing.assert_allclose(s.per_combination, accs, atol=1e-12)
+    by = {s.pair: s for s in gauss.scores}
+    assert any(s.calibration != by[s.pair].calibration for s in ev.scores)
+
+
+def test_unlabelled_trials_anywhere_are_skipped():
+    labels = ["", "soft", "", "soft", "hard", "", "hard"]
+    objects = ["u", "a", "v", "b", "c", "a", "d"]
+    assert class_objects(objects, labels, "t") == {"hard": ("c", "d"), "soft": ("a", "b")}
