@@ -8,7 +8,8 @@
    replay. Target: >= 5x.
 
 4. Issue 14 target 5, the rows ``run_all.py`` prints: ``partial_fit`` of ~50 rows of one pair
-   against a plain numpy update of the same statistics (n, W, W2, S1, S2, Q3, Q4 per class),
+   against a plain numpy update of the same statistics (n, W, W2, S1, S2, Q3, Q4 per class
+   about the stored class shifts, added to the stored arrays; :func:`partial_fit_vs_plain`),
    target <= 1.5x; and ``tacticli replay coopt`` of experiment_1 with 50 runs (bayes and
    systematic, the defaults) against the code of ``REPLAY_REF`` (main when the speed work on
    replays began, extracted with ``git archive``) on the same settings: >= 3x faster in CPU
@@ -84,18 +85,29 @@ def machine_ceiling(n: int = 20_000_000) -> float:
     return serial / parallel
 
 
-def _alternate(fns: list[Callable[[], float]], repeat: int) -> list[float]:
-    """Median of each measurement, the measurements taken in turn ``repeat`` times."""
+def _alternate(
+    fns: list[Callable[[], float]], repeat: int, pick: Callable[[list[float]], float] = min
+) -> list[float]:
+    """``pick`` (default the fastest, the one least disturbed by other processes) of each
+    measurement, the measurements taken in turn ``repeat`` times."""
     runs: list[list[float]] = [[] for _ in fns]
     for _ in range(repeat):
         for i, fn in enumerate(fns):
             runs[i].append(fn())
-    return [statistics.median(r) for r in runs]
+    return [pick(r) for r in runs]
 
 
-def partial_fit_vs_plain(table, repeat: int = 3, calls: int = 200) -> dict[str, Any]:
+def partial_fit_vs_plain(table, repeat: int = 25, calls: int = 20) -> dict[str, Any]:
     """Seconds per ``partial_fit`` of ~50 rows of one pair in 2-D, and per plain numpy update
-    of the same sufficient statistics (per class: n, W, W2, S1, S2, Q3, Q4)."""
+    of the same state.
+
+    Both sides start from the same rows (table rows X (N, D), string labels, one pair id) and
+    end with the pair's per-class n, W, W2, S1, S2, Q3 and Q4 updated (moments about each
+    class's stored shift, as PairBeliefs keeps them). The plain update maps the labels to
+    class indices (searchsorted), takes the pair's columns, subtracts the shifts, forms the
+    per-class sums by one-hot products (BLAS, einsum) and adds them to its arrays. It checks
+    nothing; ``partial_fit`` also checks the labels, the width and that the rows are finite,
+    and marks the pair for its densities to be derived on next use."""
     from tacticli.beliefs import PairBeliefs
 
     y = np.asarray(table.y_for("texture")).astype(str)
@@ -109,24 +121,28 @@ def partial_fit_vs_plain(table, repeat: int = 3, calls: int = 200) -> dict[str, 
     Xb, yb, pb = X[rest], y[rest], pair[rest]
     model = PairBeliefs().fit(X[first], y[first], pair[first])
     cols = model.columns(pair[0])
-    K = len(model.classes_)
-    k = np.searchsorted(model.classes_, yb)
+    classes = model.classes_  # sorted: fit sorts the labels it sees
+    K, d = len(classes), len(cols)
+    dg, row = model._where[pair[0]]
+    shift = model._groups[dg].shift[row].copy()  # (K, d) the pair's per-class shifts
+    state = {"n": np.zeros(K, np.int64), "W": np.zeros(K), "W2": np.zeros(K)}
+    state.update(S1=np.zeros((K, d)), S2=np.zeros((K, d, d)))
+    state.update(Q3=np.zeros((K, d, d)), Q4=np.zeros((K, d, d)))
+    eye = np.eye(K)
 
     def plain() -> None:
-        Z = Xb[:, cols]
-        u = Z - Z.mean(axis=0)
-        onehot = np.eye(K)[k]
+        k = np.searchsorted(classes, yb)
+        u = Xb[:, cols] - shift[k]
+        onehot = eye[k]
         uu = u * u
         w = np.ones(len(u))
-        (
-            onehot.sum(0),
-            onehot.T @ w,
-            onehot.T @ (w * w),
-            onehot.T @ u,
-            np.einsum("nk,ni,nj->kij", onehot, u, u),
-            np.einsum("nk,ni,nj->kij", onehot, uu, u),
-            np.einsum("nk,ni,nj->kij", onehot, uu, uu),
-        )
+        state["n"] += np.bincount(k, minlength=K)
+        state["W"] += onehot.T @ w
+        state["W2"] += onehot.T @ (w * w)
+        state["S1"] += onehot.T @ u
+        state["S2"] += np.einsum("nk,ni,nj->kij", onehot, u, u)
+        state["Q3"] += np.einsum("nk,ni,nj->kij", onehot, uu, u)
+        state["Q4"] += np.einsum("nk,ni,nj->kij", onehot, uu, uu)
 
     def loop(fn: Callable[[], Any]) -> float:
         t = time.perf_counter()
@@ -183,7 +199,7 @@ def coopt_vs_reference(
             cmd += ["--task", task, "--runs", str(runs), "-o", str(outs[which])]
             return _child_cpu(cmd, env)
 
-        ours, ref = _alternate([lambda: run("new"), lambda: run("old")], repeat)
+        ours, ref = _alternate([lambda: run("new"), lambda: run("old")], repeat, statistics.median)
         import pyarrow.parquet as pq
 
         tables = [pq.read_table(outs[w].with_suffix(".iterations.parquet")) for w in outs]
@@ -195,7 +211,7 @@ def coopt_vs_reference(
 
 def target5_rows(table, runs: int = 50, repeat: int = 3) -> list[dict[str, Any]]:
     """The two rows of issue 14 target 5 (replay): partial_fit, and replay coopt."""
-    pf = partial_fit_vs_plain(table, repeat)
+    pf = partial_fit_vs_plain(table)  # its own alternations: 25 x 20 calls, fastest of each
     co = coopt_vs_reference(table, runs)
     return [
         {

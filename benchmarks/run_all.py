@@ -426,7 +426,7 @@ def t_replay(data: Data, repeat: int) -> list[dict[str, Any]]:
     from tacticli.store import read_trials
 
     table = PairPCA().fit_transform(read_trials(data.sci))
-    pf = partial_fit_vs_plain(table, repeat)
+    pf = partial_fit_vs_plain(table)  # its own alternations: 25 x 20 calls, fastest of each
     co = coopt_vs_reference(table, runs=50)
     return [
         row(

@@ -215,3 +215,94 @@ def test_a_refit_forgets_the_columns_of_the_last_fit():
         np.testing.assert_array_equal(got[m], b.log_likelihood(X[m][:, b.columns(q)], q))
     b.partial_fit(wide[:4], ["m", "k", "k", "m"], p[:4])
     assert b.counts("a@x").sum() == 22 and b.counts("b@x").sum() == 22
+
+
+def _old_add_rows(st, r, Z, k, w, sign):
+    """``statistics.add_rows`` before issue 14's combined sums (one array per moment, one
+    indexed add each), on a dict of those arrays; the removal checks left out."""
+    N, d = Z.shape
+    K = st["n"].shape[1]
+    key = r * K + k
+    order = np.argsort(key, kind="stable")
+    key, Z, w = key[order], Z[order], w[order]
+    edge = np.empty(N, bool)
+    edge[0] = True
+    np.not_equal(key[1:], key[:-1], out=edge[1:])
+    starts = np.flatnonzero(edge)
+    cnt = np.diff(np.append(starts, N))
+    rr, cls = np.divmod(key[starts], K)
+    new = st["n"][rr, cls] == 0
+    if new.any():
+        mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
+        st["shift"][rr[new], cls[new]] = mean
+    u = Z - np.repeat(st["shift"][rr, cls], cnt, axis=0)
+    uu = u * u
+    sw = sign * w
+    dd = d * d
+    M = np.empty((N, 2 + d + 3 * dd))
+    M[:, 0] = sw
+    np.multiply(sw, w, out=M[:, 1])
+    wu = M[:, 2 : 2 + d]
+    np.multiply(sw[:, None], u, out=wu)
+    o = 2 + d
+    np.multiply(wu[:, :, None], u[:, None, :], out=M[:, o : o + dd].reshape(N, d, d))
+    wuu = sw[:, None] * uu
+    np.multiply(wuu[:, :, None], u[:, None, :], out=M[:, o + dd : o + 2 * dd].reshape(N, d, d))
+    np.multiply(wuu[:, :, None], uu[:, None, :], out=M[:, o + 2 * dd :].reshape(N, d, d))
+    T = np.add.reduceat(M, starts, axis=0)
+    G = len(starts)
+    st["n"][rr, cls] += (sign * cnt).astype(np.int64)
+    st["W"][rr, cls] += T[:, 0]
+    st["W2"][rr, cls] += T[:, 1]
+    st["S1"][rr, cls] += T[:, 2:o]
+    st["S2"][rr, cls] += T[:, o : o + dd].reshape(G, d, d)
+    st["Q3"][rr, cls] += T[:, o + dd : o + 2 * dd].reshape(G, d, d)
+    st["Q4"][rr, cls] += T[:, o + 2 * dd :].reshape(G, d, d)
+    rows = rr[np.append(True, rr[1:] != rr[:-1])]
+    empty = st["n"][rows] == 0
+    if empty.any():
+        er, ec = np.nonzero(empty)
+        for name in ("shift", "W", "W2", "S1", "S2", "Q3", "Q4"):
+            st[name][rows[er], ec] = 0.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_add_rows_gives_the_old_sums_to_the_bit(seed):
+    """Batches added and removed again (weighted, unit weights as None, one int row for a pair's
+    rows, classes emptied), then new pairs: every statistic, the sign of its zeros included,
+    equals the old per-moment implementation's."""
+    from tacticli.beliefs.statistics import _STATS, _Group, add_rows
+
+    rng = np.random.default_rng(seed)
+    for _ in range(12):
+        d, K = int(rng.integers(1, 5)), int(rng.integers(1, 5))
+        P = int(rng.integers(1, 5))
+        grp = _Group(d, K)
+        grp.add_pairs([f"p{i}" for i in range(P)])
+        old = {name: getattr(grp, name).copy() for name in _STATS}
+        added = []
+        for step in range(8):
+            N = int(rng.integers(1, 30))
+            one = rng.random() < 0.4
+            r = np.full(N, int(rng.integers(0, P))) if one else rng.integers(0, P, N)
+            k = rng.integers(0, K, N)
+            Z = rng.normal(size=(N, d)) * 10.0 ** rng.uniform(-3, 3, d) + rng.normal(size=d)
+            w = np.ones(N) if rng.random() < 0.5 else rng.uniform(0, 2, N)
+            unit = (w == 1).all()
+            add_rows(grp, int(r[0]) if one else r, Z, k, None if unit else w, 1.0)
+            _old_add_rows(old, r, Z, k, w, 1.0)
+            added.append((r, Z, k, w))
+            if rng.random() < 0.5:
+                r, Z, k, w = added.pop(int(rng.integers(0, len(added))))
+                add_rows(grp, r, Z, k, None if (w == 1).all() else w, -1.0)
+                _old_add_rows(old, r, Z, k, w, -1.0)
+            if rng.random() < 0.2:
+                grp.add_pairs(["new"])
+                for name in _STATS:
+                    a = old[name]
+                    old[name] = np.concatenate([a, np.zeros((1, *a.shape[1:]), a.dtype)])
+                P += 1
+        for name in _STATS:
+            got = getattr(grp, name)
+            np.testing.assert_array_equal(got, old[name])
+            assert (np.signbit(got) == np.signbit(old[name])).all(), name

@@ -166,19 +166,24 @@ class PairBeliefs:
             return self.fit(X, y, pair, sample_weight)
         known = self._known_rows(X, y, pair, sample_weight)
         if known is not None:  # a replay's update: rows of fitted pairs, nothing new to check
-            d, r, Z, k = known
+            d, r, Z, k, one = known
             with np.errstate(over="ignore", invalid="ignore"):
-                add_rows(self._groups[d], r, Z, k, np.ones(len(k)), 1.0)
-            self._stale.setdefault(d, set()).update(np.unique(r).tolist())
+                add_rows(self._groups[d], one if r is None else r, Z, k, None, 1.0)
+            stale = self._stale.setdefault(d, set())
+            if one is not None:
+                stale.add(one)
+            else:
+                stale.update(np.unique(r).tolist())
             return self
         X, y, pairs, w = self._validate(X, y, pair, sample_weight)
         self._accumulate(X, y, pairs, w, sign=1.0)
         return self
 
     def _known_rows(self, X: Any, y: Any, pair: Any, sample_weight: Any | None):
-        """(d, group rows (N,), features Z (N, d), class indices (N,)) when every row is a valid
-        unweighted trial of a fitted pair, all pairs of one width using the same columns; else
-        None (the general path then checks and says what is wrong). :func:`add_rows` sums each
+        """(d, group rows (N,) or None, features Z (N, d), class indices (N,), the group row
+        when all rows are of one pair else None: :meth:`_rows_of`'s) when every row is a valid unweighted trial of a fitted
+        pair, all pairs of one width using the same columns; else None (the general path then
+        checks and says what is wrong). :func:`add_rows` sums each
         (pair, class) over its rows in their given order, so it gets the same numbers as by the
         general path, which first groups the rows by pair."""
         if sample_weight is not None:
@@ -190,7 +195,7 @@ class PairBeliefs:
         rows = self._rows_of(pair, n)
         if rows is None or isinstance(y, str) or not isinstance(y, Sequence | np.ndarray):
             return None
-        d, r, cols = rows
+        d, r, cols, one = rows
         if len(y) != X.shape[0]:
             return None
         y = np.asarray(y)
@@ -209,13 +214,16 @@ class PairBeliefs:
         if not (self.classes_[k] == y).all():  # a label outside classes_
             return None
         Z = X[:, cols]
-        if not np.isfinite(Z).all() or np.isinf(X).any():
+        if not np.isfinite(Z).all() or (len(cols) < X.shape[1] and np.isinf(X).any()):
             return None
-        return d, r, Z, k
+        return d, r, Z, k, one
 
-    def _rows_of(self, pair: Any, n: int) -> tuple[int, np.ndarray, np.ndarray] | None:
-        """(d, group row of each of the n rows, columns) when ``pair`` (one id or (n,) ids)
-        names fitted pairs of one width that use the same columns, else None."""
+    def _rows_of(
+        self, pair: Any, n: int
+    ) -> tuple[int, np.ndarray | None, np.ndarray, int | None] | None:
+        """(d, group row of each of the n rows (None if all are of one pair), columns, the group
+        row if all n rows are of one pair else None) when ``pair`` (one id or (n,) ids) names
+        fitted pairs of one width that use the same columns, else None."""
         if isinstance(pair, str):
             p, many = pair, None
         else:
@@ -228,8 +236,8 @@ class PairBeliefs:
         if where is None:
             return None
         cols = self._columns[p]
-        if many is None:
-            return where[0], np.full(n, where[1]), cols
+        if many is None:  # rows of one pair: its group row (N,) only on demand
+            return where[0], None, cols, where[1]
         locs = {q: self._where.get(q) for q in set(many)}
         sig = self.__dict__.setdefault("_colsig", {})  # a pair's columns never change
         if p not in sig:
@@ -241,7 +249,7 @@ class PairBeliefs:
                 sig[q] = self._columns[q].tobytes()
             if sig[q] != sig[p]:
                 return None
-        return where[0], np.fromiter((locs[q][1] for q in many), np.intp, n), cols
+        return where[0], np.fromiter((locs[q][1] for q in many), np.intp, n), cols, None
 
     def update(self, x: Any, y: Any, pair: str, weight: float = 1.0) -> PairBeliefs:
         """Add one trial: ``x`` (D,) or (d_pair,), its class ``y`` and ``pair``; returns self."""
@@ -630,7 +638,9 @@ class PairBeliefs:
         K = len(self.classes_)
         rows = self._rows_of(pair, n)
         if rows is not None:  # rows of pairs of one width: no grouping by pair
-            d, r_all, cols = rows
+            d, r_all, cols, one = rows
+            if r_all is None:
+                r_all = np.full(n, one)
             Z = X[:, cols] if X.shape[1] == self.n_features_in_ else X
             if Z.shape[1] == d and np.isfinite(Z).all():
                 der = self._fresh(d)

@@ -16,102 +16,136 @@ from tacticli.errors import InputError
 
 _STATS = ("n", "W", "W2", "shift", "S1", "S2", "Q3", "Q4")
 _STATS_V1 = _STATS[:6]  # version 1 files: their T3, T4 are not used
-_SUMS = ("W", "W2", "S1", "S2", "Q3", "Q4")  # weighted sums (zeroed with their class)
+
+
+def sum_width(d: int) -> int:
+    """Columns of one (pair, class)'s weighted sums in ``_Group.sums``: W, W2, S1 (d), S2, Q3
+    and Q4 (d x d each)."""
+    return 2 + d + 3 * d * d
 
 
 class _Group:
-    """Mutable per-dimension storage: sufficient statistics plus derived densities."""
+    """Mutable per-dimension storage: sufficient statistics plus derived densities.
+
+    The weighted sums of a (pair, class) sit side by side in one row of ``sums`` (P, K,
+    :func:`sum_width`), so an update adds them all in one indexed add; ``W``, ``W2``, ``S1``,
+    ``S2``, ``Q3`` and ``Q4`` are views of it (writing them writes ``sums``)."""
 
     def __init__(self, d: int, k: int):
         self.d = d
         self.pairs: list[str] = []
         self.n = np.zeros((0, k), np.int64)
-        self.W = np.zeros((0, k))
-        self.W2 = np.zeros((0, k))
         self.shift = np.zeros((0, k, d))
-        self.S1 = np.zeros((0, k, d))
-        self.S2 = np.zeros((0, k, d, d))
-        self.Q3 = np.zeros((0, k, d, d))
-        self.Q4 = np.zeros((0, k, d, d))
+        self.sums = np.zeros((0, k, sum_width(d)))
+        self._views()
+
+    def _views(self) -> None:
+        s, d = self.sums, self.d
+        P, K = s.shape[:2]
+        o, dd = 2 + d, d * d
+        self.W = s[..., 0]
+        self.W2 = s[..., 1]
+        self.S1 = s[..., 2:o]
+        self.S2 = s[..., o : o + dd].reshape(P, K, d, d)
+        self.Q3 = s[..., o + dd : o + 2 * dd].reshape(P, K, d, d)
+        self.Q4 = s[..., o + 2 * dd :].reshape(P, K, d, d)
 
     def add_pairs(self, pairs: list[str]) -> int:
         """Append empty statistics for ``pairs``; returns the row of the first."""
         first = len(self.pairs)
         self.pairs.extend(pairs)
-        for name in _STATS:
+        for name in ("n", "shift", "sums"):
             a = getattr(self, name)
             grow = np.zeros((len(pairs), *a.shape[1:]), a.dtype)
             setattr(self, name, np.concatenate([a, grow]))
+        self._views()
         return first
 
 
 def add_rows(
-    grp: _Group, r: np.ndarray, Z: np.ndarray, k: np.ndarray, w: np.ndarray, sign: float
+    grp: _Group,
+    r: np.ndarray | int,
+    Z: np.ndarray,
+    k: np.ndarray,
+    w: np.ndarray | None,
+    sign: float,
 ) -> None:
-    """Add (sign +1) or remove (-1) rows ``Z`` (N, d) of classes ``k`` to group rows ``r``.
+    """Add (sign +1) or remove (-1) rows ``Z`` (N, d) of classes ``k`` to group rows ``r``
+    ((N,), or one int for all), with weights ``w`` (N,) (None: every weight 1, the same
+    numbers as ``np.ones(N)``).
 
     Sums per (pair, class) over contiguous runs of rows sorted by that key: one pass for
     every pair, and no BLAS (tiny products under a threaded BLAS on a busy machine cost far
     more than they compute). Within a run rows keep their order, so the sums are the same
     numbers whether pairs come together or one at a time. Every weighted moment of a row sits
     in one row of a single array, so one ``reduceat`` sums them all (column by column, in the
-    same order as one ``reduceat`` per moment would).
+    same order as one ``reduceat`` per moment would), and one indexed add, at the flat
+    (pair, class) index, adds them to ``grp.sums``.
     """
     N, d = Z.shape
     if N == 0:
         return
     K = grp.n.shape[1]
-    key = r * K + k
+    key = r * K + k  # the flat index of (pair row, class) in (P, K)
     order = np.argsort(key, kind="stable")
-    key, Z, w = key[order], Z[order], w[order]
+    key, Z = key[order], Z[order]
     edge = np.empty(N, bool)
     edge[0] = True
     np.not_equal(key[1:], key[:-1], out=edge[1:])
     starts = np.flatnonzero(edge)
-    cnt = np.diff(np.append(starts, N))
-    rr, cls = np.divmod(key[starts], K)
-    new = grp.n[rr, cls] == 0
+    keys = key[starts]
+    cnt = np.empty_like(starts)
+    np.subtract(starts[1:], starts[:-1], out=cnt[:-1])
+    cnt[-1] = N - starts[-1]
+    n_flat = grp.n.reshape(-1)
+    shift = grp.shift.reshape(-1, d)
+    new = n_flat[keys] == 0
     if new.any():
         if sign < 0:
-            p = grp.pairs[int(rr[new][0])]
+            p = grp.pairs[int(keys[new][0]) // K]
             raise InputError(
                 f"pair {p!r}: cannot remove trials of a class it has none of", field="y"
             )
         # the shift only has to be near the data; the first chunk's class mean is
-        mean = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
-        grp.shift[rr[new], cls[new]] = mean
-    u = Z - np.repeat(grp.shift[rr, cls], cnt, axis=0)
-    uu = u * u
-    sw = sign * w
+        shift[keys[new]] = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
     dd = d * d
     M = np.empty((N, 2 + d + 3 * dd))  # sw, sw w, sw u, sw u uᵀ, sw (u∘u) uᵀ, sw (u∘u)(u∘u)ᵀ
-    M[:, 0] = sw
-    np.multiply(sw, w, out=M[:, 1])
     wu = M[:, 2 : 2 + d]
-    np.multiply(sw[:, None], u, out=wu)
+    if w is None and sign == 1.0:  # sw = 1, so sw u = u: computed in its place
+        M[:, :2] = 1.0
+        u = np.subtract(Z, shift[key], out=wu)
+        uu = wuu = u * u
+    elif w is None:  # sw = sign x 1 = sign, sw w = sign
+        u = Z - shift[key]
+        uu = u * u
+        M[:, :2] = sign
+        np.multiply(u, sign, out=wu)
+        wuu = uu * sign
+    else:
+        u = Z - shift[key]
+        uu = u * u
+        w = w[order]
+        sw = sign * w
+        M[:, 0] = sw
+        np.multiply(sw, w, out=M[:, 1])
+        np.multiply(sw[:, None], u, out=wu)
+        wuu = sw[:, None] * uu
     o = 2 + d
     np.multiply(wu[:, :, None], u[:, None, :], out=M[:, o : o + dd].reshape(N, d, d))
-    wuu = sw[:, None] * uu
     np.multiply(wuu[:, :, None], u[:, None, :], out=M[:, o + dd : o + 2 * dd].reshape(N, d, d))
     np.multiply(wuu[:, :, None], uu[:, None, :], out=M[:, o + 2 * dd :].reshape(N, d, d))
-    T = np.add.reduceat(M, starts, axis=0)
-    G = len(starts)
-    grp.n[rr, cls] += (sign * cnt).astype(np.int64)
-    grp.W[rr, cls] += T[:, 0]
-    grp.W2[rr, cls] += T[:, 1]
-    grp.S1[rr, cls] += T[:, 2:o]
-    grp.S2[rr, cls] += T[:, o : o + dd].reshape(G, d, d)
-    grp.Q3[rr, cls] += T[:, o + dd : o + 2 * dd].reshape(G, d, d)
-    grp.Q4[rr, cls] += T[:, o + 2 * dd :].reshape(G, d, d)
-    rows = rr[np.append(True, rr[1:] != rr[:-1])]  # rr is sorted
-    if sign < 0:  # adding weights >= 0 cannot make counts or weights negative
-        scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
-        bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
-        if bad.any():
-            p = grp.pairs[int(rows[bad][0])]
-            raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
+    n_flat[keys] += cnt if sign > 0 else (sign * cnt).astype(np.int64)
+    grp.sums.reshape(-1, M.shape[1])[keys] += np.add.reduceat(M, starts, axis=0)
+    if sign > 0:  # adding weights >= 0 cannot make counts or weights negative, nor empty a class
+        return
+    rows = np.unique(keys // K)
+    scale = np.maximum(1.0, np.abs(grp.W[rows]).max(axis=1, keepdims=True))
+    bad = (grp.n[rows] < 0).any(axis=1) | (grp.W[rows] < -1e-9 * scale).any(axis=1)
+    if bad.any():
+        p = grp.pairs[int(rows[bad][0])]
+        raise InputError(f"pair {p!r}: removed more trials than were added", field="X")
     empty = grp.n[rows] == 0
     if empty.any():  # exact zeros, not rounding residue, once a class has no trials left
         er, ec = np.nonzero(empty)
-        for name in ("shift", *_SUMS):
-            getattr(grp, name)[rows[er], ec] = 0.0
+        grp.shift[rows[er], ec] = 0.0
+        grp.sums[rows[er], ec] = 0.0
