@@ -281,7 +281,7 @@ def test_add_rows_gives_the_old_sums_to_the_bit(seed):
         grp.add_pairs([f"p{i}" for i in range(P)])
         old = {name: getattr(grp, name).copy() for name in _STATS}
         added = []
-        for step in range(8):
+        for _ in range(8):
             N = int(rng.integers(1, 30))
             one = rng.random() < 0.4
             r = np.full(N, int(rng.integers(0, P))) if one else rng.integers(0, P, N)

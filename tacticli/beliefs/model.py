@@ -181,9 +181,9 @@ class PairBeliefs:
 
     def _known_rows(self, X: Any, y: Any, pair: Any, sample_weight: Any | None):
         """(d, group rows (N,) or None, features Z (N, d), class indices (N,), the group row
-        when all rows are of one pair else None: :meth:`_rows_of`'s) when every row is a valid unweighted trial of a fitted
-        pair, all pairs of one width using the same columns; else None (the general path then
-        checks and says what is wrong). :func:`add_rows` sums each
+        when all rows are of one pair else None: :meth:`_rows_of`'s) when every row is a valid
+        unweighted trial of a fitted pair, all pairs of one width using the same columns; else
+        None (the general path then checks and says what is wrong). :func:`add_rows` sums each
         (pair, class) over its rows in their given order, so it gets the same numbers as by the
         general path, which first groups the rows by pair."""
         if sample_weight is not None:
