@@ -156,9 +156,11 @@ def partial_fit_vs_plain(table, repeat: int = 25, calls: int = 20) -> dict[str, 
     return {"ours_s": ours, "ref_s": ref, "rows": len(rest), "ratio": ours / ref}
 
 
-def _child_cpu(cmd: list[str], env: dict[str, str]) -> float:
+def _child_cpu(cmd: list[str], env: dict[str, str], cwd: Path) -> float:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        cmd, check=True, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -187,7 +189,7 @@ def coopt_vs_reference(
         for path in outs.values():
             path.parent.mkdir(exist_ok=True)
 
-        def run(which: str) -> float:
+        def env_of(which: str) -> dict[str, str]:
             env = dict(os.environ)
             env.update(
                 PYTHONPATH=str(old if which == "old" else ROOT),
@@ -195,9 +197,22 @@ def coopt_vs_reference(
                 OMP_NUM_THREADS="1",
                 TACTICLI_CACHE=str(tmp / f"cache-{which}"),
             )
+            return env
+
+        # `python -m` puts the working directory first on sys.path: run from tmp, or a
+        # checkout's own tacticli would win over PYTHONPATH (both sides then ran this code)
+        for which, root in (("new", ROOT), ("old", old)):
+            where = subprocess.run(
+                [sys.executable, "-c", "import tacticli; print(tacticli.__file__)"],
+                env=env_of(which), cwd=tmp, check=True, capture_output=True, text=True,
+            ).stdout.strip()  # fmt: skip
+            if not Path(where).resolve().is_relative_to(root.resolve()):
+                raise RuntimeError(f"the {which} code imports tacticli from {where}, not {root}")
+
+        def run(which: str) -> float:
             cmd = [sys.executable, "-m", "tacticli", "replay", "coopt", str(feats)]
             cmd += ["--task", task, "--runs", str(runs), "-o", str(outs[which])]
-            return _child_cpu(cmd, env)
+            return _child_cpu(cmd, env_of(which), tmp)
 
         ours, ref = _alternate([lambda: run("new"), lambda: run("old")], repeat, statistics.median)
         import pyarrow.parquet as pq

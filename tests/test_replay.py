@@ -421,6 +421,52 @@ def test_real_scimeca_bayes_finds_the_best_pair_before_systematic(scimeca_table,
     assert len(res.data.pairs) == 27 and len(res.data.combos) == 16
 
 
+@pytest.mark.parametrize(
+    ("covariance", "policies"), [("auto", ("bayes", "systematic", "random")), ("full", ("bayes",))]
+)
+def test_trajectories_replay_the_stepwise_cooptimiser_to_the_bit(
+    scimeca_table, covariance, policies
+):
+    """replay coopt reads accuracies and B̂ from per-pair trajectories computed level by level
+    for all pairs at once; run in lockstep with a Cooptimiser that updates its own beliefs one
+    iteration at a time, every choice, ranking (B̂, B, U, n, confusion), accuracy and the final
+    accuracies are the same numbers."""
+    from tacticli.replay.common import streams
+    from tacticli.replay.coopt import coopt_trajectories, recorded_test
+    from tacticli.replay.cooptimiser import Cooptimiser, coopt_draw_order
+    from tacticli.replay.trajectories import ReplayedCooptimiser
+
+    data = prepare_coopt(scimeca_table, "texture", covariance=covariance)
+    seed = spawn_seeds(3, 1)[0]
+    perm = coopt_draw_order(data.rows, streams(seed, 2)[0])
+    traj = coopt_trajectories(data, perm)  # shared by the policies, as replay_coopt does
+    P, n = len(data.pairs), len(data.objects)
+    args = (data.pairs, data.classes, data.object_class, data.combos)
+    depth = [min(len(r) for r in rp) for rp in data.rows]
+    init = data.X[[perm[p][o][0] for p in range(P) for o in range(n)]].reshape(P, n, -1)
+    for policy in policies:
+        kw = dict(policy=policy, covariance=data.covariance, density=data.density, depth=depth)
+        step = Cooptimiser(*args, rng=streams(seed, 2)[1], test=recorded_test(data), **kw)
+        repl = ReplayedCooptimiser(*args, rng=streams(seed, 2)[1], trajectories=traj, **kw)
+        np.testing.assert_array_equal(repl.start(init), step.start(init))
+        while (p := step.choose()) is not None:
+            assert repl.choose() == p
+            for a, b in zip(repl.ranking or [], step.ranking or [], strict=True):
+                assert (a.pair, a.b_hat, a.b_biased, a.u, a.n) == (
+                    b.pair,
+                    b.b_hat,
+                    b.b_biased,
+                    b.u,
+                    b.n,
+                )
+                np.testing.assert_array_equal(a.confusion, b.confusion)
+            X = data.X[[perm[p][o][step.used[p]] for o in range(n)]]
+            assert repl.observe(p, X) == step.observe(p, X)
+        assert repl.choose() is None and len(step.chosen) == sum(depth) - P
+        for a, b in zip(repl.final(), step.final(), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 @pytest.fixture(scope="session")
 def biotac_table():
     """The simulated BioTac rig (ten Xu objects, 3 days of drift), encoded like ``encode biotac``

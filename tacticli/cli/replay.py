@@ -296,7 +296,8 @@ def coopt(
         )
         check_iterations(data, iterations)
         with progress(None, length=len(policies) * seeds, label=f"coopt {task}") as bar:
-            run = runner(jobs, backend, scheduler, on_result=lambda _r: bar.update(1))
+            # a task is a seed: its runs of every policy
+            run = runner(jobs, backend, scheduler, on_result=lambda r: bar.update(len(r)))
             results.append(
                 replay_coopt(
                     data,

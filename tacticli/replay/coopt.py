@@ -60,6 +60,7 @@ from tacticli.replay.cooptimiser import (
     coopt_draw_order,
 )
 from tacticli.replay.statistics import mean_interval, ratio_interval
+from tacticli.replay.trajectories import PairTrajectories, ReplayedCooptimiser
 
 _TIE = 1e-9  # accuracies this close to the best count as the best
 
@@ -263,12 +264,20 @@ def coopt_run(
     seed_index: int = 0,
     held_out: str = "recorded",
     final: bool = False,
+    stepwise: bool = False,
+    trajectories: PairTrajectories | None = None,
 ) -> CooptRun:
     """One co-optimisation replay (module docstring). ``iterations`` default: until every pair is
     exhausted; ``incremental=False`` refits every belief from scratch each iteration (same
     result, for the benchmark); ``held_out="gathered"`` tests each pair on the trials gathered
     so far only, as a live session must (default: on every recorded trial); ``final``: also
-    every pair's accuracy at the end and the best pair (:meth:`Cooptimiser.final`)."""
+    every pair's accuracy at the end and the best pair (:meth:`Cooptimiser.final`).
+
+    The bayes, systematic and random policies on the recorded test read every pair's
+    accuracies and scores from its trajectory (:mod:`tacticli.replay.trajectories`;
+    ``trajectories``: those of this seed, to share them between policies), the same numbers
+    as a :class:`Cooptimiser` updated step by step gives; ``stepwise=True`` (and infogain,
+    ``incremental=False``, ``held_out="gathered"``, ``keep_beliefs``) takes that path."""
     if held_out not in HELD_OUT:
         raise InputError(f"expected one of {HELD_OUT}, got {held_out!r}", field="held_out")
     T = data.max_iterations if iterations is None else int(iterations)
@@ -277,13 +286,16 @@ def coopt_run(
     draw_rng, pol_rng = streams(seed, 2)
     P, n_obj = len(data.pairs), len(data.objects)
     perm = coopt_draw_order(data.rows, draw_rng)
-    opt = Cooptimiser(
-        data.pairs, data.classes, data.object_class, data.combos, policy=policy, rng=pol_rng,
-        sweep=sweep, n_info_samples=n_info_samples, covariance=data.covariance,
-        density=data.density, incremental=incremental,
-        test=recorded_test(data) if held_out == "recorded" else None,
-        depth=[min(len(r) for r in rp) for rp in data.rows],
-    )  # fmt: skip
+    args = (data.pairs, data.classes, data.object_class, data.combos)
+    options = dict(policy=policy, rng=pol_rng, sweep=sweep, n_info_samples=n_info_samples,
+                   covariance=data.covariance, density=data.density,
+                   depth=[min(len(r) for r in rp) for rp in data.rows])  # fmt: skip
+    if not stepwise and replayable(policy, incremental, held_out, keep_beliefs):
+        traj = trajectories if trajectories is not None else coopt_trajectories(data, perm)
+        opt: Cooptimiser = ReplayedCooptimiser(*args, trajectories=traj, **options)
+    else:
+        test = recorded_test(data) if held_out == "recorded" else None
+        opt = Cooptimiser(*args, incremental=incremental, test=test, **options)
     init = np.array([perm[p][o][0] for p in range(P) for o in range(n_obj)])
     initial = opt.start(data.X[init].reshape(P, n_obj, -1))
     drawn: list[np.ndarray] = []
@@ -327,14 +339,34 @@ def coopt_run(
     )
 
 
+def replayable(policy: str, incremental: bool, held_out: str, keep_beliefs: bool) -> bool:
+    """Whether :func:`coopt_run` can replay these settings from per-pair trajectories."""
+    return policy != "infogain" and incremental and held_out == "recorded" and not keep_beliefs
+
+
+def coopt_trajectories(data: CooptData, draws: list[list[np.ndarray]]) -> PairTrajectories:
+    """Every pair's trajectory under ``draws`` (:func:`coopt_draw_order` of a seed)."""
+    return PairTrajectories(
+        data.pairs, data.classes, data.object_class, data.combos, data.X, draws,
+        recorded_test(data), covariance=data.covariance, density=data.density,
+    )  # fmt: skip
+
+
 def _coopt_task(
     data: CooptData,
-    policy: str,
+    policies: Sequence[str],
     seed: np.random.SeedSequence,
     index: int,
     options: Mapping[str, Any],
-) -> CooptRun:
-    return coopt_run(data, policy, seed, seed_index=index, **dict(options))
+) -> list[CooptRun]:
+    """The runs of every policy on one seed; they share the seed's trajectories."""
+    opts = dict(options)
+    traj = None
+    if any(replayable(p, True, "recorded", opts.get("keep_beliefs", False)) for p in policies):
+        traj = coopt_trajectories(data, coopt_draw_order(data.rows, streams(seed, 2)[0]))
+    return [
+        coopt_run(data, pol, seed, seed_index=index, trajectories=traj, **opts) for pol in policies
+    ]
 
 
 @dataclass(frozen=True)
@@ -525,8 +557,9 @@ def replay_coopt(
         "keep_beliefs": keep_beliefs,
     }
     seeds = spawn_seeds(seed, n_seeds)
-    tasks = [(data, pol, s, i, options) for pol in policies for i, s in enumerate(seeds)]
-    runs = (runner or sequential)(_coopt_task, tasks)
+    tasks = [(data, tuple(policies), s, i, options) for i, s in enumerate(seeds)]
+    per_seed = (runner or sequential)(_coopt_task, tasks)
+    runs = [per_seed[i][j] for j in range(len(policies)) for i in range(n_seeds)]
     summary, ratios = summarize_coopt(data, runs, policies)
     return CooptResult(
         data=data,

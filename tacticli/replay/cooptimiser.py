@@ -111,10 +111,19 @@ class _HeldOut:
             y = np.array([r[1] for r in rows], dtype=object)
             cc = np.asarray(cs, dtype=int)
         ll = self.beliefs.log_likelihood(X, self.names[p][cc])
-        correct = np.asarray(self.beliefs.classes_[np.argmax(ll, axis=1)] == y, float)
-        counts = np.bincount(cc, minlength=self.held.shape[1])
-        per = np.bincount(cc, weights=correct, minlength=len(counts))[counts > 0]
-        return float((per / counts[counts > 0]).mean())
+        return combination_accuracy(self.beliefs.classes_, ll, y, cc, self.held.shape[1])
+
+
+def combination_accuracy(
+    classes: np.ndarray, ll: np.ndarray, y: np.ndarray, cc: np.ndarray, n_combinations: int
+) -> float:
+    """Mean over held-out combinations of the accuracy of the most likely class: ``ll`` (N, K)
+    log-likelihoods of trials of true classes ``y`` (N,) under the beliefs of their
+    combinations ``cc`` (N,) (combinations without a trial left out)."""
+    correct = np.asarray(classes[np.argmax(ll, axis=1)] == y, float)
+    counts = np.bincount(cc, minlength=n_combinations)
+    per = np.bincount(cc, weights=correct, minlength=len(counts))[counts > 0]
+    return float((per / counts[counts > 0]).mean())
 
 
 class Cooptimiser:
@@ -209,18 +218,30 @@ class Cooptimiser:
         """The initial belief from ``X`` (P, O, D): one trial per object under every pair, in
         pair then object order; returns every pair's held-out accuracy (P,)."""
         P, n = len(self.pairs), self.n_objects
-        X = np.asarray(X, float).reshape(P * n, -1)
+        self._scored.clear()
+        self._initial(np.asarray(X, float).reshape(P * n, -1))
+        self.used += 1
+        if self.morphologies[-1]:  # the initial round visits the morphologies in turn
+            self.mounted = list(dict.fromkeys(self.morphologies))[-1]
+        return np.array([self._accuracy_now(p) for p in range(P)])
+
+    def _initial(self, X: np.ndarray) -> None:
+        """Fit the beliefs and the held-out beliefs to the initial trials ``X`` (P x O, D)."""
+        P, n = len(self.pairs), self.n_objects
         pair = np.repeat(np.arange(P), n)
         obj = np.tile(np.arange(n), P)
         y = self._labels(P)
         self.beliefs = self._new().fit(X, y, np.asarray(self.pairs, dtype=object)[pair])
-        self._scored.clear()
         self.collected.append((X, y, pair))
         self.held.add(X, y, pair, obj)
-        self.used += 1
-        if self.morphologies[-1]:  # the initial round visits the morphologies in turn
-            self.mounted = list(dict.fromkeys(self.morphologies))[-1]
-        return np.array([self.held.accuracy(p) for p in range(P)])
+
+    def _accuracy_now(self, p: int) -> float:
+        """Pair ``p``'s held-out accuracy with the trials it has now."""
+        return self.held.accuracy(p)
+
+    def _score(self, names: list[str]) -> list[RankedPair]:
+        """B̂, U and the confusion of the pairs ``names`` as they are now (n = 1)."""
+        return rank(self.beliefs, pairs=names)
 
     def available(self) -> list[int]:
         return [p for p in range(len(self.pairs)) if self.used[p] < self.depth[p]
@@ -265,7 +286,7 @@ class Cooptimiser:
         B̂ recomputed only for the pairs whose beliefs changed since they were last scored."""
         stale = [self.pairs[i] for i in avail if i not in self._scored]
         if stale:
-            for r in rank(self.beliefs, pairs=stale):
+            for r in self._score(stale):
                 self._scored[self.pairs.index(r.pair)] = r
         names = [self.pairs[i] for i in avail]
         b_hat = np.asarray([self._scored[i].b_hat for i in avail])
@@ -289,6 +310,19 @@ class Cooptimiser:
         obj = np.arange(self.n_objects)
         self.used[p] += 1
         self._scored.pop(p, None)
+        self._update(p, X, y, pair, obj)
+        a = self._accuracy_now(p)
+        self.chosen.append(p)
+        self.accuracy.append(a)
+        self.best_so_far.append(max(self.best_so_far[-1], a) if self.best_so_far else a)
+        if self.morphologies[p]:
+            self.mounted = self.morphologies[p]
+        return a
+
+    def _update(
+        self, p: int, X: np.ndarray, y: np.ndarray, pair: np.ndarray, obj: np.ndarray
+    ) -> None:
+        """Add one iteration's trials of pair ``p`` to the beliefs and the held-out beliefs."""
         if self.incremental:
             self.beliefs.partial_fit(X, y, self.pairs[p])
         else:
@@ -297,13 +331,6 @@ class Cooptimiser:
             self._scored.clear()
             self.beliefs = self._new().fit(Xc, yc, np.asarray(self.pairs, dtype=object)[pc])
         self.held.add(X, y, pair, obj)
-        a = self.held.accuracy(p)
-        self.chosen.append(p)
-        self.accuracy.append(a)
-        self.best_so_far.append(max(self.best_so_far[-1], a) if self.best_so_far else a)
-        if self.morphologies[p]:
-            self.mounted = self.morphologies[p]
-        return a
 
     def final(self) -> tuple[np.ndarray, int | None]:
         """Every pair's held-out accuracy now (P,), with all the evidence gathered, and the
@@ -313,7 +340,7 @@ class Cooptimiser:
         This, not the running maximum ``best_so_far`` (Fig. 7's curve, a maximum over noisy
         estimates taken when each pair had few trials, so biased upwards), is the best pair a
         session reports."""
-        acc = np.array([self.held.accuracy(p) for p in range(len(self.pairs))])
+        acc = np.array([self._accuracy_now(p) for p in range(len(self.pairs))])
         chosen = sorted(set(self.chosen))
         if not chosen:
             return acc, None
