@@ -722,7 +722,8 @@ def _run_replay(ctx: RunContext, step: Step) -> Replays:
     if protocol == "coopt":
         for task in _tasks(ctx, step, table):
             with ctx.progress(len(policies) * seeds, f"coopt {task}") as bar:
-                run = runner(jobs, on_result=lambda _r, b=bar: b.update(1))
+                # a task is a seed: its runs of every policy
+                run = runner(jobs, on_result=lambda r, b=bar: b.update(len(r)))
                 results.append(
                     replay_coopt(
                         table,

@@ -4,6 +4,9 @@ Xu's identification. Pure: a :class:`~tacticli.features.FeatureTable` and seeds 
 - :mod:`tacticli.replay.coopt` — Scimeca's co-optimisation (:func:`replay_coopt`);
 - :mod:`tacticli.replay.cooptimiser` — one co-optimisation as it runs (the replay's, the live
   loop's and the audit's :class:`~tacticli.replay.cooptimiser.Cooptimiser`);
+- :mod:`tacticli.replay.trajectories` — every pair's accuracy and B̂ at every depth of one
+  seed's draws, computed for all pairs at once and shared by the policies (what makes the
+  replay fast; the same numbers as the step-by-step :class:`Cooptimiser`);
 - :mod:`tacticli.replay.identify` — Xu's identification (:func:`replay_identify`);
 - :mod:`tacticli.replay.folds` — identification by k-fold when there is one session
   (:func:`replay_identify_folds`);

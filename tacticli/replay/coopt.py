@@ -528,7 +528,8 @@ def replay_coopt(
     """Co-optimisation replays of every policy over ``n_seeds`` seeds, summarised.
 
     ``runner(fn, tasks)`` runs the independent replays (default in this process); see
-    :func:`tacticli.parallel.runner`.
+    :func:`tacticli.parallel.runner`. A task is one seed; its result is the list of that seed's
+    runs, one per policy (they share the seed's trajectories).
     """
     bad = [p for p in policies if p not in COOPT_POLICIES]
     if bad or not policies:
