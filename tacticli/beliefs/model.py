@@ -296,14 +296,17 @@ class PairBeliefs:
         y = np.asarray(y)
         if y.shape != (n,):
             raise InputError(f"expected shape ({n},), got {y.shape}", field="y")
-        pairs = (
-            np.full(n, pair, dtype=object)
-            if isinstance(pair, str)
-            else np.asarray(pair, dtype=object)
-        )
+        if isinstance(pair, np.ndarray) and pair.dtype.kind == "U":
+            pairs = pair  # strings already (fit_table's): no round trip through objects
+        else:
+            pairs = (
+                np.full(n, pair, dtype=object)
+                if isinstance(pair, str)
+                else np.asarray(pair, dtype=object)
+            )
         if pairs.shape != (n,):
             raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
-        pairs = pairs.astype(str)
+        pairs = pairs.astype(str, copy=False)
         if sample_weight is None:
             w = np.ones(n)
         else:
@@ -352,13 +355,17 @@ class PairBeliefs:
         split = _split_by(pairs)
         new: dict[int, list[str]] = {}
         new_cols: dict[str, np.ndarray] = {}
-        for p, rows in split:
-            if p not in self._columns:
-                cols = np.flatnonzero(~np.all(np.isnan(X[rows]), axis=0))
-                if cols.size == 0:
-                    raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
-                new.setdefault(int(cols.size), []).append(p)
-                new_cols[p] = cols
+        fresh = [(p, rows) for p, rows in split if p not in self._columns]
+        if fresh:  # the columns each new pair uses: one pass over their rows, not one per pair
+            lens = np.fromiter((len(rows) for _, rows in fresh), np.intp, len(fresh))
+            idx = np.concatenate([rows for _, rows in fresh])
+            used = np.logical_or.reduceat(~np.isnan(X[idx]), np.cumsum(lens) - lens, axis=0)
+        for i, (p, _) in enumerate(fresh):
+            cols = np.flatnonzero(used[i])
+            if cols.size == 0:
+                raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
+            new.setdefault(int(cols.size), []).append(p)
+            new_cols[p] = cols
         # the used columns of every row, per width: one gather and one NaN check per width
         cols_of = {p: new_cols[p] if p in new_cols else self._columns[p] for p, _ in split}
         batches = []
