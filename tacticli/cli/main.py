@@ -9,7 +9,7 @@ from typing import Any
 import click
 
 from tacticli import __version__
-from tacticli._entry import command_body
+from tacticli._sigint import command_body
 from tacticli.errors import TacticliError
 
 # (module, attribute, one-line help) of every command or group; imported lazily so that
