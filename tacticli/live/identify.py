@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.errors import InputError
 from tacticli.live.rig import (  # noqa: F401  (re-exported: their home before the split)
     CommandChannel,
     Operator,
@@ -35,6 +34,7 @@ from tacticli.live.rig import (  # noqa: F401  (re-exported: their home before t
     RigLink,
     RobotCommand,
     _json,
+    beliefs_encoder,
     drain,
     movements_of,
     session_running,
@@ -207,7 +207,6 @@ def explore_identify(
     ``<beliefs>.before-<session>`` for ``replay session``. ``observer`` (the live view,
     :mod:`tacticli.rig.observe`) sees every frame, trial and decision as it happens."""
     from tacticli.beliefs import read_beliefs
-    from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
 
     opt = options or LiveOptions()
@@ -223,18 +222,7 @@ def explore_identify(
         beliefs, meta = memory.beliefs, memory.meta
     else:
         beliefs, meta = read_beliefs(beliefs_path)
-    if not meta.get("encoder"):
-        raise InputError(
-            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
-            path=beliefs_path,
-            field="meta.encoder",
-        )
-    try:
-        encoder = encoder_from_dict(meta["encoder"])
-    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
-        raise InputError(
-            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
-        ) from None
+    encoder = beliefs_encoder(meta, beliefs_path)
     durations = dict(meta.get("durations_s") or {})
     task = meta.get("task")
     ident = Identifier(

@@ -150,6 +150,25 @@ class _Done(Exception):
     pass
 
 
+def beliefs_encoder(meta: Mapping[str, Any], beliefs_path: Any) -> Any:
+    """The fitted encoder saved in a beliefs file's ``meta`` (by ``tacticli fit`` on an encoded
+    table); a file without one, or with a foreign or hand-edited one, is a one-line error."""
+    from tacticli.encode import encoder_from_dict
+
+    if not meta.get("encoder"):
+        raise InputError(
+            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
+            path=beliefs_path,
+            field="meta.encoder",
+        )
+    try:
+        return encoder_from_dict(meta["encoder"])
+    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
+        raise InputError(
+            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
+        ) from None
+
+
 def movements_of(meta: Mapping[str, Any], pairs: Sequence[str]) -> dict[str, Movement]:
     """Each pair's movement (kind, parameters, duration): from the encoder saved in the beliefs
     where it recorded them, else the movement id as its kind (``press``, ``slide``, ...)."""

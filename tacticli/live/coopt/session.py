@@ -22,6 +22,7 @@ from tacticli.live.identify import DECISION_TOPIC
 from tacticli.live.rig import (
     CommandChannel,
     RigLink,
+    beliefs_encoder,
     movements_of,
     session_running,
     trial_from_frames,
@@ -103,24 +104,12 @@ def explore_coopt(
     trials no decision used yet (an iteration or initial belief cut short) are used where the
     protocol asks for that pair and object again, before the rig is."""
     from tacticli.beliefs import read_beliefs
-    from tacticli.encode import encoder_from_dict
     from tacticli.replay.cooptimiser import Cooptimiser, coopt_seed, coopt_setup
     from tacticli.store import SessionWriter
 
     opt = options or CooptOptions()
     beliefs, meta = read_beliefs(beliefs_path)
-    if not meta.get("encoder"):
-        raise InputError(
-            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
-            path=beliefs_path,
-            field="meta.encoder",
-        )
-    try:
-        encoder = encoder_from_dict(meta["encoder"])
-    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
-        raise InputError(
-            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
-        ) from None
+    encoder = beliefs_encoder(meta, beliefs_path)
     task = task or meta.get("task")
     if not task:
         raise InputError("give the task whose classes to separate", field="--task")
