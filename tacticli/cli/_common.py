@@ -95,6 +95,24 @@ def density_option(f: Callable[..., Any]) -> Callable[..., Any]:
     )(wrapper)
 
 
+def model_options(auto: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``--covariance`` (``auto``: how that command's auto chooses, the end of the help) and
+    :func:`density_option` beside it, as fit, evaluate and replay share them."""
+    from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
+
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        return click.option(
+            "--covariance",
+            type=click.Choice(COVARIANCES),
+            default=DEFAULT_COVARIANCE,
+            show_default=True,
+            help="Class covariance: full, diag, pooled (one for all classes), shrunk "
+            "(Ledoit-Wolf), or auto" + auto,
+        )(density_option(f))
+
+    return decorate
+
+
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 
 

@@ -6,15 +6,15 @@ from typing import Any
 
 import click
 
-from tacticli.choices import CALIBRATIONS, COVARIANCES, DEFAULT_COVARIANCE
+from tacticli.choices import CALIBRATIONS
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
     OutputFile,
-    density_option,
     echo_json,
     echo_table,
     json_option,
+    model_options,
 )
 from tacticli.cli.encode import (
     encode_with,
@@ -61,15 +61,9 @@ def _assignments(values: tuple[str, ...], option: str, cast=float) -> dict[str, 
     type=OutputFile(suffixes=(".json", ".npz")),
     help="Beliefs file to write: .json, or .npz (binary, ~10x faster to read for large sets).",
 )
-@click.option(
-    "--covariance",
-    type=click.Choice(COVARIANCES),
-    default=DEFAULT_COVARIANCE,
-    show_default=True,
-    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
-    "auto: per pair the best of those and Student-t, by cross-validation on the training trials.",
+@model_options(
+    ": per pair the best of those and Student-t, by cross-validation on the training trials."
 )
-@density_option
 @click.option(
     "--calibration",
     type=click.Choice(CALIBRATIONS),

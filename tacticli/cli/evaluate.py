@@ -7,13 +7,12 @@ from typing import Any
 import click
 import numpy as np
 
-from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import (
     FiniteFloatRange,
-    density_option,
     echo_json,
     echo_table,
     json_option,
+    model_options,
     progress,
 )
 from tacticli.cli.encode import filter_options, is_table, load_input
@@ -63,15 +62,7 @@ def _encoder(name: str | None, components: int, task: str, baseline: str) -> Any
     show_default=True,
     help="Frame baseline for --encoder pca/lda/standard.",
 )
-@click.option(
-    "--covariance",
-    type=click.Choice(COVARIANCES),
-    default=DEFAULT_COVARIANCE,
-    show_default=True,
-    help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), or "
-    "auto (per pair by cross-validation on each fold's training trials).",
-)
-@density_option
+@model_options(" (per pair by cross-validation on each fold's training trials).")
 @click.option(
     "--max-combinations",
     type=click.IntRange(1),

@@ -11,15 +11,14 @@ from typing import Any
 
 import click
 
-from tacticli.choices import COVARIANCES, DEFAULT_COVARIANCE
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
     OutputFile,
-    density_option,
     echo_json,
     echo_table,
     json_option,
+    model_options,
     progress,
     to_json,
 )
@@ -108,19 +107,6 @@ def _info_samples_option(f: Callable[..., Any]) -> Callable[..., Any]:
         show_default=True,
         help="Monte Carlo draws per class for the infogain policy.",
     )(f)
-
-
-def _model_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    f = density_option(f)
-    f = click.option(
-        "--covariance",
-        type=click.Choice(COVARIANCES),
-        default=DEFAULT_COVARIANCE,
-        show_default=True,
-        help="Class covariance: full, diag, pooled (one for all classes), shrunk (Ledoit-Wolf), "
-        "or auto (per pair by cross-validation on the memory's own trials).",
-    )(f)
-    return f
 
 
 def _output_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -243,7 +229,7 @@ def replay() -> None:
     is_flag=True,
     help="Store the chosen pair's means and covariances per iteration.",
 )
-@_model_options
+@model_options(" (per pair by cross-validation on the memory's own trials).")
 @_parallel_options
 @_output_options
 @json_option
@@ -457,7 +443,7 @@ def coopt(
 )
 @_info_samples_option
 @_runs_option(10)
-@_model_options
+@model_options(" (per pair by cross-validation on the memory's own trials).")
 @_parallel_options
 @_output_options
 @json_option
