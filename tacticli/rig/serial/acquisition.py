@@ -1,169 +1,32 @@
-"""Acquisition from a real rig over a serial port: TSF or line mode in, labelled trials out to MCAP.
-
-A background thread reads the port (pyserial; ``serial_for_url`` also takes a pty path) and parses
-frames as they come, so nothing backs up while the operator is at a prompt. The main thread cuts
-trials — by a fixed duration, by the contact trigger, or by the bridge's event frames — and writes
-every frame of a trial as it arrives through ``SessionWriter.begin_trial / write_frame /
-end_trial``, flushing about once a second, so Ctrl-C, a closed port or a killed process loses at
-most the open chunk. Frames outside trials are parsed and counted, not stored. BioTac SP frames
-(type 0x04, docs/tsf-biotac-sp.md) are stored with the channels they carry; the others are absent.
-
-Contact trigger (as the papers start a touch on contact): after arming, the first
-``baseline_frames`` frames of the trigger stream give a baseline mean and noise sigma of its
-signal (BioTac PDC; without PDC, as a BioTac SP of electrodes only, the electrodes' summed
-distance from their first frame; CySkin taxel sum); contact is the first frame above
-mean + k * max(sigma, min_sigma). The trial keeps ``pre_s`` seconds before onset and lasts
-``duration_s`` after it; before the next baseline the signal must fall halfway back from the
-trial's peak to its baseline (or below the threshold, whichever is higher), so a slowly drifting
-rest level is no obstacle.
-"""
+"""Cutting a frame stream into labelled trials as they arrive, by duration, contact or the rig's
+events (:class:`Trigger`, :class:`Acquisition`), and ``acquire serial`` itself
+(:func:`acquire_serial`); the module docstring of :mod:`tacticli.rig.serial` states how."""
 
 from __future__ import annotations
 
 import contextlib
 import queue
-import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from tacticli.errors import InputError
-from tacticli.records import NO_MORPHOLOGY, Morphology, Movement, Trial
+from tacticli.records import Trial
 from tacticli.rig import tsf
 from tacticli.rig.observe import Observer, SessionInfo
-from tacticli.yamlfile import load_yaml
+from tacticli.rig.serial.plan import RATES_HZ, SENSORS, Prompter, TrialSpec
+from tacticli.rig.serial.port import PortReader, _End, make_parser, open_port
 
 TRIGGERS = ("duration", "contact", "event")
 _DATA_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.BIOTAC_SP, tsf.CYSKIN, tsf.DISPLACEMENT)
 _BIOTAC_TYPES = (tsf.BIOTAC, tsf.BIOTAC_RAW_SPI, tsf.BIOTAC_SP)
-SENSORS = ("biotac", "biotac-sp", "cyskin")
-RATES_HZ = {"biotac": 100.0, "biotac-sp": 100.0, "cyskin": 50.0}
 
 
-# -- labels and plans -----------------------------------------------------------------------
-@dataclass(frozen=True)
-class TrialSpec:
-    """The labels of one planned trial; ``duration_s`` overrides the trigger's trial length."""
-
-    object: str
-    movement: Movement
-    morphology: Morphology = field(default_factory=Morphology)
-    labels: Mapping[str, str] = field(default_factory=dict)
-    duration_s: float | None = None
-
-    def describe(self) -> str:
-        return f"{self.object} / {self.movement.id} / {self.morphology.id}"
-
-
-@dataclass(frozen=True)
-class Plan:
-    """Planned trials (repeats expanded) and plan-level defaults."""
-
-    trials: tuple[TrialSpec, ...]
-    session: str | None = None
-    sensor: str | None = None
-
-
-def load_plan(path: str | Path) -> Plan:
-    """Read a plan YAML: ``trials: [{object, movement, morphology, labels, repeats, duration_s}]``.
-
-    ``movement`` is an id or a mapping (id, kind, params, duration_s); optional top-level
-    ``movements: {id: {kind, params, duration_s}}`` and ``morphologies: {id: description}``
-    define them once. ``session`` and ``sensor`` set defaults for the command.
-    """
-    p = Path(path)
-    doc = load_yaml(p, "plan")
-    if not isinstance(doc, dict) or not isinstance(doc.get("trials"), list) or not doc["trials"]:
-        raise InputError(
-            "expected a mapping with a non-empty list `trials`", path=p, field="trials"
-        )
-    movements = doc.get("movements") or {}
-    morphs = doc.get("morphologies") or {}
-    if not isinstance(movements, dict) or not isinstance(morphs, dict):
-        raise InputError("expected mappings for `movements` and `morphologies`", path=p)
-    specs: list[TrialSpec] = []
-    for i, entry in enumerate(doc["trials"]):
-        where = f"trials[{i}]"
-        if not isinstance(entry, dict):
-            raise InputError("expected a mapping", path=p, field=where)
-        obj = entry.get("object")
-        if not isinstance(obj, str | int) or str(obj) == "":
-            raise InputError("expected an object name", path=p, field=f"{where}.object")
-        mv = entry.get("movement")
-        if isinstance(mv, dict):
-            if "id" not in mv:
-                raise InputError("expected an id", path=p, field=f"{where}.movement.id")
-            movement = Movement.from_dict(mv)
-        elif isinstance(mv, str | int) and str(mv):
-            d = movements.get(str(mv)) or {}
-            if not isinstance(d, dict):
-                raise InputError("expected a mapping", path=p, field=f"movements.{mv}")
-            movement = Movement.from_dict({**d, "id": str(mv)})
-        else:
-            raise InputError("expected a movement id or mapping", path=p, field=f"{where}.movement")
-        mo = entry.get("morphology", NO_MORPHOLOGY)
-        if isinstance(mo, dict):
-            morphology = Morphology.from_dict(mo)
-        else:
-            morphology = Morphology(str(mo), str(morphs.get(str(mo), "")))
-        labels = entry.get("labels") or {}
-        if not isinstance(labels, dict):
-            raise InputError("expected a mapping task: class", path=p, field=f"{where}.labels")
-        repeats = entry.get("repeats", 1)
-        if not isinstance(repeats, int) or repeats < 1:
-            raise InputError("expected a positive integer", path=p, field=f"{where}.repeats")
-        dur = entry.get("duration_s")
-        if dur is not None and (not isinstance(dur, int | float) or dur <= 0):
-            raise InputError("expected a positive number", path=p, field=f"{where}.duration_s")
-        spec = TrialSpec(
-            str(obj),
-            movement,
-            morphology,
-            {str(k): str(v) for k, v in labels.items()},
-            None if dur is None else float(dur),
-        )
-        specs += [spec] * repeats
-    session = doc.get("session")
-    sensor = doc.get("sensor")
-    if sensor is not None and sensor not in SENSORS:
-        raise InputError(f"expected one of {', '.join(SENSORS)}", path=p, field="sensor")
-    return Plan(tuple(specs), None if session is None else str(session), sensor)
-
-
-class Prompter:
-    """Operator prompts between trials, one line each: Enter starts, ``r`` redoes, ``q`` quits.
-
-    Reads ``stdin`` (any text stream, so tests drive it with a string) and writes to ``out``.
-    End of input counts as ``q``.
-    """
-
-    def __init__(self, stdin: IO[str], out: Callable[[str], Any]) -> None:
-        self.stdin = stdin
-        self.out = out
-
-    def ask(self, text: str, can_redo: bool) -> str:
-        choices = "Enter: start, r: redo previous, q: quit" if can_redo else "Enter: start, q: quit"
-        while True:
-            self.out(f"{text} — {choices} > ")
-            line = self.stdin.readline()
-            if not line:
-                return "q"
-            answer = line.strip().lower()
-            if answer in ("", "s", "start"):
-                return "start"
-            if answer in ("q", "quit"):
-                return "q"
-            if answer in ("r", "redo") and can_redo:
-                return "r"
-            self.out(f"unknown answer {answer!r}\n")
-
-
-# -- trial cutting ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Trigger:
     """How trials start and end (see the module docstring)."""
@@ -226,77 +89,6 @@ class AcquireResult:
             "elapsed_s": round(self.elapsed_s, 3),
             **self.parser,
         }
-
-
-class _End(Exception):
-    def __init__(self, reason: str) -> None:
-        self.reason = reason
-
-
-class PortReader(threading.Thread):
-    """Reads a pyserial port, parses as it goes, hands chunks of frames to the main thread.
-
-    While ``discard`` is set (the operator is at a prompt) parsed frames are counted and
-    dropped. The queue ends with ``(None, reason)``: ``closed`` (port error or hang-up),
-    ``idle`` (no byte for ``idle_timeout`` s) or ``stopped``.
-    """
-
-    def __init__(self, port: Any, parser: Any, idle_timeout: float | None = None) -> None:
-        super().__init__(daemon=True, name="tacticli-port-reader")
-        self.port = port
-        self.parser = parser
-        self.idle_timeout = idle_timeout
-        self.queue: queue.Queue[tuple[list[tsf.Frame] | None, str]] = queue.Queue()
-        self.discard = False
-        self.discarded = 0
-        self._stop_event = threading.Event()
-
-    def run(self) -> None:
-        reason = "stopped"
-        port = self.port
-        last = time.monotonic()
-        try:
-            while not self._stop_event.is_set():
-                data = port.read(1)
-                if data:
-                    n = port.in_waiting
-                    if n:
-                        data += port.read(n)
-                now = time.monotonic()
-                if not data:
-                    if self.idle_timeout is not None and now - last > self.idle_timeout:
-                        reason = "idle"
-                        break
-                    continue
-                last = now
-                self._hand(self.parser.feed(data, time.time_ns()))
-        except Exception:
-            reason = "closed" if not self._stop_event.is_set() else "stopped"
-        self._hand(self.parser.close())
-        self.queue.put((None, reason))
-
-    def _hand(self, frames: list[tsf.Frame]) -> None:
-        if not frames:
-            return
-        if self.discard:
-            self.discarded += len(frames)
-        else:
-            self.queue.put((frames, ""))
-
-    def stop(self) -> None:
-        self._stop_event.set()
-        with contextlib.suppress(Exception):
-            self.port.cancel_read()
-
-
-def open_port(url: str, baud: int = 921600) -> Any:
-    """A pyserial port for a device path, a pty path or any pyserial URL."""
-    import serial
-
-    try:
-        return serial.serial_for_url(url, baudrate=baud, timeout=0.05)
-    except (serial.SerialException, ValueError) as exc:
-        raise InputError(f"cannot open serial port: {exc}", path=url) from exc
 
 
 class Acquisition:
@@ -638,14 +430,6 @@ def _replace_sensor(trig: Trigger, sensor: int) -> Trigger:
     from dataclasses import replace
 
     return replace(trig, sensor=sensor)
-
-
-def make_parser(fmt: str) -> tsf.FrameParser | tsf.LineParser:
-    if fmt == "tsf":
-        return tsf.FrameParser(keep_payload=False)
-    if fmt == "csv":
-        return tsf.LineParser()
-    raise InputError("expected tsf or csv", field="format")
 
 
 def acquire_serial(
