@@ -9,6 +9,7 @@ other people's load inflates far less than wall time. Issue 12's CSV import targ
 
     python benchmarks/run_all.py                 # every target, short runs (a few minutes)
     python benchmarks/run_all.py --only read,cache
+    python benchmarks/run_all.py --only floor    # what no Python path on Scimeca can avoid
     python benchmarks/run_all.py --only replay   # target 5 (replay coopt runs 50 seeds twice)
 
 The Rust reference (benchmarks/mcap_ref, the ``mcap`` crate with prost) is built with cargo
@@ -56,12 +57,6 @@ def cpu_of(cmd: list[str], **kw: Any) -> float:
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-
-
-def wall(fn: Callable[[], Any]) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
 
 
 def alternate(fns: list[Callable[[], float]], repeat: int) -> list[float]:
@@ -206,6 +201,76 @@ def t_write(data: Data, repeat: int) -> list[dict[str, Any]]:
     return rows
 
 
+def t_floor(data: Data, repeat: int) -> list[dict[str, Any]]:
+    """What any Python path must do on Scimeca's 2,160 trials of 4 frames, beside the Rust
+    crate (which neither writes nor parses the trial records' JSON, nor makes objects):
+
+    - write: each trial's start and end record as JSON, the exact bytes (``Trial.header`` and
+      ``records.dumps``); no frame, no MCAP record, no compression;
+    - read: the 4,320 records parsed in one ``json.loads`` (the cheapest way) and a Trial with
+      one Stream of three array slices per trial, movements and morphologies shared; no frame
+      decoded, no chunk read.
+    """
+    from mcap.reader import make_reader
+
+    from tacticli.records import Morphology, Movement, Stream, Trial, dumps
+    from tacticli.store import read_trials
+
+    exe = rust_ref()
+    if exe is None:
+        return []
+    path = data.sci
+    trials = read_trials(path)
+    frames = sum(len(s) for t in trials for s in t.streams.values())
+    with open(path, "rb") as f:
+        events = [
+            bytes(m.data)
+            for _, c, m in make_reader(f).iter_messages()
+            if c.topic == "/tacticli/trial"
+        ]
+    t_ns = np.arange(frames, dtype=np.int64)
+    taxels = np.zeros((frames, 7), np.int32)
+
+    def write() -> float:
+        def run() -> None:
+            for t in trials:
+                dumps({"event": "start", **t.header()}).encode()
+                end = {"event": "end", "trial_id": t.trial_id, "end_ns": t.start_ns}
+                dumps({**end, "frames": {n: len(s) for n, s in t.streams.items()}}).encode()
+
+        return cpu(run)
+
+    def read() -> float:
+        def run() -> None:
+            docs = json.loads(b"[" + b",".join(events) + b"]")
+            mv, mo, a = Movement("a0"), Morphology(), 0
+            for h in docs:
+                if h["event"] != "start":
+                    continue
+                b = a + 4
+                s = Stream(t_ns[a:b], {"taxels": taxels[a:b]}, t_ns[a:b])
+                Trial(h["trial_id"], h["sensor"], h["object"], mv, mo, h["session"],
+                      h["labels"], h["start_ns"], {"cyskin/0": s}, h["source"])  # fmt: skip
+                a = b
+
+        return cpu(run)
+
+    def ref_w() -> float:
+        return rust_seconds(exe, "write", str(path), str(data.tmp / "w-ref.mcap"), "1")
+
+    def ref_r() -> float:
+        return rust_seconds(exe, "read", str(path), "1")
+
+    w, rw, r, rr = alternate([write, ref_w, read, ref_r], repeat)
+    what = f"Scimeca exp1, {len(trials)} trials: floor of any Python path"
+    return [
+        row("1 write", f"{what} (trial records' JSON)", w, rw, "Rust mcap+prost", "<= 2x",
+            w <= 2 * rw),
+        row("2 read", f"{what} (JSON parse + Trial objects)", r, rr, "Rust mcap+prost",
+            "<= 2x", r <= 2 * rr),
+    ]  # fmt: skip
+
+
 def _plain_mcap_writer(src: Path, dst: Path) -> Callable[[], float]:
     """The mcap library's Writer writing the same, already serialised, messages."""
     from mcap.reader import make_reader
@@ -345,7 +410,8 @@ def t_csv(data: Data, repeat: int, files: int = 1000) -> list[dict[str, Any]]:
 
 
 def t_cache(data: Data, repeat: int) -> list[dict[str, Any]]:
-    """`encode`/`evaluate`'s reading step (cli.encode.load_input): first run vs second."""
+    """`encode`/`evaluate`'s reading step (cli.encode.load_input): first run vs second, CPU
+    (wall time moved 3x with the load of the shared machine)."""
     from tacticli.cli.encode import load_input
 
     rows = []
@@ -353,13 +419,13 @@ def t_cache(data: Data, repeat: int) -> list[dict[str, Any]]:
         firsts, seconds = [], []
         for i in range(repeat):
             os.environ["TACTICLI_CACHE"] = str(data.tmp / f"cache-{name}-{i}")
-            firsts.append(wall(lambda p=path: load_input(str(p), {})))
-            seconds.append(wall(lambda p=path: load_input(str(p), {})))
+            firsts.append(cpu(lambda p=path: load_input(str(p), {})))
+            seconds.append(cpu(lambda p=path: load_input(str(p), {})))
         f, s = statistics.median(firsts), statistics.median(seconds)
         rows.append(
             row(
                 "3 cache",
-                f"{name}: second read (CLI path)",
+                f"{name}: second read (CLI path), CPU",
                 s,
                 f,
                 "first read",
@@ -574,6 +640,7 @@ TARGETS = {
     "read": t_read,
     "csv": t_csv,
     "cache": t_cache,
+    "floor": t_floor,
     "fit": t_fit,
     "replay": t_replay,
     "startup": t_startup,

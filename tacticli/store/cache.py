@@ -22,6 +22,7 @@ Only files that read intact are cached, so a damaged file is re-examined on ever
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import hashlib
@@ -29,7 +30,7 @@ import json
 import os
 import struct
 import warnings
-from collections.abc import Callable, Collection, Iterable
+from collections.abc import Callable, Collection, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -179,46 +180,79 @@ def _unpack(desc: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[Trial]:
     labels, metas = ([_str_dict(d) for d in desc[k]] for k in ("labels", "metas"))
     layouts = desc["layouts"]
     offsets = dict.fromkeys(arrays, 0)
-    # per layout, per stream: its arrays' keys, built once rather than once per trial
+    # a stream with the same fields in every layout has all its arrays sliced at one offset,
+    # so only its time array's is kept (the others are set from it at the end); one whose
+    # fields differ between layouts (a BioTac log with some channels) keeps one per array
+    fieldsets: dict[str, set[tuple[str, ...]]] = {}
+    owner: dict[str, set[str]] = {}  # array key -> streams slicing it ("a|b" + "c" = "a" + "b|c")
+    for layout in layouts:
+        for name, fields in layout:
+            fieldsets.setdefault(name, set()).add(tuple(fields))
+            for f in ("t_ns", "device_t_ns", *fields):
+                owner.setdefault(f"{name}|{f}", set()).add(name)
+    shared = {n for names in owner.values() if len(names) > 1 for n in names}
+    # per layout, per stream: its arrays and their keys, found once rather than once per trial
     plans = [
         [
-            (name, f"{name}|t_ns", f"{name}|device_t_ns", [(f, f"{name}|{f}") for f in fields])
+            (
+                name,
+                f"{name}|t_ns",
+                f"{name}|device_t_ns",
+                [(f, f"{name}|{f}") for f in fields],
+                len(fieldsets[name]) == 1 and name not in shared,
+            )
             for name, fields in layout
         ]
         for layout in layouts
     ]
+    views = [
+        [
+            (name, arrays[tk], arrays[dk], [(f, arrays[k]) for f, k in fks])
+            for name, tk, dk, fks, _ in plan
+        ]
+        for plan in plans
+    ]
     trials = []
+    append = trials.append
     for row in desc["rows"]:
         tid, sensor, obj, mi, oi, session, li, start, source, complete, ei, lay, counts = row
         streams = {}
-        for (name, tk, dk, fks), n in zip(plans[lay], counts, strict=True):
+        for (name, tk, dk, fks, uniform), (_, t, d, fv), n in zip(
+            plans[lay], views[lay], counts, strict=True
+        ):
             a = offsets[tk]
             b = a + n
-            for key in (tk, dk, *(k for _, k in fks)):
-                if offsets[key] != a:
-                    raise ValueError("stream lengths do not add up")
-                offsets[key] = b
-            streams[name] = Stream(
-                t_ns=arrays[tk][a:b],
-                device_t_ns=arrays[dk][a:b],
-                fields={f: arrays[k][a:b] for f, k in fks},
-            )
-        trials.append(
+            if n < 0:
+                raise ValueError("a negative stream length")
+            if uniform:
+                offsets[tk] = b
+            else:
+                for key in (tk, dk, *(k for _, k in fks)):
+                    if offsets[key] != a:
+                        raise ValueError("stream lengths do not add up")
+                    offsets[key] = b
+            streams[name] = Stream(t[a:b], {f: v[a:b] for f, v in fv}, d[a:b])
+        append(
             Trial(
-                trial_id=str(tid),
-                sensor=str(sensor),
-                object=str(obj),
-                movement=movements[mi],
-                morphology=morphologies[oi],
-                session=str(session),
-                labels=labels[li],
-                start_ns=int(start),
-                streams=streams,
-                source=str(source),
-                complete=bool(complete),
-                meta=metas[ei],
+                str(tid),
+                str(sensor),
+                str(obj),
+                movements[mi],
+                morphologies[oi],
+                str(session),
+                labels[li],
+                int(start),
+                streams,
+                str(source),
+                bool(complete),
+                metas[ei],
             )
         )
+    for plan in plans:
+        for _name, tk, dk, fks, uniform in plan:
+            if uniform:
+                for key in (dk, *(k for _, k in fks)):
+                    offsets[key] = offsets[tk]
     # every slice ended inside its array: offsets only grew, so checking the ends suffices
     if any(offsets[k] != len(v) for k, v in arrays.items()):
         raise ValueError("stream lengths do not add up to the arrays")
@@ -227,7 +261,8 @@ def _unpack(desc: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[Trial]:
 
 # ------------------------------------------------------------------------------ entry files
 def _save(cp: Path, source: dict[str, Any], report: ReadReport, trials: list[Trial]) -> None:
-    desc, arrays = _pack(trials)
+    with _no_collection():
+        desc, arrays = _pack(trials)
     specs, offset, blobs = [], 0, []
     for name, pieces in arrays:
         first = pieces[0]
@@ -275,7 +310,8 @@ def _load(cp: Path, source: dict[str, Any]) -> tuple[ReadReport, list[Trial]]:
         raise ValueError("content hash mismatch")
     (n,) = _LEN.unpack_from(buf, head)
     start = head + _LEN.size
-    meta = json.loads(bytes(view[start : start + n]))
+    with _no_collection():
+        meta = json.loads(bytes(view[start : start + n]))
     if meta["source"] != source:
         raise ValueError("entry of another version of the file")
     base = start + n
@@ -291,11 +327,19 @@ def _load(cp: Path, source: dict[str, Any]) -> tuple[ReadReport, list[Trial]]:
         ).reshape(shape)
     known = {f.name for f in dataclasses.fields(ReadReport)}
     report = ReadReport(**{k: v for k, v in meta["report"].items() if k in known})
-    # thousands of small objects and no cycles: the collector's passes would be most of it
+    with _no_collection():
+        return report, _unpack(meta["trials"], arrays)
+
+
+@contextlib.contextmanager
+def _no_collection() -> Iterator[None]:
+    """The cyclic collector held off: parsing and unpacking make tens of thousands of small
+    objects and no cycles, and in a process holding many objects already (a replay, the
+    benchmark) its passes over them cost more than the work (58 of 110 ms on Scimeca's entry)."""
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return report, _unpack(meta["trials"], arrays)
+        yield
     finally:
         if enabled:
             gc.enable()
