@@ -424,10 +424,20 @@ def read_table(path: str | os.PathLike[str]) -> FeatureTable:
 
 
 def _read_parquet(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    try:
-        tbl = pq.read_table(p)
+    try:  # ParquetFile, not pq.read_table: that imports pyarrow.dataset, which imports pandas
+        with pq.ParquetFile(p) as fh:
+            # label and id columns repeat a few values over many rows: read as dictionaries
+            # (each distinct string made once); trial ids are distinct, read them plainly
+            text = [
+                f.name
+                for f in fh.schema_arrow
+                if f.name != "trial_id" and pa.types.is_string(f.type)
+            ]
+        with pq.ParquetFile(p, read_dictionary=text) as fh:
+            tbl = fh.read()
     except Exception as exc:  # pyarrow raises several unrelated types for a bad file
         raise FormatError(f"not a readable Parquet file ({exc})", path=p) from exc
     raw = tbl.schema.metadata or {}
@@ -448,8 +458,47 @@ def _arrow_values(name: str, col: Any) -> Any:
     if pa.types.is_floating(col.type) and (
         name == "duration_s" or _FEATURE_RE.match(name) or _wide_columns({name: 0})
     ):
-        return col.to_numpy(zero_copy_only=False).astype(float)
+        return _float_values(col)
+    if pa.types.is_dictionary(col.type):
+        return _dictionary_values(col)
     return col.to_pylist()
+
+
+def _dictionary_values(col: Any) -> list[Any]:
+    """The values of a dictionary-encoded column as a list (nulls as None)."""
+    out: list[Any] = []
+    for chunk in col.chunks:
+        if chunk.null_count or not len(chunk):
+            out += chunk.to_pylist()
+            continue
+        words = np.empty(len(chunk.dictionary), dtype=object)
+        words[:] = chunk.dictionary.to_pylist()
+        ind = chunk.indices
+        dtype = np.dtype(f"i{ind.type.bit_width // 8}")
+        codes = np.frombuffer(ind.buffers()[1], dtype, len(ind), ind.offset * dtype.itemsize)
+        out += words[codes].tolist()
+    return out
+
+
+def _float_values(col: Any) -> np.ndarray:
+    """(N,) float64 of a floating-point Arrow column, nulls as NaN, read from its buffers:
+    ``to_numpy`` would import pandas (pyarrow's pandas shim checks every conversion)."""
+    out = np.empty(len(col))
+    i = 0
+    for chunk in col.chunks:
+        n = len(chunk)
+        if not n:
+            continue
+        validity, data = chunk.buffers()[:2]
+        dtype = np.dtype(f"f{chunk.type.bit_width // 8}")
+        out[i : i + n] = np.frombuffer(data, dtype, n, chunk.offset * dtype.itemsize)
+        if chunk.null_count:
+            bits = np.unpackbits(
+                np.frombuffer(validity, np.uint8), count=chunk.offset + n, bitorder="little"
+            )
+            out[i : i + n][bits[chunk.offset :] == 0] = np.nan
+        i += n
+    return out
 
 
 def _read_csv(p: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
@@ -831,13 +880,13 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         )
         fields, arrays = [], []
         for k, v in cols.items():
-            if k in wide:
+            if k in wide:  # empty cells (other pairs' rows) are nulls
+                arrays.append(_float_array(v, nan_is_null=True))
                 fields.append(pa.field(k, pa.float64(), metadata=_describe(table, *wide[k])))
-                arrays.append(pa.array(v, type=pa.float64(), from_pandas=True))
             else:
-                typ = pa.float64() if (k == "duration_s" or _FEATURE_RE.match(k)) else pa.string()
-                fields.append(pa.field(k, typ))
-                arrays.append(pa.array(v, type=typ))
+                floats = k == "duration_s" or _FEATURE_RE.match(k)
+                arrays.append(_float_array(v) if floats else _string_array(v))
+                fields.append(pa.field(k, arrays[-1].type))
         meta = {NAMES_KEY: json.dumps(names)}
         if table.encoder is not None:
             meta[ENCODER_KEY] = json.dumps(table.encoder)
@@ -869,3 +918,47 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         }
         write_pair([(sidecar_path(p), json.dumps(side_doc, indent=1).encode()), (p, data)])
     return p
+
+
+# Arrow arrays are built from their buffers: pa.array() asks pyarrow's pandas shim whether the
+# values are a pandas object, and that imports pandas (0.35-0.5 s of CPU) in every command that
+# writes a table.
+def _float_array(values: Sequence[float], *, nan_is_null: bool = False) -> Any:
+    """A float64 Arrow array of ``values``; NaN becomes null with ``nan_is_null`` (as
+    ``pa.array(..., from_pandas=True)``), else it stays a NaN value (as ``pa.array``)."""
+    import pyarrow as pa
+
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    empty = np.isnan(v) if nan_is_null else None
+    if empty is None or not empty.any():
+        return pa.Array.from_buffers(pa.float64(), len(v), [None, pa.py_buffer(v)], null_count=0)
+    bitmap = np.packbits(~empty, bitorder="little")
+    return pa.Array.from_buffers(
+        pa.float64(),
+        len(v),
+        [pa.py_buffer(bitmap), pa.py_buffer(np.where(empty, 0.0, v))],
+        null_count=int(empty.sum()),
+    )
+
+
+def _string_array(values: Sequence[str]) -> Any:
+    """A UTF-8 Arrow string array of ``values`` (no nulls): offsets and bytes built by numpy;
+    ``large_string`` only past 2 GiB of text, where 32-bit offsets end."""
+    import pyarrow as pa
+
+    text = "".join(values)
+    if text.isascii():  # one character is one byte: no per-value encoding
+        data = text.encode("ascii")
+        lengths = np.fromiter(map(len, values), np.int64, len(values))
+    else:
+        encoded = [v.encode("utf-8") for v in values]
+        data = b"".join(encoded)
+        lengths = np.fromiter(map(len, encoded), np.int64, len(encoded))
+    offsets = np.zeros(len(values) + 1, np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    typ = pa.large_string()
+    if offsets[-1] <= np.iinfo(np.int32).max:
+        typ, offsets = pa.string(), offsets.astype(np.int32)
+    return pa.Array.from_buffers(
+        typ, len(values), [None, pa.py_buffer(offsets), pa.py_buffer(data)], null_count=0
+    )

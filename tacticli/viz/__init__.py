@@ -34,6 +34,7 @@ import rerun.blueprint as rrb
 from tacticli import __version__
 from tacticli.errors import InputError
 from tacticli.fileio import atomic_output
+from tacticli.viz import _pandas
 
 APPLICATION_ID = "tacticli"
 TIMELINES = ("trial", "sample_time", "time", "iteration", "movement")
@@ -103,8 +104,11 @@ class Sink:
             sinks.append(rr.GrpcSink(connect))
         if len(sinks) > 1 or self._stream is None:
             self.rec.set_sinks(*sinks)
+        _pandas.deferred()  # rerun's arrays would import pandas (0.4 s) for nothing
         self.rec.send_recording_name(f"tacticli {command}")
-        self.rec.send_property("tacticli", rr.AnyValues(version=__version__, command=command))
+        self.rec.send_property(
+            "tacticli", rr.AnyValues(version=_text(__version__), command=_text(command))
+        )
 
     # ------------------------------------------------------------------ blueprint
     def add_view(
@@ -170,6 +174,14 @@ class Sink:
         # the command failed: end the recording and write no file
         self.closed = True
         self._end()
+
+
+def _text(value: str) -> Any:
+    """A one-string Arrow array: typed, so pyarrow infers nothing (its inference imports
+    pandas)."""
+    import pyarrow as pa
+
+    return pa.array([value], pa.string())
 
 
 # ---------------------------------------------------------------------- viewers

@@ -77,10 +77,16 @@ UNITS = {"disp_mm": "mm", "effort": "N"}  # anything else: the sensor's raw coun
 
 
 def raw_views(
-    streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0, timeline: str = "sample_time"
+    streams: Mapping[str, Iterable[str]],
+    *,
+    window_s: float = 3.0,
+    timeline: str = "sample_time",
+    bar_charts: Iterable[str] = (),
 ) -> dict[str, list[rrb.View]]:
     """Per stream, a time series per channel (CySkin also its heatmap) showing ``window_s``
-    either side of the time cursor on ``timeline``."""
+    either side of the time cursor on ``timeline``; the entity paths in ``bar_charts`` (a
+    trial's PAC samples) as a bar chart of the trial at the cursor."""
+    bars = set(bar_charts)
     window = rrb.VisibleTimeRange(
         timeline,
         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
@@ -96,6 +102,12 @@ def raw_views(
                 views.append(
                     rrb.Spatial2DView(origin=path, name=f"{stream} heatmap (taxel numbers)")
                 )
+            elif path in bars:
+                views.append(
+                    rrb.BarChartView(
+                        origin=path, name=f"{stream} {ch} [counts], the trial's samples in order"
+                    )
+                )
             else:
                 unit = UNITS.get(ch, "counts")
                 views.append(
@@ -109,14 +121,16 @@ def raw_views(
     return out
 
 
-def raw_view(streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0) -> rrb.Container:
+def raw_view(
+    streams: Mapping[str, Iterable[str]], *, window_s: float = 3.0, bar_charts: Iterable[str] = ()
+) -> rrb.Container:
     """Raw signals: per stream a time series per channel on ``sample_time`` (trials end to end),
     showing ``window_s`` either side of the time cursor (a trial or two); CySkin also its heatmap.
 
     ``streams`` maps a stream (``cyskin/0``) to its channels (``taxels``, ``pdc``...).
     """
     rows: list[rrb.Container | rrb.View] = []
-    for stream, views in raw_views(streams, window_s=window_s).items():
+    for stream, views in raw_views(streams, window_s=window_s, bar_charts=bar_charts).items():
         rows.append(
             rrb.Horizontal(*views, name=stream) if len(views) <= 3 else _grid(views, stream)
         )

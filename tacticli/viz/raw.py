@@ -5,22 +5,31 @@ Entities (``<stream>`` is the trial's stream key, e.g. ``cyskin/0``, ``biotac/F0
 
 - ``raw/cyskin/<module>/taxels``: Scalars, one series per taxel, at the frame rate (50 Hz): the
   exact values.
-- ``raw/cyskin/<module>/heatmap``: DepthImage (float16, colormapped) of the 7 taxels on their
-  hexagonal layout (``.../heatmap/numbers`` labels each cell with its taxel in the taxel's series
-  colour). ``heatmap="trial"`` (the default) logs one image per trial, its frame of largest
-  response (summed absolute change from the trial's first frame); ``"every"`` one per frame
-  (about 1.2 kB a frame: 45 times the taxels' own bytes, 93 % of a recording); ``"off"`` none.
+- ``raw/cyskin/<module>/heatmap``: DepthImage (float16, colormapped, 18 x 20 px) of the 7 taxels
+  on their hexagonal layout (``.../heatmap/numbers`` labels each cell with its taxel in the
+  taxel's series colour). ``heatmap="trial"`` (the default) logs one image per trial, its frame
+  of largest response (summed absolute change from the trial's first frame); ``"every"`` one
+  per frame (about 720 bytes a frame, 25 times the taxels' own bytes); ``"off"`` none.
   Half floats are exact to 2048 and within 0.05 % above (the series hold the exact values).
 - ``raw/biotac/<finger>/electrodes`` (19 series), ``pdc``, ``tac``, ``tdc``: at the frame rate
-  (100 Hz); ``pac``: one scalar per PAC sample, the 22 samples of a frame expanded onto their own
-  timestamps ``t + j * period / 22`` (2.2 kHz), so the plot shows the vibration signal itself.
+  (100 Hz); ``pac``: every PAC sample, exact. Recordings of files (:func:`log_trials`: ``info``,
+  ``import``, ``acquire`` ``--rrd``, recipes) hold one BarChart per trial (``pac="trial"``):
+  the trial's samples in time order (sample ``k`` at ``k / 2200`` s from its first frame, the
+  22 of a frame before the next frame's), shown as the vibration signal of the trial at the
+  time cursor. One Rerun row per sample (``pac="samples"``, the live view's layout: each sample
+  on its own timestamp ``t + j * period / 22``, 2.2 kHz, drawn in the time series) costs about
+  16.4 bytes a sample after rerun's LZ4 (its row id, a timeline, an offset and a float64) and
+  made PHAC's recording 9x its MCAP; the bar chart costs 1.4 bytes a sample (uint16).
 - ``raw/<stream>/<field>`` for any other stream (displacement, effort).
 - ``raw/trials``: TextLog, one line per trial (object, pair, session, labels).
 
-Timelines: ``trial`` (index), ``time`` (the recorded timestamps) and ``sample_time``: the
-trial's own clock, each trial shifted to start on a whole second after the previous one ended
-(:func:`trial_offsets`), so a plot on ``sample_time`` shows trials one after another instead of
-on top of each other; the raw view shows a window of about two trials around the time cursor.
+Timelines: ``trial`` (index), ``sample_time``: the trial's own clock, each trial shifted to
+start on a whole second after the previous one ended (:func:`trial_slot_ns`), so a plot on
+``sample_time`` shows trials one after another instead of on top of each other (the raw view
+shows a window of about two trials around the time cursor); and ``time`` (the recorded
+timestamps), on which recordings of files place each trial's line (its start) but not every
+frame (``host_time=False``: 6 bytes a row, a quarter of PHAC's recording), and the live view
+every frame (its decisions are on that clock).
 
 Rows are batched across trials and sent with ``send_columns`` (``max_rows`` per call), so
 logging a 2160-trial session costs a handful of calls, not one per frame.
@@ -56,8 +65,9 @@ CYSKIN_HEX_LAYOUT = np.array(
         [0.5, np.sqrt(3) / 2],
     ]
 )
-HEATMAP_PX_PER_PITCH = 8
+HEATMAP_PX_PER_PITCH = 6  # 18 x 20 px: each hexagon about 6 px across
 HEATMAP_MODES = ("trial", "every", "off")
+PAC_LAYOUTS = ("trial", "samples")
 GAP_NS = 500_000_000  # at least this much empty sample_time between two trials
 SECOND_NS = 1_000_000_000
 
@@ -132,15 +142,18 @@ class _Batch:
         self.time_ns.append(time_ns)
         self.rows += len(sample_ns)
 
-    def indexes(self) -> list[rr.TimeColumn]:
+    def indexes(self, host_time: bool = True) -> list[rr.TimeColumn]:
         trial = np.repeat(np.asarray(self.trial, np.int64), self.lengths)
-        return [
+        cols = [
             rr.TimeColumn("trial", sequence=trial),
             rr.TimeColumn(
                 "sample_time", duration=np.concatenate(self.sample_ns).view("timedelta64[ns]")
             ),
-            rr.TimeColumn("time", timestamp=np.concatenate(self.time_ns).view("datetime64[ns]")),
         ]
+        if host_time:
+            ts = np.concatenate(self.time_ns).view("datetime64[ns]")
+            cols.append(rr.TimeColumn("time", timestamp=ts))
+        return cols
 
 
 @dataclass
@@ -155,8 +168,20 @@ class RawSummary:
 class RawLogger:
     """Accumulates trials and sends them in batches; use :func:`log_trials` unless streaming."""
 
-    def __init__(self, sink: Sink, *, heatmap: str | bool = "trial", max_rows: int = 250_000):
+    def __init__(
+        self,
+        sink: Sink,
+        *,
+        heatmap: str | bool = "trial",
+        max_rows: int = 250_000,
+        pac: str = "samples",
+        host_time: bool = True,
+    ):
         self.sink = sink
+        if pac not in PAC_LAYOUTS:
+            raise ValueError(f"pac: expected one of {PAC_LAYOUTS}, got {pac!r}")
+        self.pac = pac
+        self.host_time = host_time
         if heatmap is True or heatmap is False:
             heatmap = "every" if heatmap else "off"
         if heatmap not in HEATMAP_MODES:
@@ -267,6 +292,9 @@ class RawLogger:
         t: np.ndarray,
         clock: np.ndarray | None = None,
     ) -> None:
+        if self.pac == "trial":  # the whole trial's samples in one bar chart, in time order
+            self._put(stream, "pac", pac.reshape(1, -1), i, rel[:1], t[:1], "bars")
+            return
         k = pac.shape[1] if pac.ndim == 2 else 1
         c = t if clock is None else clock  # the frames' own clock gives the period
         period = int(np.median(np.diff(c))) if len(c) > 1 else 10_000_000
@@ -292,10 +320,12 @@ class RawLogger:
             self.summary.streams.setdefault(stream, []).append(ch)
             self._static(path, stream, ch, values, kind)
         self.batches[path].add(values, i, rel, t)
-        self._pending += len(t)
+        self._pending += values.size if kind == "bars" else len(t)
 
     def _static(self, path: str, stream: str, ch: str, values: np.ndarray, kind: str) -> None:
         rec = self.sink.rec
+        if kind == "bars":
+            return
         if kind == "heatmap":
             h, w = self._hex.shape
             fmt = rr.components.ImageFormat(
@@ -341,6 +371,20 @@ class RawLogger:
         for path, b in self.batches.items():
             if not b.rows:
                 continue
+            if self.kinds[path] == "bars":  # one row per trial, each of its own length
+                for j, v in enumerate(b.values):
+                    one = _Batch()
+                    one.add(v, b.trial[j], b.sample_ns[j], b.time_ns[j])
+                    rec.send_columns(
+                        path,
+                        indexes=one.indexes(self.host_time),
+                        # one 1-D tensor (a bare 2-D array would be one (1, n) tensor)
+                        columns=rr.BarChart.columns(
+                            values=rr.encodings.TensorData(array=v.reshape(-1))
+                        ),
+                    )
+                self.summary.rows[path] = self.summary.rows.get(path, 0) + b.rows
+                continue
             vals = np.concatenate(b.values)  # one conversion per batch, not per trial
             if self.kinds[path] == "heatmap":
                 lo, hi = self._range.get(path, (np.inf, -np.inf))
@@ -355,7 +399,7 @@ class RawLogger:
                 cols = rr.Scalars.columns(scalars=vals.reshape(-1).astype(np.float64)).partition(
                     np.full(len(vals), vals.shape[1])
                 )
-            rec.send_columns(path, indexes=b.indexes(), columns=cols)
+            rec.send_columns(path, indexes=b.indexes(self.host_time), columns=cols)
             self.summary.rows[path] = self.summary.rows.get(path, 0) + b.rows
         self.batches.clear()
         self._pending = 0
@@ -380,9 +424,10 @@ class RawLogger:
         self.flush()
         for path, (lo, hi) in self._range.items():  # one colour scale for the whole dataset
             self.sink.rec.log(path, rr.DepthImage.from_fields(depth_range=[lo, hi]), static=True)
+        bars = {p for p, k in self.kinds.items() if k == "bars"}
         self.sink.add_view(
             "raw",
-            raw_view(self.summary.streams, window_s=self.slot_ns / SECOND_NS),
+            raw_view(self.summary.streams, window_s=self.slot_ns / SECOND_NS, bar_charts=bars),
             timeline="sample_time",
         )
         return self.summary
@@ -401,10 +446,14 @@ def log_trials(
     *,
     heatmap: str | bool = "trial",
     max_rows: int = 250_000,
+    pac: str = "trial",
+    host_time: bool = False,
 ) -> RawSummary:
     """Log the raw streams of ``trials`` (numbered 0, 1, ... on the ``trial`` timeline);
-    ``heatmap``: ``"trial"`` (one image per trial), ``"every"`` (per frame) or ``"off"``."""
-    logger = RawLogger(sink, heatmap=heatmap, max_rows=max_rows)
+    ``heatmap``: ``"trial"`` (one image per trial), ``"every"`` (per frame) or ``"off"``;
+    ``pac``: ``"trial"`` (one bar chart per trial) or ``"samples"`` (one row per sample);
+    ``host_time``: the signals on the ``time`` timeline too (the trial lines always are)."""
+    logger = RawLogger(sink, heatmap=heatmap, max_rows=max_rows, pac=pac, host_time=host_time)
     for t in trials:
         logger.add(t)
     return logger.finish()
@@ -433,7 +482,7 @@ def _has_decisions(path: str | os.PathLike[str]) -> bool:
     """Whether ``path`` is one session file whose summary lists the live loop's decisions."""
     from mcap.reader import make_reader
 
-    from tacticli.live.identify import DECISION_TOPIC
+    from tacticli.viz.live import DECISION_TOPIC  # not live.identify's: it imports sklearn
 
     if not os.path.isfile(path):
         return False

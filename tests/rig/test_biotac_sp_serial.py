@@ -188,8 +188,17 @@ def check_sp_rrd(out: Path, got: Path, present: set[str], pac: int) -> None:
         # as a multiset, not in an order the timeline cannot give
         got, want = values[trial == i], t.streams["biotac/F0"]["electrodes"]
         np.testing.assert_array_equal(got[np.lexsort(got.T)], want[np.lexsort(want.T)])
-    samples = c["/raw/biotac/F0/pac"].array("Scalars:scalars")
-    assert samples.shape == (pac * len(values), 1)  # each PAC sample of a frame its own row
+    rows = c["/raw/biotac/F0/pac"].rows
+    if "BarChart:values" in rows.column_names:  # a file's recording: one bar chart per trial
+        bars = [cell[0] for cell in rows.column("BarChart:values").to_pylist()]
+        assert len(bars) == len(stored)
+        for bar, t in zip(bars, stored, strict=True):
+            want = t.streams["biotac/F0"]["pac"]
+            assert want.shape[1] == pac
+            np.testing.assert_array_equal(bar["buffer"], want.reshape(-1))
+    else:  # the live view: each PAC sample of a frame its own row
+        samples = c["/raw/biotac/F0/pac"].array("Scalars:scalars")
+        assert samples.shape == (pac * len(values), 1)
 
 
 def test_emulate_the_simulated_sp_rig(tmp_path):

@@ -53,12 +53,13 @@ def test_cyskin_taxels_equal_the_stored_values(tmp_path: Path, cyskin) -> None:
     ]
     np.testing.assert_array_equal(starts, np.concatenate([[0], np.cumsum(slots)[:-1]]))
     assert np.all(starts % 1_000_000_000 == 0) and np.all(np.diff(starts) > 5 * 20_000_000)
-    time = rows.column("time").cast("int64").to_numpy()
+    # a recording of a file puts each trial's line on ``time`` (its start), not every frame
+    assert c.timelines("/raw/cyskin/0/taxels") == {"trial", "sample_time"}
+    lines = c["/raw/trials"].sorted("trial")
     np.testing.assert_array_equal(
-        time, np.concatenate([t.streams["cyskin/0"].t_ns for t in cyskin])
+        lines.column("time").cast("int64").to_numpy(), [t.start_ns for t in cyskin]
     )
     assert ent.static["SeriesLines:names"] == [f"taxel {j}" for j in range(7)]
-    assert c.timelines("/raw/cyskin/0/taxels") == {"trial", "sample_time", "time"}
     assert c.blueprints == 1
 
 
@@ -152,6 +153,27 @@ def test_biotac_channels_at_their_own_rates(tmp_path: Path, biotac) -> None:
         np.testing.assert_array_equal(
             c[f"/raw/biotac/F0/{ch}"].array("Scalars:scalars", *ORDER)[:, 0], want
         )
+    # PAC: every sample of a trial, exact and in time order, in one bar chart per trial
+    pac = c["/raw/biotac/F0/pac"].sorted(*ORDER)
+    assert pac.column("trial").to_pylist() == list(range(len(biotac)))
+    starts = c["/raw/biotac/F0/pdc"].sorted(*ORDER).column("sample_time").cast("int64")
+    first = np.cumsum([0] + [len(t.streams["biotac/F0"]) for t in biotac])[:-1]
+    np.testing.assert_array_equal(
+        pac.column("sample_time").cast("int64").to_numpy(), starts.to_numpy()[first]
+    )
+    for cell, t in zip(pac.column("BarChart:values").to_pylist(), biotac, strict=True):
+        want = np.asarray(t.streams["biotac/F0"]["pac"])
+        (tensor,) = cell
+        assert tensor["shape"] == [want.size]  # 1-D: a bar per sample
+        np.testing.assert_array_equal(tensor["buffer"], want.reshape(-1))
+    disp = np.concatenate([t.streams["robot/displacement"]["disp_mm"] for t in biotac])
+    np.testing.assert_array_equal(
+        c["/raw/robot/displacement/disp_mm"].array("Scalars:scalars", *ORDER), disp
+    )
+
+
+def test_biotac_pac_one_row_per_sample_as_the_live_view_logs_it(tmp_path: Path, biotac) -> None:
+    c = read_rrd(_log(tmp_path, biotac, pac="samples", host_time=True))
     # PAC: 22 samples per 10 ms frame, each on its own timestamp (2.2 kHz)
     pac = c["/raw/biotac/F0/pac"].sorted("time")
     t_ns = pac.column("time").cast("int64").to_numpy()
@@ -164,10 +186,7 @@ def test_biotac_channels_at_their_own_rates(tmp_path: Path, biotac) -> None:
     )
     within = np.diff(t_ns.reshape(len(biotac), -1), axis=1)
     np.testing.assert_allclose(1e9 / within.mean(), 2200, rtol=1e-3)
-    disp = np.concatenate([t.streams["robot/displacement"]["disp_mm"] for t in biotac])
-    np.testing.assert_array_equal(
-        c["/raw/robot/displacement/disp_mm"].array("Scalars:scalars", *ORDER), disp
-    )
+    assert c.timelines("/raw/biotac/F0/pdc") == {"trial", "sample_time", "time"}
 
 
 def test_info_rrd_logs_the_file_it_summarises(
@@ -221,7 +240,9 @@ def test_phac_trial(tmp_path: Path, datasets: Path) -> None:
     trials = list(itertools.islice(read_phac(datasets / "phac2-hold"), 1))
     c = read_rrd(_log(tmp_path, trials))
     s = trials[0].streams["biotac/F1"]
-    assert len(c["/raw/biotac/F1/pac"].rows) == 22 * len(s)
+    ((tensor,),) = c["/raw/biotac/F1/pac"].rows.column("BarChart:values").to_pylist()
+    assert tensor["shape"] == [22 * len(s)]  # every sample of the real trial, exact
+    np.testing.assert_array_equal(tensor["buffer"], s["pac"].reshape(-1))
     np.testing.assert_array_equal(
         c["/raw/biotac/F1/tdc"].array("Scalars:scalars", *ORDER)[:, 0], s["tdc"]
     )

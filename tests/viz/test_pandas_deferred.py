@@ -1,0 +1,73 @@
+"""Logging to Rerun imports no pandas, and pandas imported afterwards works as anywhere else."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from tacticli.live.identify import DECISION_TOPIC
+from tacticli.viz.live import DECISION_TOPIC as VIZ_DECISION_TOPIC
+
+CODE = """
+import math, sys
+import numpy as np
+from tacticli.store import read_trials
+from tacticli.viz import Sink
+from tacticli.viz.raw import log_trials
+
+trials = read_trials(sys.argv[1])
+with Sink(sys.argv[2], command="info") as sink:
+    log_trials(sink, trials)
+    print("while logging:", "pandas" in sys.modules)
+    import pandas as pd  # a user's own import, with the sink open
+
+import pyarrow as pa
+s = pd.Series([1.0, math.nan])
+print("series nulls:", pa.array(s).null_count, pa.array(s, from_pandas=False).null_count)
+df = pd.DataFrame({"a": [1.0, math.nan], "b": ["x", None]})
+t = pa.table(df)
+print("pandas metadata:", t.schema.pandas_metadata is not None, t.column("b").null_count)
+print("round trip:", t.to_pandas().equals(df), pa.Table.from_pandas(df).equals(t))
+print("sequence NA:", pa.array([pd.NA, 1.0], from_pandas=True).null_count)
+with Sink(sys.argv[3], command="info") as sink:  # pandas loaded: nothing is deferred
+    log_trials(sink, trials[:1])
+print("pandas module:", type(pd.__loader__).__name__, pd.__spec__.loader is pd.__loader__)
+"""
+
+
+def test_rrd_logging_imports_no_pandas_and_pandas_after_it_is_whole(
+    tmp_path: Path, cyskin_file: Path
+) -> None:
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            CODE,
+            str(cyskin_file),
+            str(tmp_path / "a.rrd"),
+            str(tmp_path / "b.rrd"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.splitlines()
+    assert out == [
+        "while logging: False",
+        # pyarrow's shim answered "no pandas" inside the block; re-armed, a Series is a Series
+        "series nulls: 1 0",
+        "pandas metadata: True 1",
+        "round trip: True True",
+        "sequence NA: 1",
+        "pandas module: SourceFileLoader True",
+    ]
+    from tacticli.store import read_trials
+    from tacticli.viz.readback import read_rrd
+
+    for name, n in (("a.rrd", len(read_trials(cyskin_file))), ("b.rrd", 1)):
+        assert len(read_rrd(tmp_path / name)["/raw/trials"].rows) == n
+
+
+def test_raw_logging_knows_the_live_loops_decision_topic() -> None:
+    # viz.raw asks viz.live for it: importing the loop's module would import scikit-learn
+    assert VIZ_DECISION_TOPIC == DECISION_TOPIC
