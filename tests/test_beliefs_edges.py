@@ -3,12 +3,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.special import softmax
 
 from tacticli.beliefs import PairBeliefs
+from tacticli.beliefs.calibration import format_rate
+from tacticli.beliefs.selection import fold_ids
 from tacticli.errors import InputError
+from tacticli.features import FeatureTable
 
 
 def _beliefs() -> tuple[PairBeliefs, np.ndarray]:
@@ -50,3 +55,302 @@ def test_features_zero_in_most_trials_fit_and_give_finite_posteriors(covariance)
     p = b.predict_proba(X, "p@none")
     assert np.isfinite(p).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-12)
+
+
+def test_a_nan_in_a_used_column_of_a_fitted_pair_is_refused_on_every_path():
+    b, X = _beliefs()
+    before = b.predict_proba(X, "m@none")
+    bad = X[:2].copy()
+    bad[1, 0] = np.nan
+    for call, row in (
+        (lambda: b.partial_fit(bad, ["a", "b"], "m@none"), 1),  # one pair: the replay's fast path
+        (lambda: b.partial_fit(bad, ["a", "b"], ["m@none", "m@none"]), 1),
+        (lambda: b.update(bad[1], "b", "m@none"), 0),
+    ):
+        with pytest.raises(
+            InputError, match=rf"^X: pair 'm@none': row {row} has NaN in a used column \(columns"
+        ):
+            call()
+    # nothing was added: the statistics and the posteriors are as before
+    assert b.counts("m@none").tolist() == [10, 10]
+    np.testing.assert_array_equal(b.predict_proba(X, "m@none"), before)
+
+
+def test_decay_takes_factors_in_0_1_only():
+    b, X = _beliefs()
+    for factor in (0.0, -0.5, 1.5, 2.0):
+        with pytest.raises(
+            InputError, match=rf"^factor: expected a factor in \(0, 1\], got {factor}"
+        ):
+            b.decay(factor)
+    before = b.predict_proba(X, "m@none")
+    b.decay(1.0)  # the upper end: nothing forgotten
+    np.testing.assert_array_equal(b.weights_, [[10.0, 10.0]])
+    np.testing.assert_allclose(b.predict_proba(X, "m@none"), before, rtol=1e-12)
+
+
+def test_a_singular_covariance_and_overflowing_moments_name_their_field():
+    rng = np.random.default_rng(1)
+    X = np.c_[rng.normal(size=20), np.full(20, 3.0)]  # a constant feature
+    y = ["a"] * 10 + ["b"] * 10
+    with pytest.raises(
+        InputError,
+        match=r"^reg: pair 'c@none': a class covariance is not positive definite \(a constant "
+        r"feature with reg=0, or a damaged file\); fit with reg > 0$",
+    ):
+        PairBeliefs(reg=0.0, calibration="none").fit(X, y, "c@none")
+    big = rng.normal(size=(20, 2)) * 1e200
+    with pytest.raises(
+        InputError,
+        match=r"^X: pair 'o@none': its features are too large: their moments overflow float64; "
+        r"rescale them$",
+    ):
+        PairBeliefs(calibration="none").fit(big, y, "o@none")
+
+
+def test_rows_of_the_wrong_width_name_the_table_and_the_pair_widths():
+    rng = np.random.default_rng(2)
+    X = np.full((20, 3), np.nan)
+    X[:10, :2] = rng.normal(size=(10, 2))  # pair p uses columns 0 and 1 of a 3-column table
+    X[10:, :3] = rng.normal(size=(10, 3))
+    b = PairBeliefs().fit(X, ["a", "b"] * 10, ["p@none"] * 10 + ["q@none"] * 10)
+    with pytest.raises(
+        InputError, match=r"^X: pair 'p@none': expected 3 \(table\) or 2 \(pair\) columns, got 5$"
+    ):
+        b.log_likelihood(np.zeros((4, 5)), ["p@none", "q@none", "p@none", "q@none"])
+
+
+def test_the_student_prior_needs_more_than_d_plus_1_degrees_of_freedom():
+    _, X = _beliefs()
+    y = ["a"] * 10 + ["b"] * 10
+    with pytest.raises(InputError, match=r"^prior_dof: expected prior_dof > d \+ 1 = 3, got 3\.0$"):
+        PairBeliefs(density="student", prior_dof=3.0).fit(X, y, "m@none")
+    ok = PairBeliefs(density="student", prior_dof=3.5, calibration="none").fit(X, y, "m@none")
+    assert np.isfinite(ok.log_likelihood(X, "m@none")).all()
+
+
+def test_fold_ids_without_features_rank_trials_by_position():
+    rng = np.random.default_rng(3)
+    r, k = rng.integers(0, 3, 200), rng.integers(0, 4, 200)
+    seen: dict[tuple[int, int], int] = {}
+    want = []
+    for key in zip(r.tolist(), k.tolist(), strict=True):  # a trial's rank among its (r, k)
+        want.append(seen.get(key, 0) % 5)
+        seen[key] = seen.get(key, 0) + 1
+    assert fold_ids(r, k, 5).tolist() == want
+
+
+def test_a_summary_without_its_threshold_reads_as_the_default_one():
+    assert format_rate({"claims": 0}) == "no claim >= 0.98"
+    assert format_rate({"claims": 0, "threshold": 0.9}) == "no claim >= 0.9"
+
+
+def test_bad_weights_and_widths_say_what_was_expected():
+    b, X = _beliefs()
+    y = ["a"] * 10 + ["b"] * 10
+    for w, message in (
+        (np.ones(3), r"^sample_weight: expected shape \(20,\), got \(3,\)$"),
+        (np.r_[-1.0, np.ones(19)], r"^sample_weight: weights must be finite and >= 0$"),
+        (np.r_[np.nan, np.ones(19)], r"^sample_weight: weights must be finite and >= 0$"),
+    ):
+        with pytest.raises(InputError, match=message):
+            PairBeliefs().fit(X, y, "m@none", sample_weight=w)
+    with pytest.raises(InputError, match=r"^X: expected 2 columns as in fit, got 3$"):
+        b.partial_fit(np.zeros((1, 3)), ["a"], "m@none")
+
+
+def test_removing_every_trial_of_heavily_weighted_classes_leaves_them_empty():
+    # sums of weights of very different sizes do not cancel exactly: removing the trials one at
+    # a time leaves -2.5e-12 where 0 was meant; the other class's 6e6 sets the tolerance
+    rng = np.random.default_rng(4)
+    w_a = np.array([63.69616873214543, 269.7867137638703, 40973.52393619469])
+    w_a = np.r_[w_a, 165.27635528529095, 813.2702392002724, 91.27555772777217]
+    w = np.r_[w_a, np.full(6, 1e6)]
+    X, y = rng.normal(size=(12, 2)), ["a"] * 6 + ["b"] * 6
+    b = PairBeliefs(calibration="none").fit(X, y, "p@none", sample_weight=w)
+    for i in range(5, -1, -1):
+        b.remove(X[i : i + 1], y[i : i + 1], "p@none", sample_weight=w[i : i + 1])
+    assert b.counts("p@none").tolist() == [0, 6]
+    assert b.weights_.tolist() == [[0.0, 6e6]]  # exactly empty
+    with pytest.raises(InputError, match=r"^y: pair 'p@none': cannot remove trials of a class"):
+        b.remove(X[:1], y[:1], "p@none")
+
+
+def test_removing_more_than_was_added_is_refused():
+    X = np.random.default_rng(5).normal(size=(4, 2))
+    y = ["a", "a", "b", "b"]
+    b = PairBeliefs(calibration="none").fit(X, y, "p@none")
+    for rows, w in (([0, 1, 0], None), ([0], [5.0])):  # three trials of two; weight 5 of 1
+        with pytest.raises(
+            InputError, match=r"^X: pair 'p@none': removed more trials than were added$"
+        ):
+            PairBeliefs(calibration="none").fit(X, y, "p@none").remove(
+                X[rows], [y[i] for i in rows], "p@none", sample_weight=w
+            )
+    assert b.counts("p@none").tolist() == [2, 2]
+
+
+def test_temperatures_maximise_the_log_probability_within_their_bounds():
+    from scipy.optimize import minimize_scalar
+    from scipy.special import log_softmax
+
+    from tacticli.beliefs.selection import BETA_MIN, fit_temperature
+
+    rng = np.random.default_rng(6)
+    # row 0: always sure of the wrong class (best at the bound); 1: overconfident, sometimes
+    # wrong (inside); 2: always right (beta = 1)
+    L0 = np.tile([0.0, 8.0, 2.0], (6, 1))
+    L1 = rng.normal(0, 30, (40, 3))
+    L2 = np.tile([9.0, 0.0, 1.0], (5, 1))
+    L = np.vstack([L0, L1, L2])
+    k = np.r_[
+        np.zeros(6, int), np.argmax(L1 + rng.normal(0, 25, (40, 3)), axis=1), np.zeros(5, int)
+    ]
+    r = np.repeat([0, 1, 2], [6, 40, 5])
+    w = rng.uniform(0.5, 1.5, len(r))
+    beta, score = fit_temperature(L, r, k, w, 3, True)
+
+    def objective(b, m):
+        return float(np.sum(w[m] * log_softmax(b * L[m], axis=1)[np.arange(m.sum()), k[m]]))
+
+    assert beta[0] == BETA_MIN and beta[2] == 1.0
+    m1 = r == 1
+    best = minimize_scalar(lambda b: -objective(b, m1), bounds=(BETA_MIN, 1.0), method="bounded",
+                           options={"xatol": 1e-12})  # fmt: skip
+    assert BETA_MIN < beta[1] < 1.0 and beta[1] == pytest.approx(best.x, rel=1e-6)
+    for j in range(3):
+        m = r == j
+        assert score[j] == pytest.approx(objective(beta[j], m) / w[m].sum(), rel=1e-12)
+
+
+def _labelled_table(source: str = "") -> FeatureTable:
+    """Pair a@none uses 2 columns, b@none 1 (NaN in the other); objects h0, h1 hard, s0, s1 soft,
+    5 trials of each per pair; the last trial of s1 per pair has no label."""
+    rng = np.random.default_rng(8)
+    rows = []
+    for o, c, shift in (
+        ("h0", "hard", 0.0),
+        ("h1", "hard", 0.3),
+        ("s0", "soft", 2.0),
+        ("s1", "soft", 2.4),
+    ):
+        for pair, d in (("a", 2), ("b", 1)):
+            for i in range(5):
+                x = np.full(2, np.nan)
+                x[:d] = rng.normal(shift, 1.0, d)
+                rows.append((o, "" if (o == "s1" and i == 4) else c, pair, x))
+    return FeatureTable(
+        trial_id=[f"t{i}" for i in range(len(rows))],
+        object=[r[0] for r in rows],
+        movement=[r[2] for r in rows],
+        morphology=["none"] * len(rows),
+        X=np.array([r[3] for r in rows]),
+        labels={"stiffness": [r[1] for r in rows]},
+        source=source,
+    )
+
+
+def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object():
+    from scipy.special import softmax
+    from scipy.stats import multivariate_normal
+
+    from tacticli.beliefs import classify_table, fit_table
+
+    tab = _labelled_table()
+    b = fit_table(tab, "stiffness", covariance="full", reg=0.0, calibration="none")
+    y, pair = tab.y_for("stiffness"), tab.pair
+    ll = np.zeros((len(y), 2))  # by hand: the sample mean and covariance of the labelled rows
+    for p, cols in (("a@none", [0, 1]), ("b@none", [0])):
+        m = pair == p
+        for k, c in enumerate(("hard", "soft")):
+            Z = tab.X[m & (y == c)][:, cols]
+            cov = np.atleast_2d(np.cov(Z.T))
+            ll[m, k] = multivariate_normal(Z.mean(0), cov).logpdf(tab.X[m][:, cols])
+    out = classify_table(b, tab, "stiffness")
+    assert out["classes"] == ["hard", "soft"]
+    post = np.array([r["posterior"] for r in out["rows"]])
+    np.testing.assert_allclose(post, softmax(ll, axis=1), rtol=1e-9)
+    want_pred = np.array(["hard", "soft"])[ll.argmax(1)]
+    assert [r["predicted"] for r in out["rows"]] == want_pred.tolist()
+    assert [r["p"] for r in out["rows"]] == pytest.approx(post.max(1).tolist(), rel=1e-12)
+    assert [r["true"] for r in out["rows"]] == [v or None for v in y.tolist()]
+    assert [r["id"] for r in out["rows"]] == tab.trial_id.tolist()
+    assert [r["pairs"] for r in out["rows"]] == [[p] for p in pair.tolist()]
+    scored = y != ""
+    assert out["accuracy"] == pytest.approx(np.mean(want_pred[scored] == y[scored]))
+    cal = out["calibration"]
+    truth = (y[scored] == "soft").astype(int)
+    brier = np.mean(np.sum((post[scored] - np.eye(2)[truth]) ** 2, axis=1))
+    assert cal["n"] == scored.sum() == 38 and cal["brier"] == pytest.approx(brier, rel=1e-9)
+    # per object: the log-likelihoods of all its trials add up; an object of one label is true
+    obj = classify_table(b, tab, "stiffness", per_object=True)
+    assert [r["id"] for r in obj["rows"]] == ["h0", "h1", "s0", "s1"]
+    for r in obj["rows"]:
+        m = tab.object == r["id"]
+        np.testing.assert_allclose(r["posterior"], softmax(ll[m].sum(0)), rtol=1e-9)
+        assert r["true"] == ("hard" if r["id"].startswith("h") else "soft")
+        assert r["pairs"] == ["a@none", "b@none"]
+    # no task: nothing to score
+    bare = classify_table(b, tab)
+    assert bare["accuracy"] is None and bare["calibration"] is None
+    assert all(r["true"] is None for r in bare["rows"])
+    # a table one column narrower is padded with NaN: pair b only uses column 0
+    narrow = tab.subset(pair == "b@none")
+    narrow = dataclasses.replace(narrow, X=narrow.X[:, :1])
+    got = classify_table(b, narrow, "stiffness")["rows"]
+    np.testing.assert_allclose([r["posterior"] for r in got], post[pair == "b@none"], rtol=1e-12)
+
+
+def test_classify_and_fit_table_refuse_what_they_cannot_score():
+    from tacticli.beliefs import classify_table, fit_table
+
+    tab = _labelled_table(source="t.features.csv")
+    b = fit_table(tab, "stiffness", covariance="full", calibration="none")
+    other = dataclasses.replace(tab, movement=np.where(tab.movement == "a", "z", tab.movement))
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: pair: the beliefs know no pair\(s\) \['z@none'\] \(they have "
+        r"\['a@none', 'b@none'\]\)$",
+    ):
+        classify_table(b, other)
+    far = tab.X.copy()
+    far[3, 0] = 1e200  # t3: every density underflows
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: X: trial t3: its features are too far from every class of pair "
+        r"'a@none' for a posterior \(every density underflows; 1 such trial\(s\)\)$",
+    ):
+        classify_table(b, dataclasses.replace(tab, X=far))
+    one = dataclasses.replace(
+        tab, labels={"stiffness": np.where(tab.y_for("stiffness") == "", "", "hard")}
+    )
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: stiffness: task 'stiffness' needs at least 2 classes, found "
+        r"\['hard'\]$",
+    ):
+        fit_table(one, "stiffness")
+    none = dataclasses.replace(tab, labels={"stiffness": np.full(len(tab.X), "")})
+    with pytest.raises(
+        InputError,
+        match=r"^t\.features\.csv: stiffness: no trial has a label for task 'stiffness'$",
+    ):
+        fit_table(none, "stiffness")
+    nan = tab.X.copy()
+    nan[0, 1] = np.nan  # pair a's column 1 in one of its rows
+    with pytest.raises(InputError, match=r"^t\.features\.csv: X: pair 'a@none': row 0 has NaN"):
+        fit_table(dataclasses.replace(tab, X=nan), "stiffness")
+
+
+def test_fit_table_weights_sessions_by_their_half_life():
+    from tacticli.beliefs import fit_table
+
+    tab = _labelled_table()
+    sessions = np.where(np.arange(len(tab.X)) % 2 == 0, "1", "2")
+    tab = dataclasses.replace(tab, session=sessions)
+    b = fit_table(tab, "stiffness", half_life=1.0, covariance="full", calibration="none")
+    y = tab.y_for("stiffness")
+    for p, row in (("a@none", 0), ("b@none", 1)):
+        m = (tab.pair == p) & (y != "")
+        want = [np.sum(np.where(sessions[m & (y == c)] == "2", 1.0, 0.5)) for c in ("hard", "soft")]
+        np.testing.assert_allclose(b.weights_[row], want)

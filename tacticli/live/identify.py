@@ -19,7 +19,6 @@ ends the session, as does one in which every movement timed out; its decisions s
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -28,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from tacticli.errors import InputError
 from tacticli.live.rig import (  # noqa: F401  (re-exported: their home before the split)
     CommandChannel,
     Operator,
@@ -36,8 +34,10 @@ from tacticli.live.rig import (  # noqa: F401  (re-exported: their home before t
     RigLink,
     RobotCommand,
     _json,
+    beliefs_encoder,
     drain,
     movements_of,
+    session_running,
     trial_from_frames,
 )
 from tacticli.records import NO_MORPHOLOGY, Morphology, Trial, split_pair
@@ -207,7 +207,6 @@ def explore_identify(
     ``<beliefs>.before-<session>`` for ``replay session``. ``observer`` (the live view,
     :mod:`tacticli.rig.observe`) sees every frame, trial and decision as it happens."""
     from tacticli.beliefs import read_beliefs
-    from tacticli.encode import encoder_from_dict
     from tacticli.store import SessionWriter
 
     opt = options or LiveOptions()
@@ -223,18 +222,7 @@ def explore_identify(
         beliefs, meta = memory.beliefs, memory.meta
     else:
         beliefs, meta = read_beliefs(beliefs_path)
-    if not meta.get("encoder"):
-        raise InputError(
-            "these beliefs carry no encoder; fit them with `tacticli fit` on an encoded table",
-            path=beliefs_path,
-            field="meta.encoder",
-        )
-    try:
-        encoder = encoder_from_dict(meta["encoder"])
-    except Exception as exc:  # a foreign or hand-edited file: say where, not a traceback
-        raise InputError(
-            f"not a saved encoder ({exc})", path=beliefs_path, field="meta.encoder"
-        ) from None
+    encoder = beliefs_encoder(meta, beliefs_path)
     durations = dict(meta.get("durations_s") or {})
     task = meta.get("task")
     ident = Identifier(
@@ -273,10 +261,9 @@ def explore_identify(
                         pairs=tuple(ident.movements), threshold=opt.threshold,
                         extra={"policy": opt.policy, "budget": opt.budget})
         )  # fmt: skip
-    reader.start()
     n_trial = 0
     cls = ident.classes
-    try:
+    with session_running(reader, writer, ser, result, close_port=isinstance(port, str)):
         presentation = 0
         t_last = None  # when the last trial's frames were in (the loop's overhead starts)
         while opt.presentations is None or presentation < opt.presentations:
@@ -398,19 +385,6 @@ def explore_identify(
             if on_presentation is not None:
                 on_presentation(row)
             presentation += 1
-    except acq._End as end:
-        result.stopped = end.reason
-    except Quit:
-        result.stopped = "quit"
-    except KeyboardInterrupt:
-        result.stopped = "interrupted"
-    finally:
-        reader.stop()
-        reader.join(timeout=2.0)
-        writer.close()
-        if isinstance(port, str):
-            with contextlib.suppress(Exception):
-                ser.close()
     if observer is not None:
         observer.on_end(result.summary())
     return result
