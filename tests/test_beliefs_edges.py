@@ -257,7 +257,7 @@ def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object(
     from tacticli.beliefs import classify_table, fit_table
 
     tab = _labelled_table()
-    b = fit_table(tab, "stiffness", covariance="full", reg=0.0, calibration="none")
+    b = fit_table(tab, "stiffness", covariance="full", reg=0.0)  # a temperature per pair
     y, pair = tab.y_for("stiffness"), tab.pair
     ll = np.zeros((len(y), 2))  # by hand: the sample mean and covariance of the labelled rows
     for p, cols in (("a@none", [0, 1]), ("b@none", [0])):
@@ -266,6 +266,8 @@ def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object(
             Z = tab.X[m & (y == c)][:, cols]
             cov = np.atleast_2d(np.cov(Z.T))
             ll[m, k] = multivariate_normal(Z.mean(0), cov).logpdf(tab.X[m][:, cols])
+        assert b.temperature_[p] > 1.05  # posteriors are of the log-likelihoods / T
+        ll[m] /= b.temperature_[p]
     out = classify_table(b, tab, "stiffness")
     assert out["classes"] == ["hard", "soft"]
     post = np.array([r["posterior"] for r in out["rows"]])

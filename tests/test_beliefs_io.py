@@ -447,3 +447,14 @@ def test_read_prior_takes_every_documented_form_and_names_the_bad_field(tmp_path
         f.write_text(json.dumps(doc))
         with pytest.raises(FormatError, match=rf"^{re.escape(str(f))}: {field}: {match}"):
             read_prior(f, classes)
+
+
+@pytest.mark.parametrize("ext", [".json", ".npz"])
+def test_a_value_that_is_not_json_is_never_written(ext, tmp_path):
+    # NaN is not JSON: neither format writes it (other readers would refuse the file), and
+    # nothing is left behind
+    b, _ = _fit({"covariance": "full"})
+    path = tmp_path / f"b{ext}"
+    with pytest.raises(ValueError, match="JSON compliant"):
+        write_beliefs(path, b, durations_s=[1.0, float("nan")])
+    assert list(tmp_path.iterdir()) == []
