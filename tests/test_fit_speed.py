@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from tacticli.beliefs import PairBeliefs
 from tacticli.beliefs.covariance import estimate, estimate_each
-from tacticli.beliefs.densities import rows_log_density
+from tacticli.beliefs.densities import _squared_norms, rows_log_density
 from tacticli.beliefs.selection import (
     BETA_MIN,
     CANDIDATES,
@@ -166,6 +166,15 @@ def test_row_sums_and_maxima_are_numpys_to_the_bit(K, seed):
     for got, want in ((_row_sums(a), a.sum(axis=1)), (_row_max(a), a.max(axis=1))):
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_squared_norms_are_einsums_to_the_bit(d):
+    rng = np.random.default_rng(d)
+    z = rng.normal(size=(4, 8, 33, d)) * 10.0 ** rng.uniform(-160, 160, (4, 8, 33, 1))
+    z[0, 0, 0] = -0.0
+    z[1, 1, 1, 0], z[1, 1, 2, 0] = np.nan, np.inf
+    np.testing.assert_array_equal(_squared_norms(z), np.einsum("ukmi,ukmi->ukm", z, z))
 
 
 def _held_out(seed: int, R: int, per: int, K: int):

@@ -132,6 +132,18 @@ def rows_log_densities(
         _stacked_log_density(Z, rows, inv, cnt, der, chunk, layout, into=(out, at))
 
 
+def _squared_norms(z: np.ndarray) -> np.ndarray:
+    """``einsum("...i,...i->...", z, z)``. For d <= 2 by two squares and one sum: einsum adds
+    its lanes of products to zeros, which for at most two terms gives exactly ``a² + b²``
+    whatever its SIMD width, and its loop over two elements per output is slow."""
+    d = z.shape[-1]
+    if not 1 <= d <= 2:
+        return np.einsum("...i,...i->...", z, z)
+    with np.errstate(over="ignore", invalid="ignore"):  # einsum never warns either
+        sq = z[..., 0] * z[..., 0]
+        return sq + 0.0 if d == 1 else sq + z[..., 1] * z[..., 1]
+
+
 def _pad(Z: np.ndarray, rows: np.ndarray, inv: np.ndarray, cnt: np.ndarray):
     """(order, pair of each sorted row, its slot, Zp (pairs, m, d)): rows padded per pair."""
     N, d = Z.shape
@@ -165,9 +177,12 @@ def _stacked_log_density(
     step = max(1, chunk // (K * m * d))  # pairs per chunk of (K, m, d) differences
     for s0 in range(0, U, step):
         rs = rows[s0 : s0 + step]
-        diff = Zp[s0 : s0 + step, None] - der["means"][rs][:, :, None, :]  # (u, K, m, d)
+        # (u, K, m, d) differences; the means repeated along m first: a broadcast there leaves
+        # numpy an inner loop of d elements, several times slower (the same numbers)
+        means = np.repeat(der["means"][rs][:, :, None, :], m, axis=2)
+        diff = np.subtract(Zp[s0 : s0 + step, None], means, out=means)
         z = np.matmul(diff, np.swapaxes(der["linv"][rs], -1, -2))
-        maha = np.einsum("ukmi,ukmi->ukm", z, z)
+        maha = _squared_norms(z)
         ll = log_density(maha, der["logdet"][rs][..., None], d, der["dof"][rs][..., None])
         out_p[s0 : s0 + step] = np.swapaxes(ll, 1, 2)
     if into is not None:
