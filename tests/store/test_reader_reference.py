@@ -359,3 +359,68 @@ def test_bytes_already_read_give_what_the_file_gives(session_file, tmp_path) -> 
     assert not c.finished and c.bytes_total == len(cut)
     with pytest.raises(FormatError, match="too short"):
         list(iter_file(session_file, content=data[:7]))
+
+
+def test_only_the_magic_reads_as_an_empty_unfinished_file_from_disk_or_bytes(tmp_path) -> None:
+    path = tmp_path / "magic.mcap"
+    path.write_bytes(b"\x89MCAP0\r\n")
+    for content in (None, path.read_bytes()):
+        rep = ReadReport()
+        assert list(iter_file(path, report=rep, content=content)) == []
+        assert rep.bytes_total == 8 and not rep.finished and not rep.bytes_unreadable
+        assert rep.problems == ["file was not finished (no footer)"]
+
+
+def test_a_json_schema_that_is_not_utf8_still_reads_its_records(tmp_path) -> None:
+    """Another tool's JSON channel whose schema text is not UTF-8: its records are kept and
+    the schema text is carried with replacement characters, the read goes on."""
+    path = tmp_path / "latin.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start()
+        sid = w.register_schema("lab.Note", "jsonschema", b'{"title": "caf\xe9"}')
+        cid = w.register_channel("/lab/note", "json", sid)
+        w.add_message(cid, 5, b'{"text": "hello"}', 5)
+        w.finish()
+    rep = ReadReport()
+    assert list(iter_file(path, report=rep)) == []
+    assert rep.records == [("/lab/note", 5, {"text": "hello"})]
+    assert rep.record_schemas["/lab/note"] == ("lab.Note", '{"title": "caf\ufffd"}')
+    assert not any("unreadable record" in p for p in rep.problems)
+
+
+def test_orphaned_frames_are_counted_across_every_chunk(tmp_path) -> None:
+    """200 frames naming another trial than the open one, spread over many chunks: each is
+    counted once, whichever path (run or one by one) files its chunk's frames."""
+    a, b = make_trials(2, 200)
+    path = tmp_path / "orphans.mcap"
+    with SessionWriter(path, chunk_size=4096) as w:
+        w.write_trial(a)
+        w.begin_trial(b)
+        s = b.streams["biotac/F0"]
+        w._open["trial_id"] = "someone-else"  # frames whose trial is not the open one
+        for j in range(len(s)):
+            w.write_frame("biotac/F0", int(s.t_ns[j]), {k: v[j] for k, v in s.fields.items()})
+        w._open["trial_id"] = b.trial_id
+        w.end_trial(int(s.t_ns[-1]))
+    assert sum(r.op == 0x06 for r in record_map(path)) >= 5
+    rep = ReadReport()
+    got = list(iter_file(path, report=rep, partial=True))
+    assert [t.trial_id for t in got] == [a.trial_id, b.trial_id]
+    assert got[1].complete is False and not got[1].streams  # b's frames were none of its own
+    assert rep.frames_orphaned == 200 and rep.trials_incomplete == [b.trial_id]
+
+
+def test_every_trial_cut_short_when_recorded_is_counted(tmp_path, trials) -> None:
+    path = tmp_path / "partial.mcap"
+    with SessionWriter(path, chunk_size=16 * 1024) as w:
+        for i, t in enumerate(trials[:4]):
+            w.begin_trial(t)
+            s = t.streams["cyskin/0"]
+            for j in range(len(s)):
+                w.write_frame("cyskin/0", int(s.t_ns[j]), {"taxels": s["taxels"][j]})
+            w.end_trial(int(s.t_ns[-1]), complete=i % 2 == 0)  # trials 1 and 3 cut short
+    rep = ReadReport()
+    got = list(iter_file(path, report=rep, partial=True))
+    assert [t.complete for t in got] == [True, False, True, False]
+    assert rep.trials_partial == 2 and rep.trials_ok == 2 and not rep.trials_incomplete
