@@ -424,3 +424,20 @@ def test_every_trial_cut_short_when_recorded_is_counted(tmp_path, trials) -> Non
     got = list(iter_file(path, report=rep, partial=True))
     assert [t.complete for t in got] == [True, False, True, False]
     assert rep.trials_partial == 2 and rep.trials_ok == 2 and not rep.trials_incomplete
+
+
+def test_a_damaged_byte_only_the_crc_can_show_is_one_damaged_span(session_file, tmp_path) -> None:
+    """A letter changed inside a metadata record: every record still parses, the data
+    section's CRC shows it, as exactly one damaged span; every trial is back."""
+    data = session_file.read_bytes()
+    meta = [r for r in record_map(session_file) if r.op == 0x0C]
+    at = meta[-1].end - 1  # the last letter of the record's last value
+    bad = tmp_path / "crc.mcap"
+    bad.write_bytes(data[:at] + bytes([data[at] ^ 0x01]) + data[at + 1 :])
+    rep = ReadReport()
+    got = [t.trial_id for t in iter_file(bad, report=rep)]
+    assert got == [t.trial_id for t in iter_file(session_file)]
+    assert rep.spans_damaged == 1 and not rep.intact and rep.bytes_unreadable == 0
+    assert [p for p in rep.problems if "CRC" in p] == [
+        "data section CRC mismatch: a byte outside the trials' frames is damaged"
+    ]
