@@ -24,7 +24,7 @@ from tacticli.records import Movement, Stream, Trial
 from tacticli.store import SessionWriter, dataset_files, fastdecode, iter_file, schemas
 from tacticli.store.reader import ReadReport
 
-from .conftest import make_trials, record_map
+from .conftest import make_trials, record_map, trials_touching
 
 EPOCH = 1_765_800_000_123_456_789  # ns: past 2**53, a float64 would round it
 
@@ -175,12 +175,12 @@ def test_the_protobuf_path_alone_gives_the_same(varied, monkeypatch) -> None:
     assert_matches_reference(path, list(iter_file(path)))
 
 
-def _foreign_displacement(path: Path, n: int, unit: str | None) -> None:
+def _foreign_displacement(path: Path, n: int, unit: str | None, zstd: bool = True) -> None:
     """A file another tool wrote with the mcap library: Displacement frames whose unit is left
     empty (proto3 then leaves the field out), one trial."""
     fds = schemas.file_descriptor_set_bytes()
     with open(path, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+        w = Writer(fh, compression=CompressionType.ZSTD if zstd else CompressionType.NONE)
         w.start()
         trial_schema = w.register_schema("tacticli.Trial", "jsonschema", b"{}")
         trial_ch = w.register_channel("/tacticli/trial", "json", trial_schema)
@@ -199,9 +199,10 @@ def _foreign_displacement(path: Path, n: int, unit: str | None) -> None:
 
 @pytest.mark.parametrize("n", [10, 100])  # the protobuf path and the array path
 @pytest.mark.parametrize("unit", [None, "cm"])
-def test_a_displacement_without_a_unit_is_in_millimetres(tmp_path, n, unit) -> None:
+@pytest.mark.parametrize("zstd", [True, False])  # uncompressed chunks too
+def test_a_displacement_without_a_unit_is_in_millimetres(tmp_path, n, unit, zstd) -> None:
     path = tmp_path / "foreign.mcap"
-    _foreign_displacement(path, n, unit)
+    _foreign_displacement(path, n, unit, zstd)
     (t,) = list(iter_file(path))
     (name,) = t.streams["robot/displacement"].fields
     assert name == f"disp_{unit or 'mm'}"
@@ -244,12 +245,17 @@ def test_a_chunk_claiming_an_implausible_size_is_refused_before_decompressing(
     (clen,) = struct.unpack_from("<I", data, c.start + 9 + 28)
     (n,) = struct.unpack_from("<Q", data, c.start + 9 + 32 + clen)
     limit = 1024 * n + (1 << 20)  # more than any zstd frame of n bytes can hold
-    for usize, why in ((limit + 1, "implausible uncompressed size"), (limit, "size mismatch")):
+    for usize, why in (
+        (limit + 1, "implausible uncompressed size"),
+        (limit, "chunk size mismatch"),
+    ):
         bad = tmp_path / "size.mcap"
         bad.write_bytes(_with_usize(data, c.start, usize))
         rep = ReadReport()
         got = {t.trial_id for t in iter_file(bad, report=rep)}
-        assert rep.chunks_damaged == 1 and any(why in p for p in rep.problems), rep.problems
+        assert rep.chunks_damaged == 1 and any(
+            p.startswith(f"damaged chunk ({why}") for p in rep.problems
+        ), rep.problems
         assert got == {t for r in chunks if r is not c for t in r.trials} - c.trials
 
 
@@ -441,3 +447,35 @@ def test_a_damaged_byte_only_the_crc_can_show_is_one_damaged_span(session_file, 
     assert [p for p in rep.problems if "CRC" in p] == [
         "data section CRC mismatch: a byte outside the trials' frames is damaged"
     ]
+
+
+def test_a_damaged_magic_is_one_damaged_span(session_file, tmp_path) -> None:
+    data = session_file.read_bytes()
+    bad = tmp_path / "magic.mcap"
+    bad.write_bytes(b"\x89MCAQ0\r\n" + data[8:])
+    rep = ReadReport()
+    got = list(iter_file(bad, report=rep))
+    assert [t.trial_id for t in got] == [t.trial_id for t in iter_file(session_file)]
+    assert rep.problems == ["damaged magic at bytes 0..8"]
+    assert rep.spans_damaged == 1 and rep.bytes_unreadable == 8 and not rep.intact
+
+
+def test_a_chunk_whose_fields_overrun_its_length_is_skipped_by_its_length(
+    session_file, tmp_path
+) -> None:
+    """A chunk's compression-name length off by one: its fields no longer add up to its
+    length, which still leads to the next record: that chunk alone is lost, by its length."""
+    data = session_file.read_bytes()
+    records = record_map(session_file)
+    chunks = [r for r in records if r.op == 0x06]
+    c = chunks[3]
+    at = c.start + 9 + 28  # the u32 length of the compression name ("zstd")
+    bad = tmp_path / "overrun.mcap"
+    bad.write_bytes(data[:at] + struct.pack("<I", 5) + data[at + 4 :])
+    rep = ReadReport()
+    got = {t.trial_id for t in iter_file(bad, report=rep)}
+    assert got == {t.trial_id for t in iter_file(session_file)} - trials_touching(
+        records, c.start, c.end
+    )
+    assert f"damaged record (opcode 6) at bytes {c.start}..{c.end}" in rep.problems
+    assert rep.chunks_damaged == 1 and rep.bytes_unreadable == c.end - c.start
