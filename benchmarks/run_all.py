@@ -533,12 +533,12 @@ def startup_share(data: Data, e: dict[str, str], repeat: int) -> dict[str, Any]:
 
 def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
     """`info --rrd` against `info` (second runs: the trials come from the cache). Any `--rrd`
-    imports rerun, and rerun's arrays make pyarrow import pandas: that import alone is shown
-    beside the ratio, as the part of the overhead no logging code can remove."""
+    imports rerun (pandas no longer: tacticli.viz._pandas): that import alone is shown beside
+    the ratio, with the ratio it leaves as the floor, the part no logging code can remove."""
     e = env(TACTICLI_CACHE=str(data.tmp / "rrd-cache"))
     rows = []
     rrd = data.tmp / "info.rrd"
-    imports = [sys.executable, "-c", "import rerun, pandas"]
+    imports = [sys.executable, "-c", "import rerun"]
     bare = [sys.executable, "-c", "pass"]
     for name, path in data.files:
         subprocess.run(tacticli("info", str(path), "--rrd", str(rrd)), env=e, capture_output=True)
@@ -564,7 +564,8 @@ def t_rrd(data: Data, repeat: int) -> list[dict[str, Any]]:
                 unit="MB",
             )
         )
-        what = f"{name}: info --rrd CPU (importing rerun+pandas alone: {i - b:.2f} s)"
+        floor = (p + i - b) / p
+        what = f"{name}: info --rrd CPU (importing rerun alone: {i - b:.2f} s, floor {floor:.2f}x)"
         rows.append(row("7 rrd", what, w, p, "info", "<= 1.2x", w <= 1.2 * p))
     return rows
 

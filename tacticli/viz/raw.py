@@ -372,17 +372,9 @@ class RawLogger:
             if not b.rows:
                 continue
             if self.kinds[path] == "bars":  # one row per trial, each of its own length
-                for j, v in enumerate(b.values):
-                    one = _Batch()
-                    one.add(v, b.trial[j], b.sample_ns[j], b.time_ns[j])
-                    rec.send_columns(
-                        path,
-                        indexes=one.indexes(self.host_time),
-                        # one 1-D tensor (a bare 2-D array would be one (1, n) tensor)
-                        columns=rr.BarChart.columns(
-                            values=rr.encodings.TensorData(array=v.reshape(-1))
-                        ),
-                    )
+                tensors = rr.components.TensorDataBatch(_tensors([v.reshape(-1) for v in b.values]))
+                cols = [rr.ComponentColumn(rr.BarChart.descriptor_values(), tensors)]
+                rec.send_columns(path, indexes=b.indexes(self.host_time), columns=cols)
                 self.summary.rows[path] = self.summary.rows.get(path, 0) + b.rows
                 continue
             vals = np.concatenate(b.values)  # one conversion per batch, not per trial
@@ -431,6 +423,52 @@ class RawLogger:
             timeline="sample_time",
         )
         return self.summary
+
+
+_TENSOR_DTYPES = {
+    np.dtype(t): code
+    for t, code in (
+        (np.uint8, "U8"), (np.uint16, "U16"), (np.uint32, "U32"), (np.uint64, "U64"),
+        (np.int8, "I8"), (np.int16, "I16"), (np.int32, "I32"), (np.int64, "I64"),
+        (np.float16, "F16"), (np.float32, "F32"), (np.float64, "F64"),
+    )
+}  # fmt: skip
+
+
+def _tensors(values: list[np.ndarray]) -> Any:
+    """Rerun's TensorData array of 1-D tensors (one per element of ``values``, one dtype),
+    built from buffers: rerun's own conversion calls ``pa.array([0, n])`` and ``to_numpy``,
+    which import pandas (0.4 s). The same array as ``TensorDataBatch(TensorData(array=v))``."""
+    import pyarrow as pa
+
+    def buf(a: Any, dtype: Any) -> Any:
+        return pa.py_buffer(np.ascontiguousarray(a, dtype=dtype))
+
+    dt = rr.components.TensorDataBatch._ARROW_DATATYPE
+    union, shape_t, names_t = (dt.field(k).type for k in ("buffer", "shape", "names"))
+    n = len(values)
+    lengths = np.array([len(v) for v in values], np.int64)
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+    data = np.concatenate(values) if n else np.empty(0, np.uint16)
+    code = [f.name for f in union].index(_TENSOR_DTYPES[data.dtype])
+    item = union[code].type
+    flat = pa.Array.from_buffers(item.value_type, len(data), [None, buf(data, data.dtype)])
+    child = pa.Array.from_buffers(item, n, [None, buf(offsets, np.int32)], children=[flat])
+    children = [child if i == code else pa.nulls(0, f.type) for i, f in enumerate(union)]
+    kinds, where = buf(np.full(n, code), np.int8), buf(np.arange(n), np.int32)
+    buffers = pa.Array.from_buffers(union, n, [None, kinds, where], children=children)
+    dims = pa.Array.from_buffers(shape_t.value_type, n, [None, buf(lengths, np.uint64)])
+    shape = pa.Array.from_buffers(
+        shape_t, n, [None, buf(np.arange(n + 1), np.int32)], children=[dims]
+    )
+    no_text = pa.Array.from_buffers(
+        names_t.value_type, 0, [None, buf([0], np.int32), buf([], np.uint8)]
+    )
+    names = pa.Array.from_buffers(
+        names_t, n, [buf(np.zeros(-(-n // 8)), np.uint8), buf(np.zeros(n + 1), np.int32)],
+        null_count=n, children=[no_text],
+    )  # fmt: skip
+    return pa.StructArray.from_arrays([shape, names, buffers], fields=list(dt))
 
 
 def _describe(t: Trial) -> str:

@@ -18,7 +18,7 @@ from tacticli.viz.raw import log_trials
 
 trials = read_trials(sys.argv[1])
 with Sink(sys.argv[2], command="info") as sink:
-    log_trials(sink, trials)
+    log_trials(sink, trials + read_trials(sys.argv[4]))  # CySkin heatmaps, BioTac PAC charts
     print("while logging:", "pandas" in sys.modules)
     import pandas as pd  # a user's own import, with the sink open
 
@@ -37,8 +37,11 @@ print("pandas module:", type(pd.__loader__).__name__, pd.__spec__.loader is pd._
 
 
 def test_rrd_logging_imports_no_pandas_and_pandas_after_it_is_whole(
-    tmp_path: Path, cyskin_file: Path
+    tmp_path: Path, cyskin_file: Path, biotac
 ) -> None:
+    from tacticli.store import write_session
+
+    write_session(tmp_path / "b.mcap", biotac)
     out = subprocess.run(
         [
             sys.executable,
@@ -47,6 +50,7 @@ def test_rrd_logging_imports_no_pandas_and_pandas_after_it_is_whole(
             str(cyskin_file),
             str(tmp_path / "a.rrd"),
             str(tmp_path / "b.rrd"),
+            str(tmp_path / "b.mcap"),
         ],
         capture_output=True,
         text=True,
@@ -64,7 +68,8 @@ def test_rrd_logging_imports_no_pandas_and_pandas_after_it_is_whole(
     from tacticli.store import read_trials
     from tacticli.viz.readback import read_rrd
 
-    for name, n in (("a.rrd", len(read_trials(cyskin_file))), ("b.rrd", 1)):
+    n_all = len(read_trials(cyskin_file)) + len(biotac)
+    for name, n in (("a.rrd", n_all), ("b.rrd", 1)):
         assert len(read_rrd(tmp_path / name)["/raw/trials"].rows) == n
 
 
