@@ -166,17 +166,22 @@ class PairBeliefs:
             return self.fit(X, y, pair, sample_weight)
         known = self._known_rows(X, y, pair, sample_weight)
         if known is not None:  # a replay's update: rows of fitted pairs, nothing new to check
-            d, r, Z, k = known
+            d, r, Z, k, one = known
             with np.errstate(over="ignore", invalid="ignore"):
-                add_rows(self._groups[d], r, Z, k, np.ones(len(k)), 1.0)
-            self._stale.setdefault(d, set()).update(np.unique(r).tolist())
+                add_rows(self._groups[d], one if r is None else r, Z, k, None, 1.0)
+            stale = self._stale.setdefault(d, set())
+            if one is not None:
+                stale.add(one)
+            else:
+                stale.update(np.unique(r).tolist())
             return self
         X, y, pairs, w = self._validate(X, y, pair, sample_weight)
         self._accumulate(X, y, pairs, w, sign=1.0)
         return self
 
     def _known_rows(self, X: Any, y: Any, pair: Any, sample_weight: Any | None):
-        """(d, group rows (N,), features Z (N, d), class indices (N,)) when every row is a valid
+        """(d, group rows (N,) or None, features Z (N, d), class indices (N,), the group row
+        when all rows are of one pair else None: :meth:`_rows_of`'s) when every row is a valid
         unweighted trial of a fitted pair, all pairs of one width using the same columns; else
         None (the general path then checks and says what is wrong). :func:`add_rows` sums each
         (pair, class) over its rows in their given order, so it gets the same numbers as by the
@@ -190,7 +195,7 @@ class PairBeliefs:
         rows = self._rows_of(pair, n)
         if rows is None or isinstance(y, str) or not isinstance(y, Sequence | np.ndarray):
             return None
-        d, r, cols = rows
+        d, r, cols, one = rows
         if len(y) != X.shape[0]:
             return None
         y = np.asarray(y)
@@ -209,13 +214,16 @@ class PairBeliefs:
         if not (self.classes_[k] == y).all():  # a label outside classes_
             return None
         Z = X[:, cols]
-        if not np.isfinite(Z).all() or np.isinf(X).any():
+        if not np.isfinite(Z).all() or (len(cols) < X.shape[1] and np.isinf(X).any()):
             return None
-        return d, r, Z, k
+        return d, r, Z, k, one
 
-    def _rows_of(self, pair: Any, n: int) -> tuple[int, np.ndarray, np.ndarray] | None:
-        """(d, group row of each of the n rows, columns) when ``pair`` (one id or (n,) ids)
-        names fitted pairs of one width that use the same columns, else None."""
+    def _rows_of(
+        self, pair: Any, n: int
+    ) -> tuple[int, np.ndarray | None, np.ndarray, int | None] | None:
+        """(d, group row of each of the n rows (None if all are of one pair), columns, the group
+        row if all n rows are of one pair else None) when ``pair`` (one id or (n,) ids) names
+        fitted pairs of one width that use the same columns, else None."""
         if isinstance(pair, str):
             p, many = pair, None
         else:
@@ -228,8 +236,8 @@ class PairBeliefs:
         if where is None:
             return None
         cols = self._columns[p]
-        if many is None:
-            return where[0], np.full(n, where[1]), cols
+        if many is None:  # rows of one pair: its group row (N,) only on demand
+            return where[0], None, cols, where[1]
         locs = {q: self._where.get(q) for q in set(many)}
         sig = self.__dict__.setdefault("_colsig", {})  # a pair's columns never change
         if p not in sig:
@@ -241,7 +249,7 @@ class PairBeliefs:
                 sig[q] = self._columns[q].tobytes()
             if sig[q] != sig[p]:
                 return None
-        return where[0], np.fromiter((locs[q][1] for q in many), np.intp, n), cols
+        return where[0], np.fromiter((locs[q][1] for q in many), np.intp, n), cols, None
 
     def update(self, x: Any, y: Any, pair: str, weight: float = 1.0) -> PairBeliefs:
         """Add one trial: ``x`` (D,) or (d_pair,), its class ``y`` and ``pair``; returns self."""
@@ -296,14 +304,17 @@ class PairBeliefs:
         y = np.asarray(y)
         if y.shape != (n,):
             raise InputError(f"expected shape ({n},), got {y.shape}", field="y")
-        pairs = (
-            np.full(n, pair, dtype=object)
-            if isinstance(pair, str)
-            else np.asarray(pair, dtype=object)
-        )
+        if isinstance(pair, np.ndarray) and pair.dtype.kind == "U":
+            pairs = pair  # strings already (fit_table's): no round trip through objects
+        else:
+            pairs = (
+                np.full(n, pair, dtype=object)
+                if isinstance(pair, str)
+                else np.asarray(pair, dtype=object)
+            )
         if pairs.shape != (n,):
             raise InputError(f"expected shape ({n},) or one str, got {pairs.shape}", field="pair")
-        pairs = pairs.astype(str)
+        pairs = pairs.astype(str, copy=False)
         if sample_weight is None:
             w = np.ones(n)
         else:
@@ -352,13 +363,17 @@ class PairBeliefs:
         split = _split_by(pairs)
         new: dict[int, list[str]] = {}
         new_cols: dict[str, np.ndarray] = {}
-        for p, rows in split:
-            if p not in self._columns:
-                cols = np.flatnonzero(~np.all(np.isnan(X[rows]), axis=0))
-                if cols.size == 0:
-                    raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
-                new.setdefault(int(cols.size), []).append(p)
-                new_cols[p] = cols
+        fresh = [(p, rows) for p, rows in split if p not in self._columns]
+        if fresh:  # the columns each new pair uses: one pass over their rows, not one per pair
+            lens = np.fromiter((len(rows) for _, rows in fresh), np.intp, len(fresh))
+            idx = np.concatenate([rows for _, rows in fresh])
+            used = np.logical_or.reduceat(~np.isnan(X[idx]), np.cumsum(lens) - lens, axis=0)
+        for i, (p, _) in enumerate(fresh):
+            cols = np.flatnonzero(used[i])
+            if cols.size == 0:
+                raise InputError(f"pair {p!r}: every feature column is NaN", field="X")
+            new.setdefault(int(cols.size), []).append(p)
+            new_cols[p] = cols
         # the used columns of every row, per width: one gather and one NaN check per width
         cols_of = {p: new_cols[p] if p in new_cols else self._columns[p] for p, _ in split}
         batches = []
@@ -630,7 +645,9 @@ class PairBeliefs:
         K = len(self.classes_)
         rows = self._rows_of(pair, n)
         if rows is not None:  # rows of pairs of one width: no grouping by pair
-            d, r_all, cols = rows
+            d, r_all, cols, one = rows
+            if r_all is None:
+                r_all = np.full(n, one)
             Z = X[:, cols] if X.shape[1] == self.n_features_in_ else X
             if Z.shape[1] == d and np.isfinite(Z).all():
                 der = self._fresh(d)
