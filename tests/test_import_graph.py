@@ -14,7 +14,14 @@ ROOT = Path(tacticli.__file__).parent
 # lazy circles that wait on modules other helpers are editing: features.py describes a biotac
 # column with encode.biotac.FEATURES; viz.raw draws a live session with viz.live
 KNOWN = {
-    frozenset({"tacticli.encode.base", "tacticli.encode.biotac", "tacticli.features"}),
+    frozenset(
+        {
+            "tacticli.encode.base",
+            "tacticli.encode.biotac",
+            "tacticli.encode.biotac.encoder",
+            "tacticli.features",
+        }
+    ),
     frozenset({"tacticli.viz.live", "tacticli.viz.raw"}),
 }
 

@@ -1,284 +1,47 @@
-"""BioTac features (Xu, Loeb & Fishel 2013, eq. 1–3; Fishel & Loeb 2012; DESIGN §5).
-
-Signals per finger stream ``biotac/<finger>``: ``electrodes`` (T, 19), ``pdc``, ``tac``, ``tdc``
-(T,), ``pac`` (T, 22): 22 pressure samples per 10 ms frame, flattened to one 2.2 kHz signal.
-Displacement: the first ``robot/*`` stream with a ``disp_<unit>`` field (mm, m, um or cm; a
-(T, k) vector uses its Euclidean change), e.g. a probe's position or a gripper's ``disp_m``.
-
-Times (seconds after contact onset; every window is clipped to the trial's end):
-
-- **contact onset**: ``onset="pdc"``: the first frame where PDC exceeds its baseline (median of
-  the first ``baseline_s``) by ``onset_threshold`` ADC counts (error if it never does);
-  ``"auto"``: that, else the first frame (the trial started in contact); ``"start"``: the first
-  frame. Default per movement kind: ``"start"`` for ``hold`` (PHAC-2's HOLD begins with the gripper
-  already on the object), ``"auto"`` otherwise.
-- reference values: means over ``[onset, onset + ref_s]``; read-outs: means over the ``avg_s``
-  before the read-out time.
-
-Features (names for ``features``):
-
-- ``compliance`` = ln((ΔE + 1) / (Δd_mm + 0.001)): ΔE = Σ |ΔE_e| over ``electrodes`` (E18 by
-  default, 1-based; ``"all"`` = E1–E19) and Δd the displacement, both from the reference to
-  ``compliance_s`` (4 s: Xu's hold to steady state). One ADC count and one micrometre keep the log
-  finite when nothing changed (Xu's eq. 1 writes ``log``: natural log here).
-- ``texture`` = log10 var(PAC band-passed ``band`` = 20–500 Hz) over the middle ``texture_span``
-  (25–75 %) of the contact (Xu: the middle 1.4 cm of the slide). Butterworth order 4,
-  zero-phase (``sosfiltfilt``) over the whole contact, then the span is cut out.
-- ``thermal`` = ΔTAC: TAC at ``thermal_s`` (15 s, Xu) minus its reference; for PHAC's 10 s HOLD
-  the read-out is the end of the hold. ``thermal_mean``: mean TAC over the window minus the
-  reference (heat flow integrated); ``tdc_delta``: the same change as ``thermal`` for TDC.
-- Fishel & Loeb 2012: ``roughness`` = log10 of the PAC power in ``band`` (Welch PSD, same span);
-  ``fineness`` = spectral centroid (Hz) of that PSD; ``traction`` = mean tangential over mean
-  normal force over the span, from a ``force_n`` (T, 3) field (z normal) when a stream has one.
-- ``pac_bands``: log10 power in each of ``bands`` (named ``band_20_50``, ...): the variance over
-  the span of the contact band-passed to that band (Parseval), so a short span needs no
-  frequency resolution, unlike a Welch PSD that has fewer bins than a narrow band needs.
-
-Never NaN. Every power has the ADC's quantisation noise added (1/12 count², white over 0..fs/2,
-so a band gets its share): a constant or saturated PAC gives the floor (and fineness the band's
-centre), never log10(0). A vibration feature needs its span to hold at least ``min_cycles`` (2)
-cycles of the lowest frequency it measures (20 Hz: 0.1 s, i.e. a 0.2 s contact by default):
-a shorter contact (a late onset) is refused with an error naming the trial, as is a value that is
-still not finite (NaN in a recorded signal, a traction without normal force).
-
-``features="rich"``: every descriptor the pair's trials support: texture, roughness, fineness,
-pac_bands, thermal, thermal_mean, tdc_delta, pdc_delta, electrodes_total, electrode_deltas, and
-compliance / traction when every trial of the pair has a displacement / force stream.
-- ``pdc_delta``: PDC at ``compliance_s`` minus its baseline; ``electrodes_total``: Σ |ΔE| over
-  all 19 electrodes at ``compliance_s``; ``electrode_deltas``: each ΔE (``e1_delta`` ...).
-
-Default features, one per movement as in Xu: ``press`` -> compliance, ``slide`` -> texture,
-``static`` -> thermal, and ``hold`` (press and keep, PHAC-2) -> compliance, thermal.
-Several fingers: ``fingers="mean"`` averages each feature over fingers, ``"each"`` keeps one
-column per finger (``compliance[F0]``), a finger name (``"F1"``) uses that finger only.
-"""
+"""The BioTac encoder (:class:`BioTacFeatures`): per trial the features the module docstring of
+:mod:`tacticli.encode.biotac` defines."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt, welch
+from scipy.signal import welch
 
 from tacticli.encode.base import Params, check_data, rows_of
+from tacticli.encode.biotac.names import (
+    DEFAULT_FEATURES,
+    DEFAULT_ONSET,
+    FEATURES,
+    NEEDS,
+    QUANTISATION_VAR,
+    RICH,
+    VIBRATION,
+)
+from tacticli.encode.biotac.signals import (
+    FingerSignals,
+    _pac_hz,
+    band_power,
+    bandpass,
+    channels_of,
+    contact_onset,
+    displacement_mm,
+    finger_signals,
+    force_n,
+    groups_of,
+    window_mean,
+)
 from tacticli.errors import InputError, NotFittedError
 from tacticli.features import FeatureTable, concat_features
 from tacticli.records import (
     BIOTAC_CHANNELS,
-    BIOTAC_FRAME_HZ,
     BIOTAC_N_ELECTRODES,
     BIOTAC_SP_N_ELECTRODES,
     Trial,
 )
 
-FEATURES: dict[str, str] = {
-    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes, onset to "
-    "compliance_s (needs a robot/* disp_<unit> stream)",
-    "texture": "log10 var(PAC band-passed 20-500 Hz) over the middle of the contact, counts²",
-    "thermal": "ΔTAC from contact onset to thermal_s, counts",
-    "thermal_mean": "mean TAC over the thermal window minus the onset value, counts",
-    "tdc_delta": "ΔTDC from contact onset to thermal_s, counts",
-    "roughness": "log10 PAC power in the band (Welch PSD over the span), counts²",
-    "fineness": "spectral centroid of PAC in the band, Hz",
-    "traction": "mean tangential / mean normal force over the span (needs a force_n field)",
-    "pac_bands": "log10 PAC power per band: band_20_50, band_50_100, band_100_200, band_200_500",
-    "pdc_delta": "PDC at compliance_s minus its pre-contact baseline, counts",
-    "electrodes_total": "sum of |ΔE| over all electrodes (19; 24 on a BioTac SP) at "
-    "compliance_s, counts",
-    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta "
-    "(..e24_delta on a BioTac SP), counts",
-}
-RICH: tuple[str, ...] = (
-    "texture",
-    "roughness",
-    "fineness",
-    "pac_bands",
-    "thermal",
-    "thermal_mean",
-    "tdc_delta",
-    "pdc_delta",
-    "electrodes_total",
-    "electrode_deltas",
-)
-# BioTac channels each feature reads (a BioTac SP log may hold electrodes only): a feature whose
-# channel a trial lacks is refused naming both; "rich" keeps only the features a trial supports.
-NEEDS: dict[str, tuple[str, ...]] = {
-    "compliance": ("electrodes",),
-    "texture": ("pac",),
-    "roughness": ("pac",),
-    "fineness": ("pac",),
-    "traction": ("pac",),
-    "pac_bands": ("pac",),
-    "thermal": ("tac",),
-    "thermal_mean": ("tac",),
-    "tdc_delta": ("tdc",),
-    "pdc_delta": ("pdc",),
-    "electrodes_total": ("electrodes",),
-    "electrode_deltas": ("electrodes",),
-}
-QUANTISATION_VAR = 1.0 / 12.0  # counts²: the noise power of rounding to whole ADC counts
-VIBRATION = ("texture", "roughness", "fineness", "pac_bands", "traction")
-DEFAULT_FEATURES: dict[str, tuple[str, ...]] = {
-    "press": ("compliance",),
-    "slide": ("texture",),
-    "static": ("thermal",),
-    "hold": ("compliance", "thermal"),
-}
-DEFAULT_ONSET: dict[str, str] = {"hold": "start"}
-_UNITS_MM = {"mm": 1.0, "m": 1000.0, "um": 1e-3, "cm": 10.0}
 
-
-@dataclass(frozen=True)
-class FingerSignals:
-    """One BioTac's frames: ``t_ns`` (T,), ``electrodes`` (T, 19), ``pdc``/``tac``/``tdc`` (T,),
-    ``pac`` (T*22,) the flattened vibration signal sampled at ``pac_hz``."""
-
-    t_ns: np.ndarray
-    electrodes: np.ndarray
-    pdc: np.ndarray
-    tac: np.ndarray
-    tdc: np.ndarray
-    pac: np.ndarray
-    pac_hz: float
-    channels: tuple[str, ...] = BIOTAC_CHANNELS
-
-
-def channels_of(trial: Trial, key: str) -> tuple[str, ...]:
-    """The BioTac channels stream ``key`` of ``trial`` holds."""
-    return tuple(c for c in BIOTAC_CHANNELS if c in trial.streams[key].fields)
-
-
-def _pac_hz(trial: Trial, key: str) -> float:
-    """PAC sampling rate of a stream: frames per second times PAC samples per frame."""
-    s = trial.streams[key]
-    if "pac" not in s.fields or len(s) < 2:
-        return 0.0
-    dt = float(np.median(np.diff(np.asarray(s.t_ns, np.int64))))
-    width = np.asarray(s["pac"]).reshape(len(s), -1).shape[1]
-    return (1e9 / dt if dt > 0 else BIOTAC_FRAME_HZ) * width
-
-
-def finger_signals(trial: Trial, key: str) -> FingerSignals:
-    """One finger's signals; a channel the stream lacks is an empty array (``channels`` says
-    which are there)."""
-    s = trial.streams[key]
-    t = np.asarray(s.t_ns, dtype=np.int64)
-    have = channels_of(trial, key)
-    if not have:
-        raise InputError(f"trial {trial.trial_id}: stream {key} has no BioTac channel", field=key)
-    empty = np.empty(0)
-    pac = np.asarray(s["pac"], dtype=float) if "pac" in have else np.empty((len(t), 0))
-    pac = pac.reshape(len(pac), -1)
-    dt = np.diff(t)
-    frame_hz = 1e9 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else BIOTAC_FRAME_HZ
-    return FingerSignals(
-        t_ns=t,
-        electrodes=np.asarray(s["electrodes"], dtype=float).reshape(len(t), -1)
-        if "electrodes" in have
-        else np.empty((len(t), 0)),
-        pdc=np.asarray(s["pdc"], dtype=float).reshape(-1) if "pdc" in have else empty,
-        tac=np.asarray(s["tac"], dtype=float).reshape(-1) if "tac" in have else empty,
-        tdc=np.asarray(s["tdc"], dtype=float).reshape(-1) if "tdc" in have else empty,
-        pac=pac.reshape(-1),
-        pac_hz=frame_hz * max(pac.shape[1], 1),
-        channels=have,
-    )
-
-
-def displacement_mm(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
-    """(t_ns (T,), disp_mm (T, k)) from the first robot stream with a ``disp_<unit>`` field."""
-    for key in sorted(trial.streams):
-        if not key.startswith("robot/"):
-            continue
-        s = trial.streams[key]
-        for name, values in s.fields.items():
-            if name.startswith("disp_"):
-                unit = name[len("disp_") :]
-                if unit not in _UNITS_MM:
-                    raise InputError(
-                        f"unknown displacement unit {unit!r} (mm, m, um, cm)",
-                        field=f"{key}: {name}",
-                    )
-                v = np.asarray(values, dtype=float)
-                return np.asarray(s.t_ns, np.int64), v.reshape(len(v), -1) * _UNITS_MM[unit]
-    return None
-
-
-def force_n(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
-    for key in sorted(trial.streams):
-        s = trial.streams[key]
-        if "force_n" in s.fields:
-            return np.asarray(s.t_ns, np.int64), np.asarray(s["force_n"], float).reshape(
-                len(s.t_ns), -1
-            )
-    return None
-
-
-def groups_of(names: Sequence[str], bands: Sequence[tuple[float, float]]) -> tuple[str, ...]:
-    """Feature groups behind column names (``band_20_50`` -> pac_bands, ``e3_delta`` ->
-    electrode_deltas, ``texture[F0]`` -> texture)."""
-    bands_names = {f"band_{lo:g}_{hi:g}" for lo, hi in bands}
-    out: list[str] = []
-    for n in names:
-        base = n.split("[", 1)[0]
-        g = (
-            "pac_bands"
-            if base in bands_names
-            else "electrode_deltas"
-            if base.endswith("_delta") and base[:1] == "e" and base[1:-6].isdigit()
-            else base
-        )
-        if g not in out:
-            out.append(g)
-    return tuple(out)
-
-
-# ------------------------------------------------------------------------------ signal pieces
-def window_mean(t_ns: np.ndarray, values: np.ndarray, start_ns: float, end_ns: float) -> np.ndarray:
-    """Mean of the samples within [start, end]; the value interpolated at the middle if none."""
-    sel = (t_ns >= start_ns) & (t_ns <= end_ns)
-    v = values.reshape(len(values), -1)
-    if sel.any():
-        return v[sel].mean(axis=0)
-    mid = 0.5 * (start_ns + end_ns)
-    return np.array([np.interp(mid, t_ns, v[:, j]) for j in range(v.shape[1])])
-
-
-def contact_onset(
-    pdc: np.ndarray, t_ns: np.ndarray, threshold: float, baseline_s: float
-) -> int | None:
-    """Index of the first frame where PDC exceeds its baseline by ``threshold``, else None.
-
-    The baseline is the median PDC over the first ``baseline_s`` (at least the first frame)."""
-    base_sel = t_ns <= t_ns[0] + baseline_s * 1e9
-    base = float(np.median(pdc[base_sel])) if base_sel.any() else float(pdc[0])
-    above = np.flatnonzero(pdc - base > threshold)
-    return int(above[0]) if len(above) else None
-
-
-def bandpass(x: np.ndarray, fs: float, band: Sequence[float], order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth band-pass (``sosfiltfilt``) of a 1-D signal."""
-    lo, hi = float(band[0]), float(band[1])
-    if not 0 < lo < hi < fs / 2:
-        raise InputError(
-            f"band {lo}-{hi} Hz must lie within (0, {fs / 2:g}) Hz for {fs:g} Hz sampling",
-            field="band",
-        )
-    sos = butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos")
-    padlen = 3 * (2 * len(sos) + 1)
-    if len(x) <= padlen:
-        raise InputError(f"vibration signal too short to filter ({len(x)} samples)", field="pac")
-    return sosfiltfilt(sos, x - np.mean(x))
-
-
-def band_power(psd_f: np.ndarray, psd: np.ndarray, lo: float, hi: float) -> float:
-    sel = (psd_f >= lo) & (psd_f <= hi)
-    return float(np.trapezoid(psd[sel], psd_f[sel])) if sel.sum() > 1 else float("nan")
-
-
-# --------------------------------------------------------------------------------- encoder
 class BioTacFeatures(Params):
     """Xu's compliance/texture/thermal and richer BioTac features per trial (module docstring).
 
