@@ -306,3 +306,27 @@ def test_add_rows_gives_the_old_sums_to_the_bit(seed):
             got = getattr(grp, name)
             np.testing.assert_array_equal(got, old[name])
             assert (np.signbit(got) == np.signbit(old[name])).all(), name
+
+
+@pytest.mark.parametrize("classes", [None, ["soft", "rough", "smooth"]])
+def test_update_fast_path_finds_the_class_of_each_label_in_any_class_order(classes):
+    """The fast path maps labels to classes_ positions by a sorted search: with classes_ in
+    the given (unsorted) order too, every class's statistics equal the general path's, and a
+    label outside classes_ is still the general path's error."""
+    from tacticli.beliefs import PairBeliefs
+    from tacticli.errors import InputError
+
+    rng = np.random.default_rng(8)
+    y = np.array(["rough", "smooth", "soft"])[rng.integers(0, 3, 90)]
+    X = rng.normal(size=(90, 2)) + (y == "soft")[:, None] * 4.0
+    fast = PairBeliefs(classes=classes).fit(X[:30], y[:30], "a@x")
+    slow = PairBeliefs(classes=classes).fit(X[:30], y[:30], "a@x")
+    fast.partial_fit(X[30:], y[30:], "a@x")
+    slow.partial_fit(X[30:], y[30:], "a@x", sample_weight=np.ones(60))
+    for c, label in enumerate(fast.classes_):
+        assert fast.counts("a@x")[c] == (y == label).sum()
+    np.testing.assert_array_equal(fast.counts("a@x"), slow.counts("a@x"))
+    np.testing.assert_array_equal(fast.mean("a@x"), slow.mean("a@x"))
+    np.testing.assert_array_equal(fast.covariance_of("a@x"), slow.covariance_of("a@x"))
+    with pytest.raises(InputError, match="not among classes"):
+        fast.partial_fit(X[:2], ["rough", "hard"], "a@x")

@@ -208,9 +208,12 @@ class PairBeliefs:
             return None
         order = self.__dict__.get("_class_order")
         if order is None:
-            order = self._class_order = np.argsort(self.classes_)
-        pos = np.searchsorted(self.classes_, y, sorter=order)
-        k = order[np.minimum(pos, len(order) - 1)]
+            order = np.argsort(self.classes_)
+            self._class_order = order = False if (order[1:] > order[:-1]).all() else order
+        if order is False:  # sorted classes (fit sorts the labels it sees)
+            k = np.minimum(np.searchsorted(self.classes_, y), len(self.classes_) - 1)
+        else:
+            k = order[np.minimum(np.searchsorted(self.classes_, y, sorter=order), len(order) - 1)]
         if not (self.classes_[k] == y).all():  # a label outside classes_
             return None
         Z = X[:, cols]

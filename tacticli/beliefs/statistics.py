@@ -109,13 +109,13 @@ def add_rows(
         # the shift only has to be near the data; the first chunk's class mean is
         shift[keys[new]] = np.add.reduceat(Z, starts, axis=0)[new] / cnt[new, None]
     dd = d * d
+    if w is None and sign == 1.0:  # sw = 1: every moment is one entry of [1, u, u∘u]'s outer
+        _add_unit(grp, Z - shift[key], starts, keys)
+        n_flat[keys] += cnt
+        return
     M = np.empty((N, 2 + d + 3 * dd))  # sw, sw w, sw u, sw u uᵀ, sw (u∘u) uᵀ, sw (u∘u)(u∘u)ᵀ
     wu = M[:, 2 : 2 + d]
-    if w is None and sign == 1.0:  # sw = 1, so sw u = u: computed in its place
-        M[:, :2] = 1.0
-        u = np.subtract(Z, shift[key], out=wu)
-        uu = wuu = u * u
-    elif w is None:  # sw = sign x 1 = sign, sw w = sign
+    if w is None:  # sw = sign x 1 = sign, sw w = sign
         u = Z - shift[key]
         uu = u * u
         M[:, :2] = sign
@@ -149,3 +149,34 @@ def add_rows(
         er, ec = np.nonzero(empty)
         grp.shift[rows[er], ec] = 0.0
         grp.sums[rows[er], ec] = 0.0
+
+
+_UNIT_COLUMNS: dict[int, np.ndarray] = {}
+
+
+def _unit_columns(d: int) -> np.ndarray:
+    """Where each column of ``_Group.sums`` sits in the flattened outer product of
+    ``b = [1, u, u∘u]`` (2d + 1) with itself: W = W2 = b0 b0, S1 = b0 u, S2 = u uᵀ, Q3 =
+    (u∘u) uᵀ, Q4 = (u∘u)(u∘u)ᵀ."""
+    if d not in _UNIT_COLUMNS:
+        e = 1 + 2 * d
+        u, q = np.arange(1, 1 + d), np.arange(1 + d, e)
+        blocks = [[0, 0], u, (u[:, None] * e + u).ravel(), (q[:, None] * e + u).ravel()]
+        blocks.append((q[:, None] * e + q).ravel())
+        _UNIT_COLUMNS[d] = np.concatenate(blocks)
+    return _UNIT_COLUMNS[d]
+
+
+def _add_unit(grp: _Group, u: np.ndarray, starts: np.ndarray, keys: np.ndarray) -> None:
+    """:func:`add_rows`' sums for rows of weight 1 added (sw = 1): with ``b = [1, u, u∘u]``
+    each moment's term is one entry of ``b bᵀ`` (1 x u_j is u_j and u_i u_j is (1 x u_i) u_j,
+    the same numbers as the weighted path's products), so one product and one ``reduceat``
+    give them all. ``u`` (N, d) the rows less their class shift, sorted by (pair, class)."""
+    N, d = u.shape
+    b = np.empty((N, 1 + 2 * d))
+    b[:, 0] = 1.0
+    b[:, 1 : 1 + d] = u
+    np.multiply(u, u, out=b[:, 1 + d :])
+    outer = (b[:, :, None] * b[:, None, :]).reshape(N, -1)
+    T = np.add.reduceat(outer, starts, axis=0)
+    grp.sums.reshape(-1, grp.sums.shape[-1])[keys] += T[:, _unit_columns(d)]
