@@ -142,3 +142,59 @@ def test_zigzag_taxels_decode_as_protobuf_and_values_past_32_bits_step_aside():
     big = list(payloads)
     big[7] = _cyskin(7, [2**40, *vals[7, 1:].tolist()])
     assert fastdecode.decode("tacticli.CySkinFrame", _rows(big), wanted) is None
+
+
+def test_the_first_frame_s_unit_is_read_whatever_the_order_of_its_layout_group():
+    # device times alternate between one- and two-byte varints: two layouts interleaved, and
+    # the unit is taken from frame 0 (not from whichever frame heads its group)
+    payloads = [
+        schemas.Displacement(
+            trial_id="t", device_time_us=5 if i % 2 else 500, values=[i, -i], unit="cm"
+        ).SerializeToString()
+        for i in range(N)
+    ]
+    wanted = {"values": (0, np.float64), "effort": (0, np.float64)}
+    got = fastdecode.decode("tacticli.Displacement", _rows(payloads), wanted)
+    assert got is not None and got[1]["unit"] == b"cm"
+    s = reader.decode_stream("tacticli.Displacement", _rows(payloads))
+    assert set(s.fields) == {"disp_cm"}
+    np.testing.assert_array_equal(s.fields["disp_cm"], np.stack([np.arange(N), -np.arange(N)], 1))
+
+
+def _layouts(k: int) -> list[bytes]:
+    """N BioTac frames in ``k`` layouts: in layout g the first g electrodes take two bytes."""
+    rng = np.random.default_rng(k)
+    out = []
+    for i in range(N):
+        g = i % k
+        e = np.concatenate([rng.integers(128, 4096, g), rng.integers(0, 128, 19 - g)])
+        out.append(
+            schemas.BioTacFrame(
+                trial_id="t", electrodes=e.tolist(), pdc=200, tac=300, tdc=400, pac=[129] * 22
+            ).SerializeToString()
+        )
+    return out
+
+
+def test_up_to_sixteen_layouts_take_the_array_path():
+    wanted = {k: (w, np.uint16) for k, w in reader._BIOTAC_SHAPE.items()}
+    for k, array_path in ((16, True), (17, False)):
+        payloads = _layouts(k)
+        assert len({len(p) for p in payloads}) == k
+        got = fastdecode.decode("tacticli.BioTacFrame", _rows(payloads), wanted)
+        assert (got is not None) == array_path
+        s = reader.decode_stream("tacticli.BioTacFrame", _rows(payloads))
+        for f, v in _protobuf(payloads).items():
+            np.testing.assert_array_equal(s.fields[f], v)
+
+
+def test_a_count_past_uint16_in_any_layout_group_is_refused_as_protobuf_refuses_it():
+    payloads = _layouts(3)
+    msg = schemas.BioTacFrame.FromString(payloads[4])
+    msg.electrodes[5] = 70000  # a one-byte varint made three: a length no other frame has
+    payloads[4] = msg.SerializeToString()
+    assert sum(len(p) == len(payloads[4]) for p in payloads) == 1
+    wanted = {k: (w, np.uint16) for k, w in reader._BIOTAC_SHAPE.items()}
+    assert fastdecode.decode("tacticli.BioTacFrame", _rows(payloads), wanted) is None
+    with pytest.raises(OverflowError):
+        reader.decode_stream("tacticli.BioTacFrame", _rows(payloads))
