@@ -459,3 +459,18 @@ def test_rows_of_pairs_in_very_uneven_numbers_match_scipy(density):
             else:
                 ref.append(stats.multivariate_normal(mu, cov).logpdf(X[i]))
         np.testing.assert_allclose(ll[i], ref, rtol=1e-10)
+
+
+def test_the_student_prior_defaults_to_a_tenth_of_a_trial_and_d_plus_2_dof():
+    # NIW posterior by hand (Murphy 2007): mu_n = (k0 mu0 + n xbar) / (k0 + n), mu0 the pair's
+    # grand mean; predictive dof = nu0 + n - d + 1 with nu0 = d + 2
+    rng = np.random.default_rng(10)
+    X = np.vstack([rng.normal(size=(4, 2)), rng.normal(size=(7, 2)) + 3.0])
+    y = ["a"] * 4 + ["b"] * 7
+    b = PairBeliefs(density="student", calibration="none").fit(X, y, "p@none")
+    mu0 = X.mean(0)
+    for k, (rows, n) in enumerate(((slice(0, 4), 4), (slice(4, 11), 7))):
+        want = (0.1 * mu0 + n * X[rows].mean(0)) / (0.1 + n)
+        np.testing.assert_allclose(b.mean("p@none")[k], want, rtol=1e-12)
+    (g,) = b.groups()
+    np.testing.assert_array_equal(g.dof[0], [4 + 4 - 2 + 1, 4 + 7 - 2 + 1])
