@@ -160,3 +160,13 @@ def test_trials_handed_over_before_the_source_fails_are_kept(tmp_path: Path) -> 
     with pytest.raises(InputError), SessionWriter(path, on_error="finish") as w:
         w.write_trials(source())
     assert [t.trial_id for t in read_trials(path)] == [t.trial_id for t in trials]
+
+
+def test_runs_of_longer_trials_give_the_same_bytes(tmp_path: Path, monkeypatch) -> None:
+    """Trials of a few hundred frames (three streams, chunks cut inside trials) go in runs too."""
+    trials = make_trials(5, 150, seed=9)
+    runs = []
+    real = batch.serialise
+    monkeypatch.setattr(batch, "serialise", lambda run, *a: runs.append(len(run)) or real(run, *a))
+    assert _batched(tmp_path / "f.mcap", trials, 8192) == _slow(tmp_path / "s.mcap", trials, 8192)
+    assert runs == [4]
