@@ -84,6 +84,16 @@ def _run(sensor: str, total: int, as_json: bool, viz: VizTarget, **kwargs: Any) 
     _report(rows, as_json)
 
 
+# the seed of both simulated rigs
+_seed_option = click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the simulation: the same seed writes the same file.",
+)
+
+
 def _grid_option(name: str, default: str, unit: str) -> Any:
     return click.option(
         f"--{name}",
@@ -103,8 +113,7 @@ def _grid_option(name: str, default: str, unit: str) -> Any:
 )
 @click.option("--repeats", type=click.IntRange(min=1), default=10, show_default=True,
               help="Touches per object and pair.")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
+@_seed_option
 @click.option("--morphologies", default="0mm,3mm,5mm", show_default=True,
               help="0mm (flat2mm), 3mm (cone3mm), 5mm (cone5mm), or any <h>mm.")  # fmt: skip
 @_grid_option("Ax", "-2.5,0,2.5", "amplitude (mm)")
@@ -188,8 +197,7 @@ def sim_cyskin(
               help="Subset of press, slide, static.")  # fmt: skip
 @click.option("--model", type=click.Choice(["biotac", "sp"]), default="biotac", show_default=True,
               help="sp: a BioTac SP (24 electrodes, sensor biotac-sp).")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Seed of the simulation: the same seed writes the same file.")  # fmt: skip
+@_seed_option
 @click.option("--format", "fmt", type=click.Choice(["mcap", "csv"]), default="mcap",
               show_default=True,
               help="csv: per-trial logs as BioTac CSV is published, in the folder -o "

@@ -19,6 +19,15 @@ from tacticli.cli._common import (
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 
+# options explore identify and explore coopt share (each where its command lists it)
+_output_option = click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
+)
+_session_option = click.option("--session", help="Session label (default: today's date).")
+_seed_option = click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Policy seed root."
+)
+
 
 def _trigger_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """``--trigger`` and ``--duration``, as explore identify and explore coopt share them."""
@@ -52,13 +61,11 @@ def explore() -> None:
     type=click.Path(exists=True, dir_okay=False),
     help="Beliefs file from `tacticli fit` (it carries the encoder).",
 )
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
-)
+@_output_option
 @click.option(
     "--sensor", type=click.Choice(["biotac", "biotac-sp", "cyskin"]), required=True, help="Sensor."
 )
-@click.option("--session", help="Session label (default: today's date).")
+@_session_option
 @click.option(
     "--policy",
     type=click.Choice(["bayes", "random", "fixed", "infogain", "per_second"]),
@@ -85,9 +92,7 @@ def explore() -> None:
     type=click.IntRange(min=1),
     help="Stop after this many presentations (default: until the rig refuses or Ctrl-C).",
 )
-@click.option(
-    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Policy seed root."
-)
+@_seed_option
 @click.option(
     "--run",
     type=click.IntRange(min=0),
@@ -267,9 +272,7 @@ def identify(
     type=click.Path(exists=True, dir_okay=False),
     help="Beliefs file from `tacticli fit` (it carries the encoder; its task is the default).",
 )
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
-)
+@_output_option
 @click.option("--sensor", type=click.Choice(["biotac", "cyskin"]), required=True, help="Sensor.")
 @click.option(
     "--objects",
@@ -300,9 +303,7 @@ def identify(
     show_default=True,
     help="Which pair next (as in `replay coopt`).",
 )
-@click.option(
-    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Policy seed root."
-)
+@_seed_option
 @click.option(
     "--run",
     type=click.IntRange(min=0),
@@ -342,7 +343,7 @@ def identify(
     help="Ask the operator to make each movement on the named object (Enter, r redo, q stop).",
 )
 @_trigger_options
-@click.option("--session", help="Session label (default: today's date).")
+@_session_option
 @click.option(
     "--resume",
     type=click.Path(exists=True, dir_okay=False),

@@ -43,6 +43,16 @@ def import_group() -> None:
     """
 
 
+# -o of the importers that write one session file
+_mcap_output = click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=OutputFile(suffixes=(".mcap",), path_type=Path),
+    help="A .mcap file.",
+)
+
+
 @import_group.command("scimeca")
 @click.argument("src", type=click.Path(path_type=Path))
 @click.option(
@@ -70,13 +80,7 @@ def scimeca(src: Path, output: Path, as_json: bool, viz: VizTarget) -> None:
 
 @import_group.command("phac")
 @click.argument("src", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=OutputFile(suffixes=(".mcap",), path_type=Path),
-    help="A .mcap file.",
-)
+@_mcap_output
 @click.option("--session", default=None, help="Session name (default: the folder's name).")
 @json_option
 @raw_viz_options
@@ -93,13 +97,7 @@ def phac(src: Path, output: Path, session: str | None, as_json: bool, viz: VizTa
 
 @import_group.command("csv")
 @click.argument("pattern")
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=OutputFile(suffixes=(".mcap",), path_type=Path),
-    help="A .mcap file.",
-)
+@_mcap_output
 @click.option(
     "--sensor",
     required=True,
@@ -208,13 +206,7 @@ def csv_(
 
 @import_group.command("rosbag")
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=OutputFile(suffixes=(".mcap",), path_type=Path),
-    help="A .mcap file.",
-)
+@_mcap_output
 @click.option(
     "--topic",
     "topics",
