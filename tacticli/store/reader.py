@@ -894,9 +894,16 @@ def _decode_fast(
     return out
 
 
+_FEW = 64  # values below which a repeated field is read one by one (see _as_array)
+
+
 def _as_array(values: Any, dtype: type, size: int) -> np.ndarray:
     """A repeated protobuf field as an array: upb's containers convert in one C copy (70x
-    faster than element by element); a value that does not fit ``dtype`` raises as before."""
+    faster than element by element); a value that does not fit ``dtype`` raises as before.
+    A few values are read one by one: ``np.asarray``'s fixed cost (7 us) was a quarter of
+    decoding a 4-frame Scimeca trial, ``np.fromiter`` takes 3 us for its 28 values."""
+    if size < _FEW:
+        return np.fromiter(values, dtype, size)  # the same values, or the same OverflowError
     arr = np.asarray(values)
     if arr.dtype == dtype:
         return arr
