@@ -12,8 +12,9 @@
 # results` / `mutmut show <name>` list and explain the survivors. Runs are niced (MUTATION_NICE,
 # default 15) with MUTATION_CHILDREN parallel mutants (default 2). A survivor that no test can
 # kill goes into tests/mutation_equivalent.txt with the reason; it is left out of the rate.
-# Mutants per module (2026-12-15): tsf.py ~1020, the recipe cache key 84 (of cache.py's 435),
-# explore.py ~1890, evaluate.py ~900, store/reader.py ~1880, beliefs/ ~4490. On an idle 2-core
+# Mutants per module (2026-12-15, evening): tsf.py 1203, the recipe cache key 84 (of cache.py's
+# 435), explore.py ~1890, evaluate.py ~900, store/reader.py 1907, store/fastdecode.py 534,
+# beliefs/ ~4490. A sample of 80 reader mutants took 9-21 min, 100 of tsf.py 6 min (load 10-35). On an idle 2-core
 # machine a mutant takes ~1-3 s (killed) to ~10-30 s (survivor, every covering test runs): the key
 # ~5 min, tsf.py ~30 min, explore/evaluate/reader/beliefs 1-3 h each, so sample those. On the
 # shared machine of 2026-12-15 (load 20-50, niced) 60 mutants took 30-60 min.
