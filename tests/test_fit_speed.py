@@ -189,11 +189,13 @@ def _held_out(seed: int, R: int, per: int, K: int):
     return L, r, k, w, R
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(7))
 def test_temperature_fit_is_the_previous_one_to_the_bit(seed):
     """Many pairs of many rows, so passes over every row (pairs already converged along at
-    their last β) and passes over gathered rows both happen."""
-    case = _held_out(seed, R=150, per=int(8 + 5 * seed), K=int(2 + seed % 7))
+    their last β) and passes over gathered rows both happen; the last case's passes span
+    several blocks of rows."""
+    R = 150 if seed < 6 else 2000  # 16,000 rows: two blocks
+    case = _held_out(seed, R=R, per=int(8 + 5 * (seed % 6)), K=int(2 + seed % 7))
     for calibrate in (True, False):
         b_new, s_new = fit_temperature(*case, calibrate)
         b_old, s_old = _previous_fit_temperature(*case, calibrate)

@@ -142,8 +142,10 @@ def fit_temperature(
     Lc2 = Lc * Lc
     lk = Lc[np.arange(N), k]
     log_s = np.empty(N)  # log Σ_k exp(β Lc) of each row at its pair's last evaluated β
-    # buffers reused by every pass: a fresh (N, K) temporary per pass costs page faults
-    E, s, mean, var = np.empty_like(Lc), np.empty(N), np.empty(N), np.empty(N)
+    # passes go through the rows in blocks whose (B, K) arrays stay in cache from the exponent
+    # to the sums (each row's numbers are its own: the blocks change none of them)
+    B = 8192
+    E, mean, var = np.empty((min(N, B), L.shape[1])), np.empty(N), np.empty(N)
 
     def derivatives(beta: np.ndarray, sub: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """First and second derivative in β of each pair row's Σ w log softmax(βL)[k] (rows
@@ -151,25 +153,33 @@ def fit_temperature(
         numbers depend on its own β only: a pair not in ``sub`` may be evaluated along (at the
         β of its last evaluation, which gives its log_s again) where that is cheaper than
         gathering the rows of the others."""
-        if sub is None:
-            rs, lc, lc2, lks, ws = r, Lc, Lc2, lk, w
-            e, sm, mn, vr = E, s, mean, var
-        else:
-            rs, lc, lc2, lks, ws = r[sub], Lc[sub], Lc2[sub], lk[sub], w[sub]
-            e, sm, mn, vr = np.empty_like(lc), np.empty(len(sub)), np.empty(len(sub)), None
-        np.multiply(lc, beta[rs][:, None], out=e)
-        np.exp(e, out=e)
-        sm[:] = _row_sums(e)
-        np.divide(np.einsum("nk,nk->n", e, lc, out=mn), sm, out=mn)
-        vr = np.einsum("nk,nk->n", e, lc2, out=vr)
-        vr /= sm
-        vr -= mn * mn
-        if sub is None:
-            np.log(sm, out=log_s)
-        else:
-            log_s[sub] = np.log(sm)
-        g = np.bincount(rs, weights=ws * (lks - mn), minlength=R)
-        h = -np.bincount(rs, weights=ws * np.maximum(vr, 0.0), minlength=R)
+        n = N if sub is None else len(sub)
+        rs = r if sub is None else r[sub]
+        b_rows = beta[rs]
+        for b0 in range(0, n, B):
+            b1 = min(n, b0 + B)
+            if sub is None:
+                lc, lc2 = Lc[b0:b1], Lc2[b0:b1]
+            else:
+                idx = sub[b0:b1]
+                lc, lc2 = Lc[idx], Lc2[idx]
+            e = E[: b1 - b0]
+            np.multiply(lc, b_rows[b0:b1, None], out=e)
+            np.exp(e, out=e)
+            s = _row_sums(e)
+            mn = mean[b0:b1]
+            np.divide(np.einsum("nk,nk->n", e, lc, out=mn), s, out=mn)
+            vr = var[b0:b1]
+            np.einsum("nk,nk->n", e, lc2, out=vr)
+            vr /= s
+            vr -= mn * mn
+            if sub is None:
+                np.log(s, out=log_s[b0:b1])
+            else:
+                log_s[idx] = np.log(s)
+        lks, ws = (lk, w) if sub is None else (lk[sub], w[sub])
+        g = np.bincount(rs, weights=ws * (lks - mean[:n]), minlength=R)
+        h = -np.bincount(rs, weights=ws * np.maximum(var[:n], 0.0), minlength=R)
         return g, h
 
     beta = np.ones(R)
