@@ -408,3 +408,75 @@ def test_unlabelled_trials_anywhere_are_skipped():
     labels = ["", "soft", "", "soft", "hard", "", "hard"]
     objects = ["u", "a", "v", "b", "c", "a", "d"]
     assert class_objects(objects, labels, "t") == {"hard": ("c", "d"), "soft": ("a", "b")}
+
+
+class TaxelMeansOnce(TaxelMeans):
+    """As TaxelMeans, with ``prepare``: an encoder that learns nothing gives its features once
+    (as BioTacFeatures does), and the splits share them."""
+
+    def prepare(self, trials) -> FeatureTable:
+        return _taxel_table(trials)
+
+
+def _taxel_table(trials) -> FeatureTable:
+    return FeatureTable(
+        trial_id=[t.trial_id for t in trials],
+        object=[t.object for t in trials],
+        movement=[t.movement.id for t in trials],
+        morphology=[t.morphology.id for t in trials],
+        X=np.array([trial_frames(t)[:, :2].mean(0) for t in trials]),
+        labels={"texture": [t.labels["texture"] for t in trials]},
+    )
+
+
+def test_an_encoder_that_learns_nothing_is_applied_once_for_every_split():
+    from tests.test_evaluate_kfold import brute_force as kfold_brute_force
+
+    trials = cyskin_trials(
+        np.random.default_rng(14), n=16, frames=20, pairs=(("a0", "0mm"), ("a1", "3mm"))
+    )
+    table = _taxel_table(trials)
+    ev = best_pair_accuracy(trials, "texture", encoder=TaxelMeansOnce(), covariance="full")
+    kf = kfold_accuracy(trials, "texture", folds=4, encoder=TaxelMeansOnce(), covariance="full")
+    once = "TaxelMeansOnce (learns nothing from the trials: computed once)"
+    assert ev.encoding == kf.encoding == once
+    fold = assign_kfold(table.pair, np.asarray(table.y_for("texture"), object), 4, 0, "texture")
+    for pair in ("a0@0mm", "a1@3mm"):
+        got = {s.pair: s.per_combination for s in ev.scores}[pair]
+        np.testing.assert_allclose(got, brute_force(table, "texture", pair))
+        got = {s.pair: s.per_combination for s in kf.scores}[pair]
+        np.testing.assert_allclose(got, kfold_brute_force(table, "texture", pair, fold, 4)[0])
+
+
+def test_more_input_errors_name_their_field():
+    tab = synthetic_table(np.random.default_rng(15), per_object=3)
+    soft = tab.subset(tab.y_for("stiffness") == "soft")
+    cases = [
+        (
+            lambda: kfold_accuracy(tab, "stiffness", folds=1),
+            r"^folds: expected at least 2 folds, got 1$",
+        ),
+        (
+            lambda: kfold_accuracy(tab, "stiffness", threshold=0.0),
+            r"^threshold: expected a threshold in \(0, 1\], got 0\.0$",
+        ),
+        (
+            lambda: kfold_accuracy(tab, "stiffness", threshold=1.5),
+            r"^threshold: expected a threshold in \(0, 1\], got 1\.5$",
+        ),
+        (
+            lambda: kfold_accuracy(soft, "stiffness", folds=3),
+            r"^stiffness: task 'stiffness' needs at least 2 classes, found \['soft'\]$",
+        ),
+    ]
+    for call, message in cases:
+        with pytest.raises(InputError, match=message):
+            call()
+    assert kfold_accuracy(tab, "stiffness", folds=3, threshold=1.0).threshold == 1.0
+
+
+def test_best_pair_reports_the_threshold_its_calibration_used():
+    tab = synthetic_table(np.random.default_rng(16), per_object=3)
+    ev = best_pair_accuracy(tab, "stiffness")
+    assert ev.threshold == 0.98 == ev.as_dict()["pairs"][0]["calibration"]["threshold"]
+    assert all(s.calibration["threshold"] == ev.threshold for s in ev.scores)
