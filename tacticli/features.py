@@ -466,6 +466,8 @@ def _arrow_values(name: str, col: Any) -> Any:
 
 def _dictionary_values(col: Any) -> list[Any]:
     """The values of a dictionary-encoded column as a list (nulls as None)."""
+    import pyarrow as pa
+
     out: list[Any] = []
     for chunk in col.chunks:
         if chunk.null_count or not len(chunk):
@@ -474,7 +476,8 @@ def _dictionary_values(col: Any) -> list[Any]:
         words = np.empty(len(chunk.dictionary), dtype=object)
         words[:] = chunk.dictionary.to_pylist()
         ind = chunk.indices
-        dtype = np.dtype(f"i{ind.type.bit_width // 8}")
+        sign = "u" if pa.types.is_unsigned_integer(ind.type) else "i"  # uint8 codes past 127
+        dtype = np.dtype(f"{sign}{ind.type.bit_width // 8}")
         codes = np.frombuffer(ind.buffers()[1], dtype, len(ind), ind.offset * dtype.itemsize)
         out += words[codes].tolist()
     return out

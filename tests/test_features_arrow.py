@@ -116,6 +116,29 @@ def test_parquet_read_of_row_groups_offsets_float32_and_nulls(tmp_path: Path) ->
     assert back.labels["kind"].tolist() == ["k", ""] * 5
 
 
+def test_parquet_read_of_dictionary_columns_with_unsigned_codes(tmp_path: Path) -> None:
+    """Another tool's categorical labels with uint8 codes past 127 (and uint16) read as the
+    labels they are, in every row group and slice (a signed view made code 128 into -128)."""
+    n = 300
+    names = pa.array([f"o{i}" for i in range(200)])
+    for codes in (pa.uint8(), pa.uint16()):
+        obj = pa.DictionaryArray.from_arrays(pa.array(np.arange(n) % 200, codes), names)
+        t = pa.table(
+            {
+                "object": obj,
+                "pair": pa.array(["a@x"] * n),
+                "a@x:f": pa.array(np.arange(n, dtype=np.float64)),
+            }
+        )
+        assert t.schema.field("object").type.index_type == codes
+        cut = pa.concat_tables([t.slice(3, 200), t.slice(250)])
+        pq.write_table(cut, tmp_path / "d.parquet", row_group_size=33)
+        back = read_table(tmp_path / "d.parquet")
+        rows = [*range(3, 203), *range(250, n)]
+        assert list(back.object) == [f"o{i % 200}" for i in rows]
+        np.testing.assert_array_equal(back.X[:, 0], rows)
+
+
 CODE = """
 import sys
 from tacticli.cli.main import cli

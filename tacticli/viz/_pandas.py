@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import importlib.abc
 import sys
+import threading
 from types import ModuleType
 from typing import Any
 
@@ -44,7 +45,7 @@ def _install() -> None:
     then the hook that re-arms it when pandas comes."""
     global _installed
     _installed = True
-    block = _Block()
+    block = _Block(threading.get_ident())
     sys.meta_path.insert(0, block)
     try:
         import numpy as np
@@ -68,28 +69,32 @@ def _rearm() -> None:
 
 
 class _Block(importlib.abc.MetaPathFinder):
-    """In place only during the shim's check in :func:`_install` (the caller's own thread:
-    the GIL is held and the check imports nothing else)."""
+    """In place only during the shim's check in :func:`_install`, and only for the thread
+    making it (the GIL passes between threads mid-import: another thread's ``import pandas``
+    in that moment must still work)."""
+
+    def __init__(self, thread: int):
+        self._thread = thread
 
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
-        if name == "pandas":
+        if name == "pandas" and threading.get_ident() == self._thread:
             raise ModuleNotFoundError("No module named 'pandas' (deferred by tacticli)", name=name)
         return None
 
 
 class _Rearm(importlib.abc.MetaPathFinder):
     """On the first real ``import pandas``: its own spec, with a loader that re-arms the shim
-    after pandas has run (a post-import hook through importlib's finder/loader protocol)."""
+    after pandas has run (a post-import hook through importlib's finder/loader protocol). It
+    stays in place until pandas has actually run: ``importlib.util.find_spec("pandas")``, an
+    availability check many libraries make, asks the finders too and loads nothing."""
 
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
         if name != "pandas":
             return None
-        with contextlib.suppress(ValueError):
-            sys.meta_path.remove(self)
         spec = None
         for finder in sys.meta_path:  # the finders after us, as the import system would
             find = getattr(finder, "find_spec", None)
-            if isinstance(finder, _Block) or find is None:
+            if isinstance(finder, (_Block, _Rearm)) or find is None:
                 continue
             spec = find(name, path, target)
             if spec is not None:
@@ -111,6 +116,9 @@ class _RearmLoader(importlib.abc.Loader):
         module.__loader__ = self._loader  # pandas keeps no trace of the hook
         if module.__spec__ is not None:
             module.__spec__.loader = self._loader
+        for finder in [f for f in sys.meta_path if isinstance(f, _Rearm)]:
+            with contextlib.suppress(ValueError):
+                sys.meta_path.remove(finder)
         _rearm()
 
     def __getattr__(self, name: str) -> Any:  # get_source, resource readers, ...

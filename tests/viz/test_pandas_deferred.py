@@ -76,3 +76,43 @@ def test_rrd_logging_imports_no_pandas_and_pandas_after_it_is_whole(
 def test_raw_logging_knows_the_live_loops_decision_topic() -> None:
     # viz.raw asks viz.live for it: importing the loop's module would import scikit-learn
     assert VIZ_DECISION_TOPIC == DECISION_TOPIC
+
+
+CHECKS = """
+import importlib.util, sys, threading
+import pyarrow as pa
+from tacticli.viz import _pandas
+
+# another thread's import while the installing thread's check blocks pandas
+block = _pandas._Block(threading.get_ident())
+sys.meta_path.insert(0, block)
+seen = []
+th = threading.Thread(target=lambda: seen.append(block.find_spec("pandas") is None))
+th.start(); th.join()
+try:
+    block.find_spec("pandas")
+except ModuleNotFoundError:
+    seen.append("blocked here")
+sys.meta_path.remove(block)
+print("other thread:", seen)
+
+print("deferred:", _pandas.deferred())
+print("available:", importlib.util.find_spec("pandas") is not None)  # loads nothing
+import pandas as pd
+print("series nulls:", pa.array(pd.Series([1.0, float("nan")])).null_count)
+print("hooks left:", [type(f).__name__ for f in sys.meta_path if "_pandas" in type(f).__module__])
+"""
+
+
+def test_an_availability_check_before_the_import_leaves_pandas_whole() -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", CHECKS], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    assert out == [
+        "other thread: [True, 'blocked here']",
+        "deferred: True",
+        "available: True",
+        # the hook waited for the real import: a Series' NaN is a null, as without tacticli
+        "series nulls: 1",
+        "hooks left: []",
+    ]
