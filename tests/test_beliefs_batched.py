@@ -330,3 +330,25 @@ def test_update_fast_path_finds_the_class_of_each_label_in_any_class_order(class
     np.testing.assert_array_equal(fast.covariance_of("a@x"), slow.covariance_of("a@x"))
     with pytest.raises(InputError, match="not among classes"):
         fast.partial_fit(X[:2], ["rough", "hard"], "a@x")
+
+
+def test_update_fast_path_leaves_rows_it_cannot_take_to_the_general_paths_errors():
+    """Rows of a fitted pair with inf in a used or an unused column, or NaN in a used one,
+    raise what the general path raises, and the statistics are left as they were."""
+    from tacticli.beliefs import PairBeliefs
+    from tacticli.errors import InputError
+
+    rng = np.random.default_rng(9)
+    X = np.c_[rng.normal(size=(20, 2)), np.full(20, np.nan)]  # a@x uses columns 0 and 1
+    y = np.array(["k", "m"] * 10)
+    b = PairBeliefs().fit(X, y, "a@x")
+    before = b.counts("a@x").copy()
+    for col, value, message in ((0, np.inf, "must be finite"), (2, np.inf, "must be finite"),
+                                (1, np.nan, "NaN in a used column")):  # fmt: skip
+        bad = X[:4].copy()
+        bad[2, col] = value
+        with pytest.raises(InputError, match=message):
+            b.partial_fit(bad, y[:4], "a@x")
+        np.testing.assert_array_equal(b.counts("a@x"), before)
+    b.partial_fit(X[:4], y[:4], "a@x")  # the same rows without the bad value: the fast path
+    np.testing.assert_array_equal(b.counts("a@x"), before + np.array([2, 2]))
