@@ -257,7 +257,7 @@ def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object(
     from tacticli.beliefs import classify_table, fit_table
 
     tab = _labelled_table()
-    b = fit_table(tab, "stiffness", covariance="full", reg=0.0, calibration="none")
+    b = fit_table(tab, "stiffness", covariance="full", reg=0.0)  # a temperature per pair
     y, pair = tab.y_for("stiffness"), tab.pair
     ll = np.zeros((len(y), 2))  # by hand: the sample mean and covariance of the labelled rows
     for p, cols in (("a@none", [0, 1]), ("b@none", [0])):
@@ -266,6 +266,8 @@ def test_classify_table_gives_the_gaussian_posteriors_of_every_trial_and_object(
             Z = tab.X[m & (y == c)][:, cols]
             cov = np.atleast_2d(np.cov(Z.T))
             ll[m, k] = multivariate_normal(Z.mean(0), cov).logpdf(tab.X[m][:, cols])
+        assert b.temperature_[p] > 1.05  # posteriors are of the log-likelihoods / T
+        ll[m] /= b.temperature_[p]
     out = classify_table(b, tab, "stiffness")
     assert out["classes"] == ["hard", "soft"]
     post = np.array([r["posterior"] for r in out["rows"]])
@@ -457,3 +459,18 @@ def test_rows_of_pairs_in_very_uneven_numbers_match_scipy(density):
             else:
                 ref.append(stats.multivariate_normal(mu, cov).logpdf(X[i]))
         np.testing.assert_allclose(ll[i], ref, rtol=1e-10)
+
+
+def test_the_student_prior_defaults_to_a_tenth_of_a_trial_and_d_plus_2_dof():
+    # NIW posterior by hand (Murphy 2007): mu_n = (k0 mu0 + n xbar) / (k0 + n), mu0 the pair's
+    # grand mean; predictive dof = nu0 + n - d + 1 with nu0 = d + 2
+    rng = np.random.default_rng(10)
+    X = np.vstack([rng.normal(size=(4, 2)), rng.normal(size=(7, 2)) + 3.0])
+    y = ["a"] * 4 + ["b"] * 7
+    b = PairBeliefs(density="student", calibration="none").fit(X, y, "p@none")
+    mu0 = X.mean(0)
+    for k, (rows, n) in enumerate(((slice(0, 4), 4), (slice(4, 11), 7))):
+        want = (0.1 * mu0 + n * X[rows].mean(0)) / (0.1 + n)
+        np.testing.assert_allclose(b.mean("p@none")[k], want, rtol=1e-12)
+    (g,) = b.groups()
+    np.testing.assert_array_equal(g.dof[0], [4 + 4 - 2 + 1, 4 + 7 - 2 + 1])
