@@ -206,15 +206,17 @@ def t_floor(data: Data, repeat: int) -> list[dict[str, Any]]:
     crate (which neither writes nor parses the trial records' JSON, nor makes objects):
 
     - write: each trial's start and end record as JSON, the exact bytes (``Trial.header`` and
-      ``records.dumps``); no frame, no MCAP record, no compression;
+      one JSON encoder built once, as ``store.batch`` does); no frame, no MCAP record, no
+      compression;
     - read: the 4,320 records parsed in one ``json.loads`` (the cheapest way) and a Trial with
       one Stream of three array slices per trial, movements and morphologies shared; no frame
       decoded, no chunk read.
     """
     from mcap.reader import make_reader
 
-    from tacticli.records import Morphology, Movement, Stream, Trial, dumps
+    from tacticli.records import Morphology, Movement, Stream, Trial
     from tacticli.store import read_trials
+    from tacticli.store.batch import _encode
 
     exe = rust_ref()
     if exe is None:
@@ -234,9 +236,9 @@ def t_floor(data: Data, repeat: int) -> list[dict[str, Any]]:
     def write() -> float:
         def run() -> None:
             for t in trials:
-                dumps({"event": "start", **t.header()}).encode()
+                _encode({"event": "start", **t.header()}).encode()
                 end = {"event": "end", "trial_id": t.trial_id, "end_ns": t.start_ns}
-                dumps({**end, "frames": {n: len(s) for n, s in t.streams.items()}}).encode()
+                _encode({**end, "frames": {n: len(s) for n, s in t.streams.items()}}).encode()
 
         return cpu(run)
 
