@@ -138,6 +138,7 @@ def test_fold_ids_without_features_rank_trials_by_position():
         want.append(seen.get(key, 0) % 5)
         seen[key] = seen.get(key, 0) + 1
     assert fold_ids(r, k, 5).tolist() == want
+    assert fold_ids(np.zeros(0, int), np.zeros(0, int), 5).tolist() == []  # no trials, no folds
 
 
 def test_a_summary_without_its_threshold_reads_as_the_default_one():
@@ -474,3 +475,33 @@ def test_the_student_prior_defaults_to_a_tenth_of_a_trial_and_d_plus_2_dof():
         np.testing.assert_allclose(b.mean("p@none")[k], want, rtol=1e-12)
     (g,) = b.groups()
     np.testing.assert_array_equal(g.dof[0], [4 + 4 - 2 + 1, 4 + 7 - 2 + 1])
+
+
+def test_auto_with_the_student_density_chooses_among_student_candidates_only():
+    rng = np.random.default_rng(11)
+    X = np.vstack([rng.normal(size=(12, 2)), rng.normal(size=(12, 2)) + 2.0])
+    b = PairBeliefs(covariance="auto", density="student").fit(X, ["a"] * 12 + ["b"] * 12, "p@none")
+    assert set(b.cv_scores_["p@none"]) == {"student", "student-diag"}
+    assert b.choice_["p@none"] in ("student", "student-diag")
+
+
+def test_sessions_missing_from_the_order_are_named():
+    from tacticli.beliefs import session_weights
+
+    with pytest.raises(InputError, match=r"^order: sessions \['c'\] are not in order$"):
+        session_weights(["a", "b", "c"], 1.0, order=["a", "b"])
+
+
+def test_unit_weight_sums_take_every_moment_from_its_place(monkeypatch):
+    # the columns of [1, u, u∘u] (outer) [1, u, u∘u] each moment sits in, worked out afresh
+    from tacticli.beliefs import statistics
+
+    monkeypatch.setattr(statistics, "_UNIT_COLUMNS", {})
+    rng = np.random.default_rng(12)
+    for d in (1, 2, 3, 5):
+        u = rng.normal(size=d)
+        b = np.r_[1.0, u, u * u]
+        got = np.outer(b, b).ravel()[statistics._unit_columns(d)]
+        uu = u * u
+        want = np.r_[1.0, 1.0, u, np.outer(u, u).ravel(), np.outer(uu, u).ravel()]
+        np.testing.assert_array_equal(got, np.r_[want, np.outer(uu, uu).ravel()])

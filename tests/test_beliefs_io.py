@@ -439,7 +439,12 @@ def test_read_prior_takes_every_documented_form_and_names_the_bad_field(tmp_path
         ({"classes": ["soft"], "posterior": [True]}, "posterior", "expected a probability >= 0"),
         ([0.5], "prior", r"expected 2 probabilities, one per class \(hard, soft\), got 1"),
         ({"hard": 0, "soft": 0}, "prior", "every probability is 0"),
-        ({"rows": [{}, {}]}, "rows", "holds 2 rows; expected one"),
+        (
+            {"rows": [{}, {}]},
+            "rows",
+            r"holds 2 rows; expected one \(classify --per-object on one object, or a file with "
+            r"one posterior\)$",
+        ),
         ("hard", "prior", "expected a mapping class -> probability"),
         ({"metal": 1}, "prior", r"unknown classes \['metal'\]; the beliefs have hard, soft"),
     ):
@@ -458,3 +463,16 @@ def test_a_value_that_is_not_json_is_never_written(ext, tmp_path):
     with pytest.raises(ValueError, match="JSON compliant"):
         write_beliefs(path, b, durations_s=[1.0, float("nan")])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_beliefs_file_without_beliefs_or_with_malformed_ones_names_the_field(tmp_path):
+    path = tmp_path / "b.json"
+    path.write_text(json.dumps({"format": BELIEFS_FORMAT, "meta": {}}))
+    _raises(path, "beliefs", r"beliefs: missing$")
+    with pytest.raises(InputError, match=r"^type: expected type 'PairBeliefs', got 'Other'$"):
+        PairBeliefs.from_dict({"type": "Other"})
+    b, _ = _fit({"covariance": "full"})
+    doc = b.to_dict()
+    del doc["pairs"][0]["S2"]
+    with pytest.raises(InputError, match=r"^pairs: malformed beliefs: 'S2'$"):
+        PairBeliefs.from_dict(doc)
