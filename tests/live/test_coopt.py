@@ -25,6 +25,8 @@ from tacticli.rig import emulate as em
 from tacticli.store import ReadReport, iter_file, write_session
 from tacticli.viz.readback import read_rrd
 
+from .helpers import BridgeThread
+
 GRID = "pairs: [a0@0mm, a1@0mm, a0@3mm]\n"
 PAIRS = ("a0@0mm", "a0@3mm", "a1@0mm")  # sorted, as the loop visits them
 OBJECTS = ("rrh", "rsh", "srh", "ssh")  # two rough, two smooth
@@ -351,3 +353,20 @@ def test_a_pair_the_rig_has_no_trial_left_of_is_exhausted_as_in_the_replay(exp1,
     assert doc["stopped"] == "exhausted" and doc["iterations"] == 27
     assert [row["pair"] for row in doc["rows"]] == list(rep.chosen)
     assert [row["accuracy"] for row in doc["rows"]] == rep.accuracy.tolist()
+
+
+def test_a_session_stopped_inside_the_initial_belief_still_ends_the_live_view(exp1, tmp_path):
+    trials, _, objects, grid = small(exp1, tmp_path)
+    # the rig has no touch of rsh under a0@3mm: the initial belief stops there (its 10th touch)
+    served = [t for t in trials if (t.object, t.pair) != ("rsh", "a0@3mm")]
+    rrd = tmp_path / "live.rrd"
+    with BridgeThread(em.Pools(served, np.random.default_rng(0)), taxel_offset=1000) as rig:
+        r = explore(rig.path, "--objects", objects, "--grid", grid, "--beliefs", str(exp1[2]),
+                    "-o", str(tmp_path / "x.mcap"), "--mount", "rig", "--rrd", str(rrd),
+                    "--json")  # fmt: skip
+    assert r.exit_code == 1, r.output  # the study did not finish
+    doc = json.loads(r.stdout)
+    assert doc["stopped"] == "refused" and doc["iterations"] == 0 and doc["trials"] == 9
+    assert "initial belief: a0@3mm on rsh" in doc["reason"]
+    log = [x[0] for x in read_rrd(rrd)["/live/log"].values("TextLog:text", "time")]
+    assert log[-1].startswith("session ended: ") and "stopped=refused" in log[-1]

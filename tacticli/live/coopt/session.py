@@ -274,11 +274,11 @@ def explore_coopt(
                          mounted=last.get("mounted"))  # fmt: skip
             if co_prior is not None:
                 co = co_prior
+        stop: dict[str, Any] | None = None  # a touch that ended the session in the initial belief
         if prior is None or prior[2] is None:
             # the initial belief: every pair once per object, one mount per morphology
             X0: list[list[np.ndarray | None]] = [[None] * n_obj for _ in range(P)]
             entries: list[dict[str, Any]] = []
-            stop = None
             for m in dict.fromkeys(setup.morphologies):
                 need(m)
                 for p in (i for i in range(P) if setup.morphologies[i] == m):
@@ -311,35 +311,36 @@ def explore_coopt(
                         "mounts": result.mounts,
                     }
                 )
-                return result
-            initial = co.start(np.array(X0, dtype=float))
-            result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
-            record(
-                {
-                    **base,
-                    "iteration": 0,
-                    "task": task,
-                    "pairs": list(setup.pairs),
-                    "objects": dict(
-                        zip(
-                            setup.objects,
-                            [setup.classes[c] for c in setup.object_class],
-                            strict=True,
-                        )
-                    ),
-                    "options": options_doc,
-                    "pair": None,
-                    "trials": entries,
-                    "outcome": "done",
-                    "accuracy": None,
-                    "initial_accuracy": result.initial_accuracy,
-                    "accuracy_after": result.initial_accuracy,
-                    "message": f"initial belief: {len(entries)} touches, {result.mounts} mounts",
-                    "mounted": state["mounted"],
-                    "changed": False,
-                    "mounts": result.mounts,
-                }
-            )
+            else:
+                initial = co.start(np.array(X0, dtype=float))
+                result.initial_accuracy = dict(zip(setup.pairs, initial.tolist(), strict=True))
+                record(
+                    {
+                        **base,
+                        "iteration": 0,
+                        "task": task,
+                        "pairs": list(setup.pairs),
+                        "objects": dict(
+                            zip(
+                                setup.objects,
+                                [setup.classes[c] for c in setup.object_class],
+                                strict=True,
+                            )
+                        ),
+                        "options": options_doc,
+                        "pair": None,
+                        "trials": entries,
+                        "outcome": "done",
+                        "accuracy": None,
+                        "initial_accuracy": result.initial_accuracy,
+                        "accuracy_after": result.initial_accuracy,
+                        "message": f"initial belief: {len(entries)} touches, "
+                        f"{result.mounts} mounts",
+                        "mounted": state["mounted"],
+                        "changed": False,
+                        "mounts": result.mounts,
+                    }
+                )
             t = 0
         else:
             result.mounts = int(old[-1].get("mounts") or 0)
@@ -352,7 +353,7 @@ def explore_coopt(
                 result.best_pair = done[-1]["best_pair"]
                 result.best_accuracy = done[-1]["best_accuracy"]
             t = len(done)
-        while t < opt.iterations:
+        while stop is None and t < opt.iterations:
             p = co.choose()
             if p is None:
                 result.stopped, result.reason = "exhausted", "every pair is exhausted"
