@@ -114,6 +114,14 @@ def model_options(auto: str) -> Callable[[Callable[..., Any]], Callable[..., Any
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+# every command that opens a serial port (acquire serial, emulate, explore identify and coopt)
+baud_option = click.option(
+    "--baud",
+    type=click.IntRange(min=1),
+    default=921600,
+    show_default=True,
+    help="Baud rate (ignored by ptys).",
+)
 
 
 def _default(o: Any) -> Any:

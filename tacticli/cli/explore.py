@@ -12,6 +12,7 @@ import click
 from tacticli.cli._common import (
     MAX_INFO_SAMPLES,
     FiniteFloatRange,
+    baud_option,
     echo_json,
     echo_table,
     json_option,
@@ -22,6 +23,13 @@ from tacticli.errors import InputError
 # options explore identify and explore coopt share (each where its command lists it)
 _output_option = click.option(
     "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Session MCAP to write."
+)
+_timeout_option = click.option(
+    "--timeout",
+    type=FiniteFloatRange(min=0, min_open=True),
+    default=10.0,
+    show_default=True,
+    help="Seconds past a movement's duration before it is aborted.",
 )
 _session_option = click.option("--session", help="Session label (default: today's date).")
 _seed_option = click.option(
@@ -114,13 +122,7 @@ def explore() -> None:
     show_default=True,
     help="Monte Carlo draws per class for infogain.",
 )
-@click.option(
-    "--timeout",
-    type=FiniteFloatRange(min=0, min_open=True),
-    default=10.0,
-    show_default=True,
-    help="Seconds past a movement's duration before it is aborted.",
-)
+@_timeout_option
 @click.option(
     "--robot-cmd",
     help="Make each movement by running this command ({movement}, {kind}, {morphology}, "
@@ -151,7 +153,7 @@ def explore() -> None:
     type=click.FloatRange(min=0, min_open=True),
     help="With --supervised: forget — the memory's weights times 0.5**(1/half-life) at the start.",
 )
-@click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
+@baud_option
 @viz_options
 @json_option
 def identify(
@@ -350,6 +352,8 @@ def identify(
     help="Carry on a session that stopped (run `tacticli recover` on a killed one first): its "
     "trials and decisions are re-run, copied into -o, and the iterations continue.",
 )
+@_timeout_option
+@baud_option
 @viz_options
 @json_option
 def coopt(
@@ -373,6 +377,8 @@ def coopt(
     duration: float,
     session: str | None,
     resume: str | None,
+    timeout: float,
+    baud: int,
     as_json: bool,
     viz: VizTarget,
 ) -> None:
@@ -403,7 +409,7 @@ def coopt(
     stdin = sys.stdin
     mover: Any = None
     if robot_cmd:
-        mover = RobotCommand(robot_cmd)
+        mover = RobotCommand(robot_cmd, timeout_s=timeout)
     elif operator:
         mover = Operator(stdin, err)
     objects = [(o.name, dict(o.labels)) for o in resolve_objects(objects_spec, sensor)]
@@ -429,7 +435,8 @@ def coopt(
             grid=grid,
             grid_path=grid_path or "grid",
             options=CooptOptions(policy=policy, iterations=iterations, seed=seed, run=run,
-                                 per_second=per_second, change_s=change_s),
+                                 per_second=per_second, change_s=change_s, timeout_s=timeout),
+            baud=baud,
             on_iteration=show,
             mover=mover,
             mounter=OperatorMount(stdin, err) if mount == "operator" else RigMount(),

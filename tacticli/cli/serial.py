@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from tacticli.cli._common import OutputFile, echo_json, echo_table, json_option
+from tacticli.cli._common import OutputFile, baud_option, echo_json, echo_table, json_option
 from tacticli.cli.viz import VizTarget, viz_options
 from tacticli.errors import InputError
 from tacticli.records import Morphology, Movement
@@ -60,7 +60,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 @click.command("serial")
 @click.argument("port")
-@click.option("--baud", default=921600, show_default=True, help="Baud rate (ignored by ptys).")
+@baud_option
 @click.option(
     "--sensor",
     type=click.Choice(["biotac", "biotac-sp", "cyskin"]),
@@ -250,13 +250,7 @@ def serial(
     show_default=True,
     help="`pty` (prints its path), a device or a pyserial URL.",
 )
-@click.option(
-    "--baud",
-    type=click.IntRange(min=1),
-    default=921600,
-    show_default=True,
-    help="Baud rate (ignored by ptys).",
-)
+@baud_option
 @click.option(
     "--speed", default="1", show_default=True, help="Times the real rate, or `max` (unpaced)."
 )

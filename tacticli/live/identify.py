@@ -242,6 +242,7 @@ def explore_identify(
     md = {
         "sensor": sensor,
         "source": f"serial:{port if isinstance(port, str) else getattr(port, 'port', 'port')}",
+        "baud": str(baud),
         "trigger": "event",
         "live": "identify",
         "beliefs": str(beliefs_path),

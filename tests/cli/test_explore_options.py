@@ -75,6 +75,7 @@ def test_supervised_learning_policy_streams_and_the_audit(xu, tmp_path):
     rows = doc["rows"]
     assert [r["truth"] for r in rows] == list(pools.schedule)
     trials, rep = _records(out)
+    assert rep.sessions[0]["baud"] == "115200"  # --baud: the port's rate, as acquire serial's
     decisions = [d for topic, _, d in rep.records if topic == DECISION_TOPIC]
     assert {(d["seed"], d["run"], d["phase"]) for d in decisions} == {(5, 1, "correct")}
     # emulate --seed 5 --run 1 --phase correct streamed what replay identify draws there

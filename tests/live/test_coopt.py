@@ -370,3 +370,24 @@ def test_a_session_stopped_inside_the_initial_belief_still_ends_the_live_view(ex
     assert "initial belief: a0@3mm on rsh" in doc["reason"]
     log = [x[0] for x in read_rrd(rrd)["/live/log"].values("TextLog:text", "time")]
     assert log[-1].startswith("session ended: ") and "stopped=refused" in log[-1]
+
+
+def test_timeout_cuts_a_movement_short_and_baud_is_recorded(exp1, tmp_path):
+    trials, _, objects, grid = small(exp1, tmp_path)
+    docs, reports = [], []
+    # the beliefs give no durations (0 s): each attempt waits --timeout, not the default 10 s
+    for robot in ("sleep 30", "true"):  # the robot hangs; the robot is done but nothing streams
+        out = tmp_path / f"{robot[0]}.mcap"
+        with BridgeThread(em.Pools(trials, np.random.default_rng(0)), taxel_offset=1000) as rig:
+            r = explore(rig.path, "--objects", objects, "--grid", grid, "--beliefs",
+                        str(exp1[2]), "-o", str(out), "--mount", "rig", "--robot-cmd", robot,
+                        "--timeout", "0.2", "--baud", "115200", "--json")  # fmt: skip
+        assert r.exit_code == 1, r.output
+        docs.append(json.loads(r.stdout))
+        reports.append(ReadReport())
+        list(iter_file(out, report=reports[-1]))
+    hung, silent = docs
+    assert hung["stopped"] == silent["stopped"] == "timeout" and hung["trials"] == 0
+    assert hung["reason"].endswith("the robot command did not finish in duration + timeout")
+    assert silent["reason"].endswith("no trial within duration + timeout")
+    assert [rep.sessions[0]["baud"] for rep in reports] == ["115200", "115200"]

@@ -83,6 +83,7 @@ def files(tmp_path_factory):
 _IDENTIFY = ["replay", "identify", "{table}", "--train-session", "0", "--test-session", "1"]
 _LIVE = ["explore", "identify", "/dev/null", "--beliefs", "{beliefs}", "-o", "{tmp}/s.mcap"]
 _LIVE += ["--sensor", "cyskin"]
+_COOPT = [*_LIVE[:1], "coopt", *_LIVE[2:], "--objects", "scimeca2020"]
 
 
 @pytest.mark.parametrize(
@@ -118,6 +119,10 @@ _LIVE += ["--sensor", "cyskin"]
         (["fit", "{table}", "--task", "stiffness", "-o", "{tmp}/x.json", "--reg", "inf"], "--reg"),
         ([*_LIVE, "--info-samples", "100000"], "--info-samples"),
         ([*_LIVE, "--timeout", "nan"], "--timeout"),
+        ([*_LIVE, "--baud", "0"], "--baud"),
+        ([*_COOPT, "--timeout", "0"], "--timeout"),
+        ([*_COOPT, "--baud", "0"], "--baud"),
+        (["acquire", "serial", "/dev/null", "-o", "{tmp}/a.mcap", "--baud", "-1"], "--baud"),
     ],
 )
 def test_out_of_range_options_are_usage_errors(files, tmp_path, args, needle):

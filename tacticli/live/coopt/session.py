@@ -143,6 +143,7 @@ def explore_coopt(
     md = {
         "sensor": sensor,
         "source": src,
+        "baud": str(baud),
         "trigger": "event",
         "live": "coopt",
         "beliefs": str(beliefs_path),
