@@ -841,6 +841,27 @@ def _feature_columns(table: FeatureTable) -> dict[str, list[float]]:
     return out
 
 
+# what each BioTac feature means (tacticli.encode.biotac.FEATURES): the Parquet field
+# description of a biotac column; here, as the encoders import this module, not it them
+BIOTAC_FEATURES: dict[str, str] = {
+    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes, onset to "
+    "compliance_s (needs a robot/* disp_<unit> stream)",
+    "texture": "log10 var(PAC band-passed 20-500 Hz) over the middle of the contact, counts²",
+    "thermal": "ΔTAC from contact onset to thermal_s, counts",
+    "thermal_mean": "mean TAC over the thermal window minus the onset value, counts",
+    "tdc_delta": "ΔTDC from contact onset to thermal_s, counts",
+    "roughness": "log10 PAC power in the band (Welch PSD over the span), counts²",
+    "fineness": "spectral centroid of PAC in the band, Hz",
+    "traction": "mean tangential / mean normal force over the span (needs a force_n field)",
+    "pac_bands": "log10 PAC power per band: band_20_50, band_50_100, band_100_200, band_200_500",
+    "pdc_delta": "PDC at compliance_s minus its pre-contact baseline, counts",
+    "electrodes_total": "sum of |ΔE| over all electrodes (19; 24 on a BioTac SP) at "
+    "compliance_s, counts",
+    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta "
+    "(..e24_delta on a BioTac SP), counts",
+}
+
+
 def _describe(table: FeatureTable, pair: str, name: str) -> dict[bytes, bytes]:
     """Parquet field metadata of one feature column: its pair, feature and a description."""
     kind = (table.encoder or {}).get("kind", "")
@@ -851,14 +872,12 @@ def _describe(table: FeatureTable, pair: str, name: str) -> dict[bytes, bytes]:
         "standard": "the feature standardised with training mean and deviation; dimensionless",
     }.get(kind, "")
     if kind == "biotac":
-        from tacticli.encode.biotac import FEATURES
-
         base = name.split("[", 1)[0]  # fingers=each names columns texture[F0], ...
         if base.startswith("band_"):
             base = "pac_bands"
         elif re.fullmatch(r"e\d+_delta", base):
             base = "electrode_deltas"
-        text = FEATURES.get(base, "")
+        text = BIOTAC_FEATURES.get(base, "")
     meta = {"pair": pair, "feature": name, "encoder": kind, "description": text}
     return {k.encode(): v.encode() for k, v in meta.items()}
 

@@ -11,20 +11,6 @@ import tacticli
 
 ROOT = Path(tacticli.__file__).parent
 
-# lazy circles that wait on modules other helpers are editing: features.py describes a biotac
-# column with encode.biotac.FEATURES; viz.raw draws a live session with viz.live
-KNOWN = {
-    frozenset(
-        {
-            "tacticli.encode.base",
-            "tacticli.encode.biotac",
-            "tacticli.encode.biotac.encoder",
-            "tacticli.features",
-        }
-    ),
-    frozenset({"tacticli.viz.live", "tacticli.viz.raw"}),
-}
-
 
 def _modules() -> dict[str, Path]:
     out = {}
@@ -124,4 +110,4 @@ def test_no_import_circles():
     top, every = _graph(_modules())
     assert "tacticli.cli.main" in every["tacticli._entry"]  # the graph sees lazy imports
     assert _circles(top) == set()
-    assert _circles(every) - KNOWN == set()
+    assert _circles(every) == set()

@@ -89,7 +89,7 @@ class VizTarget:
 
     def log_raw(self, command: str, path: Any) -> Any:
         """Log the raw signals of a session file or folder (``--heatmap`` as given)."""
-        return self.log(command, "tacticli.viz.raw:log_dataset", path, heatmap=self.heatmap)
+        return self.log(command, "tacticli.viz.live:log_dataset", path, heatmap=self.heatmap)
 
 
 def viz_options(f: Callable[..., Any]) -> Callable[..., Any]:

@@ -24,10 +24,14 @@ Entities:
   movement s).
 - ``live/claim``: the current claim (markdown); ``live/log``: one line per decision (WARN for a
   refused, failed or timed-out movement, or a claim the operator corrected).
+
+:func:`log_dataset` (``info --rrd`` and friends) draws any session file or folder: a live
+session as its view drew it, anything else as :mod:`tacticli.viz.raw`'s raw signals.
 """
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -44,9 +48,9 @@ from tacticli.viz import Sink
 from tacticli.viz.beliefs import MAX_BARS, class_color
 from tacticli.viz.blueprints import entity, live_view
 from tacticli.viz.charts import hbars, legend
-from tacticli.viz.raw import CYSKIN_HEX_LAYOUT, SECOND_NS, RawLogger
+from tacticli.viz.raw import CYSKIN_HEX_LAYOUT, SECOND_NS, RawLogger, RawSummary, log_trials
 
-__all__ = ["DECISION_TOPIC", "LiveView", "log_session"]
+__all__ = ["DECISION_TOPIC", "LiveView", "log_dataset", "log_session"]
 DECISION_TOPIC = "/tacticli/decision"  # tacticli.live.identify's (viz imports no loop code)
 
 _SCORE_AXIS = {
@@ -416,3 +420,34 @@ def log_session(sink: Sink, path: str | Path, *, heatmap: str = "trial") -> int:
     end = max((e[0] for e in events), default=time.time_ns())
     view._end({"path": str(path), "trials": len(trials), "decisions": len(decisions)}, end)
     return len(decisions)
+
+
+def log_dataset(
+    sink: Sink, path: str | os.PathLike[str], *, heatmap: str = "trial", **filters: object
+) -> RawSummary:
+    """Read a session file or folder and log its raw streams. The trials come through the
+    decoded-trials cache (:func:`tacticli.store.cache.read_cached`): a file already read by
+    another command (or a second ``info --rrd``) is not decoded again."""
+    from tacticli.store.cache import read_cached
+
+    if not filters and _has_decisions(path):
+        # a live session (explore, or acquire serial): drawn as its live view drew it, so a
+        # session whose .rrd was lost (a kill keeps the MCAP, not the view) can be redrawn
+        trials = read_cached(path)
+        log_session(sink, path, heatmap=heatmap)
+        return RawSummary(trials=len(trials))
+    return log_trials(sink, read_cached(path, **filters), heatmap=heatmap)  # type: ignore[arg-type]
+
+
+def _has_decisions(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is one session file whose summary lists the live loop's decisions."""
+    from mcap.reader import make_reader
+
+    if not os.path.isfile(path):
+        return False
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # a damaged or cut file: its raw signals are drawn as for any other
+        return False
+    return summary is not None and any(c.topic == DECISION_TOPIC for c in summary.channels.values())

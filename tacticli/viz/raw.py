@@ -37,7 +37,6 @@ logging a 2160-trial session costs a handful of calls, not one per frame.
 
 from __future__ import annotations
 
-import os
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -495,38 +494,3 @@ def log_trials(
     for t in trials:
         logger.add(t)
     return logger.finish()
-
-
-def log_dataset(
-    sink: Sink, path: str | os.PathLike[str], *, heatmap: str = "trial", **filters: object
-) -> RawSummary:
-    """Read a session file or folder and log its raw streams. The trials come through the
-    decoded-trials cache (:func:`tacticli.store.cache.read_cached`): a file already read by
-    another command (or a second ``info --rrd``) is not decoded again."""
-    from tacticli.store.cache import read_cached
-
-    if not filters and _has_decisions(path):
-        # a live session (explore, or acquire serial): drawn as its live view drew it, so a
-        # session whose .rrd was lost (a kill keeps the MCAP, not the view) can be redrawn
-        from tacticli.viz.live import log_session
-
-        trials = read_cached(path)
-        log_session(sink, path, heatmap=heatmap)
-        return RawSummary(trials=len(trials))
-    return log_trials(sink, read_cached(path, **filters), heatmap=heatmap)  # type: ignore[arg-type]
-
-
-def _has_decisions(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is one session file whose summary lists the live loop's decisions."""
-    from mcap.reader import make_reader
-
-    from tacticli.viz.live import DECISION_TOPIC  # not live.identify's: it imports sklearn
-
-    if not os.path.isfile(path):
-        return False
-    try:
-        with open(path, "rb") as fh:
-            summary = make_reader(fh).get_summary()
-    except Exception:  # a damaged or cut file: its raw signals are drawn as for any other
-        return False
-    return summary is not None and any(c.topic == DECISION_TOPIC for c in summary.channels.values())

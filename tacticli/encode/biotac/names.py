@@ -3,23 +3,9 @@ needs and the defaults per movement kind."""
 
 from __future__ import annotations
 
-FEATURES: dict[str, str] = {
-    "compliance": "ln((ΔE + 1) / (Δdisp_mm + 0.001)) over the configured electrodes, onset to "
-    "compliance_s (needs a robot/* disp_<unit> stream)",
-    "texture": "log10 var(PAC band-passed 20-500 Hz) over the middle of the contact, counts²",
-    "thermal": "ΔTAC from contact onset to thermal_s, counts",
-    "thermal_mean": "mean TAC over the thermal window minus the onset value, counts",
-    "tdc_delta": "ΔTDC from contact onset to thermal_s, counts",
-    "roughness": "log10 PAC power in the band (Welch PSD over the span), counts²",
-    "fineness": "spectral centroid of PAC in the band, Hz",
-    "traction": "mean tangential / mean normal force over the span (needs a force_n field)",
-    "pac_bands": "log10 PAC power per band: band_20_50, band_50_100, band_100_200, band_200_500",
-    "pdc_delta": "PDC at compliance_s minus its pre-contact baseline, counts",
-    "electrodes_total": "sum of |ΔE| over all electrodes (19; 24 on a BioTac SP) at "
-    "compliance_s, counts",
-    "electrode_deltas": "each electrode's change at compliance_s: e1_delta..e19_delta "
-    "(..e24_delta on a BioTac SP), counts",
-}
+from tacticli.features import BIOTAC_FEATURES
+
+FEATURES = BIOTAC_FEATURES  # features.py describes a table's biotac columns with them
 RICH: tuple[str, ...] = (
     "texture",
     "roughness",
