@@ -479,3 +479,33 @@ def test_a_chunk_whose_fields_overrun_its_length_is_skipped_by_its_length(
     )
     assert f"damaged record (opcode 6) at bytes {c.start}..{c.end}" in rep.problems
     assert rep.chunks_damaged == 1 and rep.bytes_unreadable == c.end - c.start
+
+
+def test_a_trial_event_that_is_not_json_is_named_and_the_read_goes_on(tmp_path) -> None:
+    path = tmp_path / "notjson.mcap"
+    fds = schemas.file_descriptor_set_bytes()
+    with open(path, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start()
+        trial_ch = w.register_channel(
+            "/tacticli/trial", "json", w.register_schema("tacticli.Trial", "jsonschema", b"{}")
+        )
+        disp_ch = w.register_channel(
+            "/robot/displacement",
+            "protobuf",
+            w.register_schema("tacticli.Displacement", "protobuf", fds),
+        )
+        w.add_message(trial_ch, 0, b"not json", 0)
+        head = {"event": "start", "trial_id": "t1", "sensor": "robot", "object": "cup",
+                "movement": {"id": "press", "kind": "press"}, "start_ns": 1}  # fmt: skip
+        w.add_message(trial_ch, 1, json.dumps(head).encode(), 1)
+        m = schemas.Displacement(trial_id="t1", values=[1.5], unit="mm")
+        w.add_message(disp_ch, 2, m.SerializeToString(), 2)
+        end = {"event": "end", "trial_id": "t1", "frames": {"robot/displacement": 1}}
+        w.add_message(trial_ch, 3, json.dumps(end).encode(), 3)
+        w.finish()
+    rep = ReadReport()
+    (t,) = list(iter_file(path, report=rep))
+    assert t.trial_id == "t1" and t.streams["robot/displacement"]["disp_mm"].tolist() == [[1.5]]
+    assert len(rep.problems) == 1
+    assert rep.problems[0].startswith("unreadable record (opcode 5): JSONDecodeError(")
