@@ -29,6 +29,7 @@ from typing import Any
 __all__ = ["deferred"]
 
 _installed = False
+_checking = False  # the shim's check is running (its lock held): the hook must not call it
 
 
 def deferred() -> bool:
@@ -42,21 +43,32 @@ def deferred() -> bool:
 
 def _install() -> None:
     """The shim's first check made while ``import pandas`` fails (the shim keeps that answer),
-    then the hook that re-arms it when pandas comes."""
-    global _installed
+    with the hook that re-arms it when pandas comes already in place behind the block.
+
+    Another thread may import pandas during the check: the block lets it through, and the
+    hook leaves the re-arming to this thread (the shim's lock is held here, and that import
+    holds pandas' module lock, which the check may wait for), done once the check is over."""
+    global _installed, _checking
     _installed = True
+    rearm = _Rearm()
+    sys.meta_path.insert(0, rearm)
     block = _Block(threading.get_ident())
     sys.meta_path.insert(0, block)
+    _checking = True
     try:
         import numpy as np
         import pyarrow as pa
 
         pa.array(np.zeros(0))
     except Exception:  # no pyarrow, or one that fails without pandas: leave things as they are
+        with contextlib.suppress(ValueError):
+            sys.meta_path.remove(rearm)
         return
     finally:
         sys.meta_path.remove(block)
-    sys.meta_path.insert(0, _Rearm())
+        _checking = False
+    if "pandas" in sys.modules:  # came during the check (its hook saw _checking)
+        _rearm()
 
 
 def _rearm() -> None:
@@ -119,7 +131,8 @@ class _RearmLoader(importlib.abc.Loader):
         for finder in [f for f in sys.meta_path if isinstance(f, _Rearm)]:
             with contextlib.suppress(ValueError):
                 sys.meta_path.remove(finder)
-        _rearm()
+        if not _checking:  # else the thread making the check re-arms once it is over
+            _rearm()
 
     def __getattr__(self, name: str) -> Any:  # get_source, resource readers, ...
         return getattr(self._loader, name)

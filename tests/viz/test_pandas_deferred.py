@@ -116,3 +116,35 @@ def test_an_availability_check_before_the_import_leaves_pandas_whole() -> None:
         "series nulls: 1",
         "hooks left: []",
     ]
+
+
+RACE = """
+import threading
+import pyarrow as pa
+from tacticli.viz import _pandas
+
+started = []
+find_spec = _pandas._Block.find_spec
+
+
+def check_under_way(self, name, path=None, target=None):
+    if name == "pandas" and not started:  # another thread's first import of pandas, now
+        started.append(threading.Thread(target=__import__, args=("pandas",)))
+        started[0].start()
+    return find_spec(self, name, path, target)
+
+
+_pandas._Block.find_spec = check_under_way
+print("deferred:", _pandas.deferred())
+started[0].join()
+import pandas as pd
+print("series nulls:", pa.array(pd.Series([1.0, float("nan")])).null_count)
+"""
+
+
+def test_pandas_imported_by_another_thread_during_the_check_is_whole() -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", RACE], capture_output=True, text=True, check=True, timeout=120
+    ).stdout.splitlines()
+    # the other thread's import went through, and the shim was re-armed after the check
+    assert out == ["deferred: True", "series nulls: 1"]
