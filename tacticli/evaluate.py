@@ -43,7 +43,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sklearn.base import clone
 from threadpoolctl import threadpool_limits
 
 from tacticli.beliefs import DEFAULT_COVARIANCE, PairBeliefs
@@ -139,6 +138,14 @@ class Evaluation:
             "notes": list(self.notes),
             "pairs": [s.as_dict() for s in self.scores],
         }
+
+
+def clone(estimator: Any) -> Any:
+    """``sklearn.base.clone``, imported on first use: ``evaluate --help`` and the replay
+    commands import this module, and scikit-learn costs them 1.5-2 s of CPU."""
+    from sklearn.base import clone as sk_clone
+
+    return sk_clone(estimator)
 
 
 def class_objects(

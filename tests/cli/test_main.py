@@ -52,3 +52,20 @@ def test_command_help_imports_no_numerical_library():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "[]"
+
+
+def test_evaluate_and_replay_help_import_no_scikit_learn():
+    """`evaluate --help` and the replay commands' help import tacticli.evaluate but not
+    scikit-learn (1.5-2 s) or pandas: the encoder clone imports it on first use."""
+    code = (
+        "import sys; from click.testing import CliRunner; from tacticli.cli.main import cli\n"
+        "for args in (['evaluate', '--help'], ['replay', 'coopt', '--help'],\n"
+        "             ['replay', 'identify', '--help'], ['replay', 'session', '--help']):\n"
+        "    r = CliRunner().invoke(cli, args); assert r.exit_code == 0, r.output\n"
+        "print('tacticli.evaluate' in sys.modules,"
+        " sorted(m for m in ('sklearn', 'pandas') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "True []"
