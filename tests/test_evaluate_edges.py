@@ -480,3 +480,14 @@ def test_best_pair_reports_the_threshold_its_calibration_used():
     ev = best_pair_accuracy(tab, "stiffness")
     assert ev.threshold == 0.98 == ev.as_dict()["pairs"][0]["calibration"]["threshold"]
     assert all(s.calibration["threshold"] == ev.threshold for s in ev.scores)
+
+
+def test_progress_counts_one_per_combination_or_fold_and_objects_keep_their_class():
+    tab = synthetic_table(np.random.default_rng(17), per_object=3)
+    calls: list[int] = []
+    best_pair_accuracy(tab, "stiffness", progress=calls.append)
+    assert calls == [1] * 9
+    calls.clear()
+    kf = kfold_accuracy(tab, "stiffness", folds=3, progress=calls.append)
+    assert calls == [1, 1, 1]
+    assert kf.objects == {"hard": ("h0", "h1", "h2"), "soft": ("s0", "s1", "s2")}
