@@ -491,3 +491,16 @@ def test_progress_counts_one_per_combination_or_fold_and_objects_keep_their_clas
     kf = kfold_accuracy(tab, "stiffness", folds=3, progress=calls.append)
     assert calls == [1, 1, 1]
     assert kf.objects == {"hard": ("h0", "h1", "h2"), "soft": ("s0", "s1", "s2")}
+
+
+def test_unlabelled_rows_get_fold_minus_1_and_k_fold_defaults_to_5_folds():
+    y = np.array(["a", "", "b", "a", "b", "", "a", "b"], dtype=object)
+    fold = assign_kfold(np.full(8, "p@none", dtype=object), y, 2, 0, "t")
+    assert fold[[1, 5]].tolist() == [-1, -1]
+    assert sorted(fold[y == "a"].tolist()) == [0, 0, 1] and sorted(fold[y == "b"].tolist()) == [
+        0,
+        0,
+        1,
+    ]
+    tab = synthetic_table(np.random.default_rng(18), per_object=5)
+    assert kfold_accuracy(tab, "object").folds == 5
