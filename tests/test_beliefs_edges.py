@@ -505,3 +505,33 @@ def test_unit_weight_sums_take_every_moment_from_its_place(monkeypatch):
         uu = u * u
         want = np.r_[1.0, 1.0, u, np.outer(u, u).ravel(), np.outer(uu, u).ravel()]
         np.testing.assert_array_equal(got, np.r_[want, np.outer(uu, uu).ravel()])
+
+
+def test_a_trial_given_in_its_pairs_own_columns_updates_as_a_table_row():
+    rng = np.random.default_rng(13)
+    X = np.full((20, 3), np.nan)
+    X[:, 1:] = rng.normal(size=(20, 2))  # the pair uses columns 1 and 2 of a 3-column table
+    y = ["a", "b"] * 10
+    a = PairBeliefs(calibration="none").fit(X, y, "p@none")
+    b = PairBeliefs(calibration="none").fit(X, y, "p@none")
+    x = rng.normal(size=2)
+    a.update(x, "a", "p@none")  # (d_p,) features
+    b.update(np.r_[np.nan, x], "a", "p@none")  # the (D,) table row
+    np.testing.assert_array_equal(a.log_likelihood(X, "p@none"), b.log_likelihood(X, "p@none"))
+    assert a.counts("p@none").tolist() == [11, 10]
+
+
+def test_weights_that_sum_below_1_give_the_unit_weights_beliefs():
+    # reliability weights: scaling them all leaves means and covariances as they were, the broad
+    # prior of an empty class (the pair's grand mean and total covariance) included
+    rng = np.random.default_rng(14)
+    X = np.vstack([rng.normal(size=(6, 2)), rng.normal(size=(6, 2)) + 2.0])
+    y = ["a"] * 6 + ["b"] * 6
+    unit = PairBeliefs(classes=["a", "b", "c"], calibration="none").fit(X, y, "p@none")
+    tiny = PairBeliefs(classes=["a", "b", "c"], calibration="none")
+    tiny.fit(X, y, "p@none", sample_weight=np.full(12, 0.05))
+    np.testing.assert_allclose(tiny.mean("p@none"), unit.mean("p@none"), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(tiny.mean("p@none")[2], X.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(
+        tiny.covariance_of("p@none"), unit.covariance_of("p@none"), rtol=1e-10
+    )
