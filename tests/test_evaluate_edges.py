@@ -504,3 +504,11 @@ def test_unlabelled_rows_get_fold_minus_1_and_k_fold_defaults_to_5_folds():
     ]
     tab = synthetic_table(np.random.default_rng(18), per_object=5)
     assert kfold_accuracy(tab, "object").folds == 5
+
+
+def test_trials_encoded_inside_each_split_never_saw_their_test_trials():
+    trials = cyskin_trials(np.random.default_rng(19), n=8, frames=20)
+    ev = best_pair_accuracy(trials, "texture", encoder=PairPCA(n_components=2))
+    kf = kfold_accuracy(trials, "texture", folds=2, encoder=PairPCA(n_components=2))
+    assert ev.encoding == "pca fit inside each split on its training trials"
+    assert ev.encoding_saw_test is False and kf.encoding_saw_test is False
