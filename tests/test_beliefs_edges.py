@@ -535,3 +535,19 @@ def test_weights_that_sum_below_1_give_the_unit_weights_beliefs():
     np.testing.assert_allclose(
         tiny.covariance_of("p@none"), unit.covariance_of("p@none"), rtol=1e-10
     )
+
+
+def test_calibration_summaries_count_wrong_claims_and_take_0_1_for_correct():
+    from tacticli.beliefs.calibration import calibration_summary
+
+    conf = [0.99, 0.995, 0.5, 0.999, 0.7]
+    s = calibration_summary(conf, [True, False, True, False, True])
+    assert (s["claims"], s["wrong_claims"]) == (3, 2)  # by hand: 3 at >= 0.98, 2 of them wrong
+    assert calibration_summary(conf, [1, 0, 1, 0, 1]) == s
+
+
+def test_a_half_life_must_be_positive():
+    from tacticli.beliefs import session_weights
+
+    with pytest.raises(InputError, match=r"^half_life: expected half_life > 0, got 0$"):
+        session_weights(["a"], 0)

@@ -476,3 +476,10 @@ def test_a_beliefs_file_without_beliefs_or_with_malformed_ones_names_the_field(t
     del doc["pairs"][0]["S2"]
     with pytest.raises(InputError, match=r"^pairs: malformed beliefs: 'S2'$"):
         PairBeliefs.from_dict(doc)
+
+
+def test_a_parquet_table_under_any_name_is_named_as_a_table(tmp_path):
+    path = tmp_path / "t.beliefs.json"
+    path.write_bytes(b"PAR1" + b"\0" * 16)
+    with pytest.raises(InputError, match="is a features table, not beliefs"):
+        read_beliefs(path)
