@@ -551,3 +551,24 @@ def test_a_half_life_must_be_positive():
 
     with pytest.raises(InputError, match=r"^half_life: expected half_life > 0, got 0$"):
         session_weights(["a"], 0)
+
+
+def test_auto_pairs_of_one_width_each_use_their_own_choice():
+    # each pair's densities are those of its chosen model fitted on it alone (the single models
+    # are checked against numpy and scikit-learn in test_beliefs.py)
+    rng = np.random.default_rng(0)
+    Xs, ys, ps = [], [], []
+    A = np.array([[1.0, 0.95], [0.95, 1.0]])
+    for c, m in (("a", 0.0), ("b", 1.5)):
+        Xs.append(rng.multivariate_normal([m, 0.0], A, 40))
+        Xs.append(rng.normal(size=(5, 2)) * [1.0, 3.0] + [2.0 * m, 0.0])
+        ys += [c] * 45
+        ps += ["p@none"] * 40 + ["q@none"] * 5
+    X, y, pairs = np.vstack(Xs), np.array(ys), np.array(ps)
+    b = PairBeliefs(covariance="auto").fit(X, y, pairs)
+    assert len(set(b.choice_.values())) == 2  # the two pairs chose differently
+    ll = b.log_likelihood(X, pairs)
+    for p, choice in b.choice_.items():
+        m = pairs == p
+        alone = PairBeliefs(covariance=choice, calibration="none").fit(X[m], y[m], p)
+        np.testing.assert_allclose(ll[m], alone.log_likelihood(X[m], p), rtol=1e-12)
