@@ -80,6 +80,10 @@ def test_raw_spi_wrapping_clock_and_sequence_with_junk_prompts_and_rrd(viz, tmp_
         "--from", src, "--port", "pty", "--baud", "115200", "--speed", "20", "--raw-spi",
         "--seq-start", "65500", "--device-start-us", str(2**32 - 500_000), "--junk-rate", "0.05",
         "--junk-max", "4", "--linger", "5", "--seed", "3", "--format", "tsf",
+        # 2 s of silence (40 s at 20x) between trials: the stream runs free, and a start event
+        # that arrives before the prompt is answered is dropped with the idle frames, as it must
+        # be; without the gap a loaded machine's late prompt lost trial 2 (CI dry run)
+        "--gap", "40",
     )  # fmt: skip
     out = tmp_path / "a.mcap"
     try:
