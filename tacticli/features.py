@@ -750,22 +750,29 @@ def _pairs(columns: dict[str, list[Any]], n: int, p: Path) -> tuple[list[str], l
 
 
 def _check_filled(table: FeatureTable, p: Path) -> None:
+    if (problem := _hole(table)) is not None:
+        row, message, field = problem
+        where = f"row {row + 2} (pair" if row >= 0 else "(pair"
+        raise FormatError(message.replace("(pair", where, 1), path=p, field=field)
+
+
+def _hole(table: FeatureTable) -> tuple[int, str, str] | None:
+    """The first reason ``table`` cannot be read back (no rows, a pair without values, a trial
+    without a value where other trials of its pair have one): (row or -1, message, field)."""
     if not len(table):
-        raise FormatError("the table has no rows", path=p)
+        return -1, "the table has no rows", "trial_id"
     for pr in table.pairs:
         idx = table.indices(pr)
         Xp = table.X[idx]
         d = _used_columns(Xp)
         if d == 0:
-            raise FormatError(f"pair {pr!r} has no feature values", path=p, field="f0")
+            return -1, f"pair {pr!r} has no feature values", "f0"
         holes = np.argwhere(~np.isfinite(Xp[:, :d]))
         if len(holes):
             r, c = holes[0]
-            raise FormatError(
-                f"row {idx[r] + 2} (pair {pr}) has no value while other trials of the pair do",
-                path=p,
-                field=f"f{c}",
-            )
+            message = f"(pair {pr}) has no value while other trials of the pair do"
+            return int(idx[r]), message, f"f{c}"
+    return None
 
 
 # --------------------------------------------------------------------------------------- write
@@ -888,6 +895,15 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
     suffix = p.suffix.lower()
     if suffix not in (".parquet", ".csv"):
         raise InputError("expected an output name ending in .parquet or .csv", path=p)
+    if (problem := _hole(table)) is not None:
+        # read_table refuses such a file: say so now, not at the next command
+        row, message, field = problem
+        who = f"trial {table.trial_id[row]!r} (pair" if row >= 0 else "(pair"
+        raise InputError(
+            message.replace("(pair", who, 1) + ": not written, it could not be read back",
+            path=p,
+            field=field,
+        )
     cols = _columns(table)
     names = {k: list(v) for k, v in table.feature_names.items()}
     p.parent.mkdir(parents=True, exist_ok=True)

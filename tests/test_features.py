@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -205,3 +206,29 @@ def test_parquet_pair_column_is_checked_against_movement(tmp_path):
     pq.write_table(tbl, path)
     with pytest.raises(FormatError, match="row 5: pair press@none disagrees"):
         read_table(path)
+
+
+@pytest.mark.parametrize("ext", ["parquet", "csv"])
+def test_a_table_read_table_would_refuse_is_not_written(tmp_path, ext):
+    # a trial without a value where the other trials of its pair have one (slide's fineness of
+    # t3), and a table without rows: read_table refuses both, so write_table says so first
+    holed = _table()
+    holed.X[3, 1] = np.nan
+    empty = _table().subset(np.zeros(5, bool))
+    for table, words, field in ((holed, "trial 't3' (pair slide@none)", "f1"),
+                                (empty, "no rows", "trial_id")):  # fmt: skip
+        out = tmp_path / f"t.features.{ext}"
+        with pytest.raises(InputError) as exc:
+            write_table(table, out)
+        assert words in str(exc.value) and exc.value.field == field
+        assert str(out) in str(exc.value) and not out.exists()
+    # the reader's message for the same hole names the row of the file, as before
+    good = write_table(_table(), tmp_path / "g.features.csv")
+    rows = list(csv.DictReader(good.open(newline="")))
+    rows[3]["slide@none:fineness"] = ""  # t3, the file's row 5
+    with good.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with pytest.raises(FormatError, match=r"row 5 \(pair slide@none\) has no value"):
+        read_table(good)
