@@ -15,7 +15,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from tacticli.errors import InputError
 
@@ -31,6 +30,8 @@ def mean_interval(
     m = float(v.mean())
     if v.size == 1 or np.all(v == v[0]):
         return m, m, m
+    from scipy import stats  # on use: 0.5 s of CPU that every replay/evaluate --help paid
+
     res = stats.bootstrap(
         (v,),
         np.mean,
@@ -60,6 +61,8 @@ def ratio_interval(
 
     def stat(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
         return np.mean(x, axis=axis) / np.mean(y, axis=axis)
+
+    from scipy import stats
 
     res = stats.bootstrap(
         (a, b),

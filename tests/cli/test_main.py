@@ -56,14 +56,15 @@ def test_command_help_imports_no_numerical_library():
 
 def test_evaluate_and_replay_help_import_no_scikit_learn():
     """`evaluate --help` and the replay commands' help import tacticli.evaluate but not
-    scikit-learn (1.5-2 s) or pandas: the encoder clone imports it on first use."""
+    scikit-learn (1.5-2 s), pandas or scipy.stats (0.5 s): the encoder clone and the
+    bootstrap intervals import them on first use."""
     code = (
         "import sys; from click.testing import CliRunner; from tacticli.cli.main import cli\n"
         "for args in (['evaluate', '--help'], ['replay', 'coopt', '--help'],\n"
         "             ['replay', 'identify', '--help'], ['replay', 'session', '--help']):\n"
         "    r = CliRunner().invoke(cli, args); assert r.exit_code == 0, r.output\n"
         "print('tacticli.evaluate' in sys.modules,"
-        " sorted(m for m in ('sklearn', 'pandas') if m in sys.modules))"
+        " sorted(m for m in ('sklearn', 'pandas', 'scipy.stats') if m in sys.modules))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
