@@ -572,3 +572,25 @@ def test_auto_pairs_of_one_width_each_use_their_own_choice():
         m = pairs == p
         alone = PairBeliefs(covariance=choice, calibration="none").fit(X[m], y[m], p)
         np.testing.assert_allclose(ll[m], alone.log_likelihood(X[m], p), rtol=1e-12)
+
+
+def test_infinite_features_and_unknown_labels_name_x_and_y_on_every_path():
+    # the CLI's one-line errors read "<field>: ..."; a lost field would print a bare message
+    b, X = _beliefs()
+    inf = X[:2].copy()
+    inf[0, 0] = np.inf
+    for call in (
+        lambda: PairBeliefs().fit(inf, ["a", "b"], "m@none"),
+        lambda: b.partial_fit(inf, ["a", "b"], "m@none"),  # the replay's fast path
+        lambda: b.partial_fit(inf, ["a", "b"], ["m@none", "m@none"]),
+    ):
+        with pytest.raises(InputError, match=r"^X: features must be finite") as exc:
+            call()
+        assert exc.value.field == "X"
+    for call in (
+        lambda: b.partial_fit(X[:1], ["c"], "m@none"),
+        lambda: b.partial_fit(X[:1], ["c"], ["m@none"]),
+    ):
+        with pytest.raises(InputError, match=r"^y: label 'c' is not among classes") as exc:
+            call()
+        assert exc.value.field == "y"

@@ -336,7 +336,7 @@ class PairBeliefs:
             bad = ~np.isin(y, self.classes_)
             if bad.any():
                 raise InputError(
-                    f"label {y[bad][0]!r} is not among classes {list(self.classes_)}; "
+                    f"label {y[bad].tolist()[0]!r} is not among classes {self.classes_.tolist()}; "
                     "pass classes= to fit",
                     field="y",
                 )
