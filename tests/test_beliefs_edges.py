@@ -594,3 +594,18 @@ def test_infinite_features_and_unknown_labels_name_x_and_y_on_every_path():
         with pytest.raises(InputError, match=r"^y: label 'c' is not among classes") as exc:
             call()
         assert exc.value.field == "y"
+
+
+@pytest.mark.parametrize("classes", [list("abcd"), list("dbca")])
+def test_updates_of_four_classes_on_the_fast_path_equal_one_fit_of_all_rows(classes):
+    rng = np.random.default_rng(4)
+    y = np.repeat(list("abcd"), 6)
+    X = rng.normal(size=(24, 2)) + np.repeat(np.arange(4), 6)[:, None]
+    first, later = np.arange(24) % 3 != 0, np.arange(24) % 3 == 0
+    b = PairBeliefs(calibration="none", classes=classes).fit(X[first], y[first], "m@none")
+    b.partial_fit(X[later], y[later].tolist(), "m@none")  # one pair id: the replay's fast path
+    whole = PairBeliefs(calibration="none", classes=classes).fit(X, y, "m@none")
+    assert b.counts("m@none").tolist() == whole.counts("m@none").tolist() == [6, 6, 6, 6]
+    np.testing.assert_allclose(
+        b.predict_proba(X, "m@none"), whole.predict_proba(X, "m@none"), rtol=1e-10, atol=1e-12
+    )
