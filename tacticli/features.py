@@ -751,27 +751,27 @@ def _pairs(columns: dict[str, list[Any]], n: int, p: Path) -> tuple[list[str], l
 
 def _check_filled(table: FeatureTable, p: Path) -> None:
     if (problem := _hole(table)) is not None:
-        row, message, field = problem
-        where = f"row {row + 2} (pair" if row >= 0 else "(pair"
-        raise FormatError(message.replace("(pair", where, 1), path=p, field=field)
+        field, what, row = problem
+        raise FormatError(what if row is None else f"row {row + 2} {what}", path=p, field=field)
 
 
-def _hole(table: FeatureTable) -> tuple[int, str, str] | None:
-    """The first reason ``table`` cannot be read back (no rows, a pair without values, a trial
-    without a value where other trials of its pair have one): (row or -1, message, field)."""
+def _hole(table: FeatureTable) -> tuple[str, str, int | None] | None:
+    """The first reason ``table`` cannot be read back: (field, what, row). ``row`` is the table
+    row of a trial without a value where other trials of its pair have one, else None (no
+    rows, or a pair without values)."""
     if not len(table):
-        return -1, "the table has no rows", "trial_id"
+        return "trial_id", "the table has no rows", None
     for pr in table.pairs:
         idx = table.indices(pr)
         Xp = table.X[idx]
         d = _used_columns(Xp)
         if d == 0:
-            return -1, f"pair {pr!r} has no feature values", "f0"
+            return "f0", f"pair {pr!r} has no feature values", None
         holes = np.argwhere(~np.isfinite(Xp[:, :d]))
         if len(holes):
             r, c = holes[0]
-            message = f"(pair {pr}) has no value while other trials of the pair do"
-            return int(idx[r]), message, f"f{c}"
+            what = f"(pair {pr}) has no value while other trials of the pair do"
+            return f"f{c}", what, int(idx[r])
     return None
 
 
@@ -897,13 +897,10 @@ def write_table(table: FeatureTable, path: str | os.PathLike[str]) -> Path:
         raise InputError("expected an output name ending in .parquet or .csv", path=p)
     if (problem := _hole(table)) is not None:
         # read_table refuses such a file: say so now, not at the next command
-        row, message, field = problem
-        who = f"trial {table.trial_id[row]!r} (pair" if row >= 0 else "(pair"
-        raise InputError(
-            message.replace("(pair", who, 1) + ": not written, it could not be read back",
-            path=p,
-            field=field,
-        )
+        field, what, row = problem
+        if row is not None:
+            what = f"trial {table.trial_id[row]!r} {what}"
+        raise InputError(f"{what}: not written, it could not be read back", path=p, field=field)
     cols = _columns(table)
     names = {k: list(v) for k, v in table.feature_names.items()}
     p.parent.mkdir(parents=True, exist_ok=True)
